@@ -1,0 +1,9 @@
+//! 3D scenes for lingo: meshes, occupancy, voxels, walkable maps, interaction specs.
+//!
+//! World frame: right-handed, Y up, metres (the glTF convention).
+
+pub mod mesh;
+pub mod spec;
+
+pub use mesh::{Aabb, TriMesh};
+pub use spec::{Affordance, Anchor, AnchorKind, InteractionSpec, Mobility, SceneObject};
