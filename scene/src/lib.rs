@@ -2,8 +2,11 @@
 //!
 //! World frame: right-handed, Y up, metres (the glTF convention).
 
+pub mod error;
+pub mod load;
 pub mod mesh;
 pub mod spec;
 
+pub use error::SceneError;
 pub use mesh::{Aabb, TriMesh};
 pub use spec::{Affordance, Anchor, AnchorKind, InteractionSpec, Mobility, SceneObject};
