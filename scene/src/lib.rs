@@ -2,7 +2,10 @@
 //!
 //! World frame: right-handed, Y up, metres (the glTF convention).
 
+pub mod compose;
 pub mod error;
+pub mod furniture;
+pub mod glb;
 pub mod load;
 pub mod mesh;
 pub mod spec;
