@@ -1,0 +1,214 @@
+//! Raw headset samples, one row per `xrLocateSpace` result: the runtime's `XrTime`, host
+//! receive and estimated capture times, the pose in stage space (Y up, metres, f32 as OpenXR
+//! gives it) and the four `XrSpaceLocationFlags` bits as boolean columns.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use arrow_array::types::{Float32Type, Int64Type};
+use arrow_array::{
+    ArrayRef, BooleanArray, FixedSizeListArray, PrimitiveArray, RecordBatch, StringArray,
+};
+use arrow_schema::{ArrowError, DataType, Field, SchemaRef};
+use serde::{Deserialize, Serialize};
+
+use crate::HEADSET_TABLE as TABLE;
+use crate::columns::{At, Fixed, Reader, fixed_array, fixed_type, prim, table_schema};
+use crate::error::SchemaError;
+use crate::validate::{finite, monotonic, require, unit_quaternion, wide};
+
+/// One located pose of one OpenXR space.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeadsetSample {
+    /// The runtime's `XrTime` of the located pose, ns.
+    pub xr_time_ns: i64,
+    /// Host monotonic clock when the pose was received, ns.
+    pub host_receive_ns: i64,
+    /// `XrTime` converted to the host monotonic clock, ns.
+    pub est_capture_ns: i64,
+    /// Position in stage space, metres (`XrPosef.position`).
+    pub position: [f32; 3],
+    /// Orientation quaternion x y z w (`XrPosef.orientation`).
+    pub orientation_xyzw: [f32; 4],
+    /// `XrSpaceLocationFlags` of this location.
+    pub flags: LocationFlags,
+    /// Which space was located, e.g. `view` or `left_grip`.
+    pub space: String,
+}
+
+/// The four `XrSpaceLocationFlags` bits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct LocationFlags {
+    /// `XR_SPACE_LOCATION_ORIENTATION_VALID_BIT` (0x1).
+    pub orientation_valid: bool,
+    /// `XR_SPACE_LOCATION_POSITION_VALID_BIT` (0x2).
+    pub position_valid: bool,
+    /// `XR_SPACE_LOCATION_ORIENTATION_TRACKED_BIT` (0x4).
+    pub orientation_tracked: bool,
+    /// `XR_SPACE_LOCATION_POSITION_TRACKED_BIT` (0x8).
+    pub position_tracked: bool,
+}
+
+impl LocationFlags {
+    /// Reads the OpenXR bit mask (other bits are ignored).
+    pub fn from_bits(bits: u64) -> Self {
+        Self {
+            orientation_valid: bits & 0x1 != 0,
+            position_valid: bits & 0x2 != 0,
+            orientation_tracked: bits & 0x4 != 0,
+            position_tracked: bits & 0x8 != 0,
+        }
+    }
+
+    /// The OpenXR bit mask.
+    pub fn bits(self) -> u64 {
+        u64::from(self.orientation_valid)
+            | u64::from(self.position_valid) << 1
+            | u64::from(self.orientation_tracked) << 2
+            | u64::from(self.position_tracked) << 3
+    }
+}
+
+/// The Arrow schema of headset samples.
+pub fn schema() -> SchemaRef {
+    table_schema(
+        TABLE,
+        vec![
+            Field::new("xr_time_ns", DataType::Int64, false),
+            Field::new("host_receive_ns", DataType::Int64, false),
+            Field::new("est_capture_ns", DataType::Int64, false),
+            Field::new("position", fixed_type(DataType::Float32, 3), false),
+            Field::new("orientation_xyzw", fixed_type(DataType::Float32, 4), false),
+            Field::new("orientation_valid", DataType::Boolean, false),
+            Field::new("position_valid", DataType::Boolean, false),
+            Field::new("orientation_tracked", DataType::Boolean, false),
+            Field::new("position_tracked", DataType::Boolean, false),
+            Field::new("space", DataType::Utf8, false),
+        ],
+    )
+}
+
+/// Builds one batch of headset samples, values kept exactly.
+pub fn to_record_batch(rows: &[HeadsetSample]) -> Result<RecordBatch, SchemaError> {
+    let build = || -> Result<RecordBatch, ArrowError> {
+        let flag = |f: fn(&LocationFlags) -> bool| -> ArrayRef {
+            Arc::new(BooleanArray::from(rows.iter().map(|r| f(&r.flags)).collect::<Vec<_>>()))
+        };
+        let columns: Vec<ArrayRef> = vec![
+            prim::<Int64Type>(rows.iter().map(|r| r.xr_time_ns).collect()),
+            prim::<Int64Type>(rows.iter().map(|r| r.host_receive_ns).collect()),
+            prim::<Int64Type>(rows.iter().map(|r| r.est_capture_ns).collect()),
+            fixed_array::<Float32Type>(3, rows.iter().flat_map(|r| r.position).collect(), None)?,
+            fixed_array::<Float32Type>(
+                4,
+                rows.iter().flat_map(|r| r.orientation_xyzw).collect(),
+                None,
+            )?,
+            flag(|f| f.orientation_valid),
+            flag(|f| f.position_valid),
+            flag(|f| f.orientation_tracked),
+            flag(|f| f.position_tracked),
+            Arc::new(StringArray::from_iter_values(rows.iter().map(|r| r.space.as_str()))),
+        ];
+        RecordBatch::try_new(schema(), columns)
+    };
+    build().map_err(|source| SchemaError::Arrow { table: TABLE, source })
+}
+
+/// Decodes headset samples from a batch that may come from outside; never panics.
+pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<HeadsetSample>, SchemaError> {
+    let r = Reader::new(TABLE, batch, schema())?;
+    let xr = r.column::<PrimitiveArray<Int64Type>>("xr_time_ns")?;
+    let host = r.column::<PrimitiveArray<Int64Type>>("host_receive_ns")?;
+    let est = r.column::<PrimitiveArray<Int64Type>>("est_capture_ns")?;
+    let pos =
+        Fixed::<Float32Type>::new(TABLE, "position", r.column::<FixedSizeListArray>("position")?)?;
+    let ori = Fixed::<Float32Type>::new(
+        TABLE,
+        "orientation_xyzw",
+        r.column::<FixedSizeListArray>("orientation_xyzw")?,
+    )?;
+    let ov = r.column::<BooleanArray>("orientation_valid")?;
+    let pv = r.column::<BooleanArray>("position_valid")?;
+    let ot = r.column::<BooleanArray>("orientation_tracked")?;
+    let pt = r.column::<BooleanArray>("position_tracked")?;
+    let space = r.column::<StringArray>("space")?;
+    (0..r.rows())
+        .map(|row| {
+            let at = At { table: TABLE, row };
+            Ok(HeadsetSample {
+                xr_time_ns: at.req(xr, row, &|| "xr_time_ns".into())?,
+                host_receive_ns: at.req(host, row, &|| "host_receive_ns".into())?,
+                est_capture_ns: at.req(est, row, &|| "est_capture_ns".into())?,
+                position: pos.req::<3>(at, row, &|| "position".into())?,
+                orientation_xyzw: ori.req::<4>(at, row, &|| "orientation_xyzw".into())?,
+                flags: LocationFlags {
+                    orientation_valid: at.boolean(ov, row, &|| "orientation_valid".into())?,
+                    position_valid: at.boolean(pv, row, &|| "position_valid".into())?,
+                    orientation_tracked: at.boolean(ot, row, &|| "orientation_tracked".into())?,
+                    position_tracked: at.boolean(pt, row, &|| "position_tracked".into())?,
+                },
+                space: at.string(space, row, &|| "space".into())?,
+            })
+        })
+        .collect()
+}
+
+/// Checks headset samples: a finite position where `position_valid`, a unit quaternion where
+/// `orientation_valid`, no tracked bit without its valid bit, `XrTime` positive and
+/// non-decreasing per space, host receive time non-decreasing.
+pub fn validate(rows: &[HeadsetSample]) -> Result<(), SchemaError> {
+    let mut last_xr: HashMap<&str, i64> = HashMap::new();
+    for (row, s) in rows.iter().enumerate() {
+        require(s.xr_time_ns > 0, TABLE, row, "xr_time_ns", s.xr_time_ns, "> 0 (a valid XrTime)")?;
+        if let Some(&prev) = last_xr.get(s.space.as_str()) {
+            monotonic(TABLE, row, "xr_time_ns", prev, s.xr_time_ns, false)?;
+        }
+        last_xr.insert(&s.space, s.xr_time_ns);
+        if row > 0 {
+            let prev = rows[row - 1].host_receive_ns;
+            monotonic(TABLE, row, "host_receive_ns", prev, s.host_receive_ns, false)?;
+        }
+        let flags = s.flags;
+        require(
+            flags.orientation_valid || !flags.orientation_tracked,
+            TABLE,
+            row,
+            "orientation_tracked",
+            true,
+            "orientation_tracked only with orientation_valid",
+        )?;
+        require(
+            flags.position_valid || !flags.position_tracked,
+            TABLE,
+            row,
+            "position_tracked",
+            true,
+            "position_tracked only with position_valid",
+        )?;
+        if flags.position_valid {
+            finite(TABLE, row, &|| "position".into(), &wide(s.position))?;
+        }
+        if flags.orientation_valid {
+            unit_quaternion(TABLE, row, &|| "orientation_xyzw".into(), wide(s.orientation_xyzw))?;
+        }
+    }
+    Ok(())
+}
+
+crate::record::impl_record!(HeadsetSample, TABLE);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flag_bits_round_trip_all_sixteen_masks() {
+        for bits in 0..16u64 {
+            assert_eq!(LocationFlags::from_bits(bits).bits(), bits);
+        }
+        let f = LocationFlags::from_bits(0x2 | 0x8);
+        assert!(f.position_valid && f.position_tracked);
+        assert!(!f.orientation_valid && !f.orientation_tracked);
+    }
+}
