@@ -81,6 +81,10 @@ fn compatible(found: &DataType, expected: &DataType) -> bool {
         (DataType::FixedSizeList(f, fs), DataType::FixedSizeList(e, es)) => {
             fs == es && compatible(f.data_type(), e.data_type())
         }
+        // A variable list may stand in for a fixed one; item counts are checked per row.
+        (DataType::List(f), DataType::FixedSizeList(e, _)) => {
+            compatible(f.data_type(), e.data_type())
+        }
         (DataType::Struct(f), DataType::Struct(e)) => e.iter().all(|ef| {
             f.iter().any(|ff| ff.name() == ef.name() && compatible(ff.data_type(), ef.data_type()))
         }),
@@ -134,9 +138,9 @@ impl<'a> Reader<'a> {
         self.batch.num_rows()
     }
 
-    /// The column `name` as array type `A`, after checking presence, type and (for
-    /// non-nullable columns) the absence of nulls.
-    pub(crate) fn column<A: Array + 'static>(&self, name: &str) -> Result<&'a A, SchemaError> {
+    /// The column `name` after checking presence, type and (for non-nullable columns) the
+    /// absence of nulls.
+    fn raw(&self, name: &str) -> Result<&'a ArrayRef, SchemaError> {
         let table = self.table;
         let field = self
             .expected
@@ -148,23 +152,56 @@ impl<'a> Reader<'a> {
             column: name.to_string(),
             expected: expected.to_string(),
         })?;
-        let wrong = || SchemaError::WrongType {
-            table,
-            column: name.to_string(),
-            expected: expected.to_string(),
-            found: col.data_type().to_string(),
-        };
         if !compatible(col.data_type(), expected) {
-            return Err(wrong());
+            return Err(SchemaError::WrongType {
+                table,
+                column: name.to_string(),
+                expected: expected.to_string(),
+                found: col.data_type().to_string(),
+            });
         }
-        let arr = col.as_any().downcast_ref::<A>().ok_or_else(wrong)?;
         if !field.is_nullable()
             && let Some(row) = (0..col.len()).find(|&i| col.is_null(i))
         {
             return Err(SchemaError::UnexpectedNull { table, row, field: name.to_string() });
         }
-        Ok(arr)
+        Ok(col)
     }
+
+    /// The column `name` as array type `A` (see [`Reader::raw`] for the checks).
+    pub(crate) fn column<A: Array + 'static>(&self, name: &str) -> Result<&'a A, SchemaError> {
+        let col = self.raw(name)?;
+        col.as_any().downcast_ref::<A>().ok_or_else(|| SchemaError::WrongType {
+            table: self.table,
+            column: name.to_string(),
+            expected: std::any::type_name::<A>().to_string(),
+            found: col.data_type().to_string(),
+        })
+    }
+
+    /// The fixed-size vector column `name` (a variable list is accepted too).
+    pub(crate) fn fixed<T: ArrowPrimitiveType>(
+        &self,
+        name: &str,
+    ) -> Result<Fixed<'a, T>, SchemaError> {
+        Fixed::new(self.table, name, self.raw(name)?.as_ref())
+    }
+}
+
+/// The fixed-size vector child `name` of a struct array; `path` names the struct for errors.
+pub(crate) fn child_fixed<'a, T: ArrowPrimitiveType>(
+    table: &'static str,
+    parent: &'a StructArray,
+    path: &str,
+    name: &str,
+) -> Result<Fixed<'a, T>, SchemaError> {
+    let column = format!("{path}.{name}");
+    let col = parent.column_by_name(name).ok_or_else(|| SchemaError::MissingColumn {
+        table,
+        column: column.clone(),
+        expected: format!("FixedSizeList({})", T::DATA_TYPE),
+    })?;
+    Fixed::new(table, &column, col.as_ref())
 }
 
 /// The child `name` of a struct array as type `A`; `path` names the struct for errors.
@@ -356,65 +393,88 @@ impl At {
     }
 }
 
-/// A fixed-size-list column of primitives, read slot by slot as `[T; N]`.
+/// A column of fixed-length primitive vectors, read slot by slot as `[T; N]`: Arrow
+/// `FixedSizeList<T, N>`, or a variable `List<T>` whose rows must then hold exactly `N` items.
 pub(crate) struct Fixed<'a, T: ArrowPrimitiveType> {
-    list: &'a FixedSizeListArray,
+    array: &'a dyn Array,
     values: &'a PrimitiveArray<T>,
-    size: usize,
+    layout: Layout<'a>,
+}
+
+/// Where a slot's items are in the values.
+enum Layout<'a> {
+    /// Slot `i` holds `values[i * size ..][.. size]`.
+    Fixed(usize),
+    /// Slot `i` holds `values[offsets[i] .. offsets[i + 1]]`.
+    List(&'a ListArray),
 }
 
 impl<'a, T: ArrowPrimitiveType> Fixed<'a, T> {
-    /// Wraps a fixed-size-list array whose items must be `T`.
+    /// Wraps a fixed-size-list or list array whose items must be `T`; `path` names it.
     pub(crate) fn new(
         table: &'static str,
         path: &str,
-        list: &'a FixedSizeListArray,
+        array: &'a dyn Array,
     ) -> Result<Self, SchemaError> {
-        let values =
-            list.values().as_any().downcast_ref::<PrimitiveArray<T>>().ok_or_else(|| {
-                SchemaError::WrongType {
+        let (values, layout) =
+            if let Some(fsl) = array.as_any().downcast_ref::<FixedSizeListArray>() {
+                (fsl.values(), Layout::Fixed(usize::try_from(fsl.value_length()).unwrap_or(0)))
+            } else if let Some(list) = array.as_any().downcast_ref::<ListArray>() {
+                (list.values(), Layout::List(list))
+            } else {
+                return Err(SchemaError::WrongType {
                     table,
-                    column: format!("{path}.item"),
-                    expected: T::DATA_TYPE.to_string(),
-                    found: list.values().data_type().to_string(),
-                }
-            })?;
-        let size = usize::try_from(list.value_length()).unwrap_or(0);
-        Ok(Self { list, values, size })
+                    column: path.to_string(),
+                    expected: format!("FixedSizeList({})", T::DATA_TYPE),
+                    found: array.data_type().to_string(),
+                });
+            };
+        let values = values.as_any().downcast_ref::<PrimitiveArray<T>>().ok_or_else(|| {
+            SchemaError::WrongType {
+                table,
+                column: format!("{path}.item"),
+                expected: T::DATA_TYPE.to_string(),
+                found: values.data_type().to_string(),
+            }
+        })?;
+        Ok(Self { array, values, layout })
     }
 
-    /// Slot `i`, `None` when the slot is null; errors on a wrong size or a null item.
+    /// Slot `i`, `None` when the slot is null; errors on a wrong item count or a null item.
     pub(crate) fn get<const N: usize>(
         &self,
         at: At,
         i: usize,
         field: &dyn Fn() -> String,
     ) -> Result<Option<[T::Native; N]>, SchemaError> {
-        if self.size != N {
+        if i >= self.array.len() {
+            return Err(at.short(field(), i + 1, self.array.len()));
+        }
+        if self.array.is_null(i) {
+            return Ok(None);
+        }
+        let items = match &self.layout {
+            Layout::Fixed(size) => i * size..(i + 1) * size,
+            Layout::List(list) => at.range(list, i, field)?,
+        };
+        if items.len() != N {
             return Err(SchemaError::LengthMismatch {
                 table: at.table,
                 row: at.row,
                 field: field(),
                 expected: N,
-                found: self.size,
+                found: items.len(),
             });
         }
-        if i >= self.list.len() {
-            return Err(at.short(field(), i + 1, self.list.len()));
-        }
-        if self.list.is_null(i) {
-            return Ok(None);
-        }
-        let start = i * N;
-        if start + N > self.values.len() {
-            return Err(at.short(field(), start + N, self.values.len()));
+        if items.end > self.values.len() {
+            return Err(at.short(field(), items.end, self.values.len()));
         }
         let mut out = [T::Native::default(); N];
-        for (k, slot) in out.iter_mut().enumerate() {
-            if self.values.is_null(start + k) {
+        for (k, (slot, idx)) in out.iter_mut().zip(items).enumerate() {
+            if self.values.is_null(idx) {
                 return Err(at.null(format!("{}[{k}]", field())));
             }
-            *slot = self.values.value(start + k);
+            *slot = self.values.value(idx);
         }
         Ok(Some(out))
     }

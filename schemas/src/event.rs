@@ -10,12 +10,12 @@ use std::collections::HashSet;
 use std::sync::Arc;
 
 use arrow_array::types::{Float64Type, Int64Type, UInt32Type, UInt64Type};
-use arrow_array::{ArrayRef, FixedSizeListArray, PrimitiveArray, RecordBatch, StringArray};
+use arrow_array::{ArrayRef, PrimitiveArray, RecordBatch, StringArray};
 use arrow_schema::{ArrowError, DataType, Field, SchemaRef};
 use serde::{Deserialize, Serialize};
 
 use crate::EVENTS_TABLE as TABLE;
-use crate::columns::{At, Fixed, Reader, fixed_array, fixed_type, prim, table_schema};
+use crate::columns::{At, Reader, fixed_array, fixed_type, prim, table_schema};
 use crate::error::SchemaError;
 use crate::hand::Hand;
 use crate::validate::{finite, monotonic, require};
@@ -29,7 +29,8 @@ pub struct SessionEvent {
     pub host_ns: i64,
     /// Who produced it: a console role (`controller`, `assistant`, `actor`) or a source/daemon.
     pub origin: String,
-    /// What happened.
+    /// What happened (flattened in JSON: `{"id":..,"kind":"grasp","hand":"left",..}`).
+    #[serde(flatten)]
     pub kind: EventKind,
 }
 
@@ -101,7 +102,7 @@ impl LocomotionDirection {
 
 /// How a correction amends an earlier event.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "action", rename_all = "snake_case")]
+#[serde(tag = "type", rename_all = "snake_case")]
 pub enum CorrectionAction {
     /// The corrected event did not happen (e.g. a grasp marked by mistake).
     Undo,
@@ -494,7 +495,7 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<SessionEvent>, Schem
     let text = r.column::<Strs>("text")?;
     let motion_type = r.column::<Strs>("motion_type")?;
     let object_id = r.column::<Strs>("object_id")?;
-    let goal = Fixed::<Float64Type>::new(TABLE, "goal", r.column::<FixedSizeListArray>("goal")?)?;
+    let goal = r.fixed::<Float64Type>("goal")?;
     let hand = r.column::<Strs>("hand")?;
     let direction = r.column::<Strs>("direction")?;
     let take_id = r.column::<Strs>("take_id")?;

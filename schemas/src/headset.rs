@@ -6,14 +6,12 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 use arrow_array::types::{Float32Type, Int64Type};
-use arrow_array::{
-    ArrayRef, BooleanArray, FixedSizeListArray, PrimitiveArray, RecordBatch, StringArray,
-};
+use arrow_array::{ArrayRef, BooleanArray, PrimitiveArray, RecordBatch, StringArray};
 use arrow_schema::{ArrowError, DataType, Field, SchemaRef};
 use serde::{Deserialize, Serialize};
 
 use crate::HEADSET_TABLE as TABLE;
-use crate::columns::{At, Fixed, Reader, fixed_array, fixed_type, prim, table_schema};
+use crate::columns::{At, Reader, fixed_array, fixed_type, prim, table_schema};
 use crate::error::SchemaError;
 use crate::validate::{finite, monotonic, require, unit_quaternion, wide};
 
@@ -121,13 +119,8 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<HeadsetSample>, Sche
     let xr = r.column::<PrimitiveArray<Int64Type>>("xr_time_ns")?;
     let host = r.column::<PrimitiveArray<Int64Type>>("host_receive_ns")?;
     let est = r.column::<PrimitiveArray<Int64Type>>("est_capture_ns")?;
-    let pos =
-        Fixed::<Float32Type>::new(TABLE, "position", r.column::<FixedSizeListArray>("position")?)?;
-    let ori = Fixed::<Float32Type>::new(
-        TABLE,
-        "orientation_xyzw",
-        r.column::<FixedSizeListArray>("orientation_xyzw")?,
-    )?;
+    let pos = r.fixed::<Float32Type>("position")?;
+    let ori = r.fixed::<Float32Type>("orientation_xyzw")?;
     let ov = r.column::<BooleanArray>("orientation_valid")?;
     let pv = r.column::<BooleanArray>("position_valid")?;
     let ot = r.column::<BooleanArray>("orientation_tracked")?;

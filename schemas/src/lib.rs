@@ -10,6 +10,12 @@
 //! Every Arrow schema carries its version under the metadata key [`SCHEMA_VERSION_KEY`] and its
 //! table name under [`TABLE_NAME_KEY`]. Columns are looked up by name, so readers tolerate
 //! reordered or extra columns (a newer minor version), but never a missing one or a wrong type.
+//!
+//! Parquet: `ParquetRecordBatchReader` strips schema metadata from the batches it yields, so
+//! re-attach the file schema before decoding:
+//! `batch.with_schema(builder.schema().clone())`, where `builder` is the
+//! `ParquetRecordBatchReaderBuilder`. Without it decoding fails with
+//! [`SchemaError::MissingVersion`].
 
 mod columns;
 pub mod error;

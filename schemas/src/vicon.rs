@@ -9,8 +9,7 @@ use std::sync::Arc;
 
 use arrow_array::types::{Float64Type, Int64Type, UInt32Type};
 use arrow_array::{
-    Array, ArrayRef, BooleanArray, FixedSizeListArray, ListArray, PrimitiveArray, RecordBatch,
-    StringArray, StructArray,
+    Array, ArrayRef, BooleanArray, ListArray, PrimitiveArray, RecordBatch, StringArray, StructArray,
 };
 use arrow_buffer::NullBuffer;
 use arrow_schema::{ArrowError, DataType, Field, Fields, SchemaRef};
@@ -18,8 +17,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::VICON_TABLE as TABLE;
 use crate::columns::{
-    At, Fixed, Reader, child, fixed_array, fixed_type, list_array, list_type, list_values, prim,
-    struct_array, table_schema,
+    At, Fixed, Reader, child, child_fixed, fixed_array, fixed_type, list_array, list_type,
+    list_values, prim, struct_array, table_schema,
 };
 use crate::error::SchemaError;
 use crate::validate::{finite, finite_scalar, monotonic, require, unit_quaternion};
@@ -334,30 +333,14 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<ViconFrame>, SchemaE
     let subj_segments = child::<ListArray>(TABLE, subj, "subjects", "segments")?;
     let mk = list_values::<StructArray>(TABLE, subj_markers, "subjects.markers")?;
     let mk_name = child::<StringArray>(TABLE, mk, "subjects.markers", "name")?;
-    let mk_xyz = Fixed::<Float64Type>::new(
-        TABLE,
-        "subjects.markers.xyz",
-        child::<FixedSizeListArray>(TABLE, mk, "subjects.markers", "xyz")?,
-    )?;
+    let mk_xyz = child_fixed::<Float64Type>(TABLE, mk, "subjects.markers", "xyz")?;
     let mk_occ = child::<BooleanArray>(TABLE, mk, "subjects.markers", "occluded")?;
     let sg = list_values::<StructArray>(TABLE, subj_segments, "subjects.segments")?;
     let sg_name = child::<StringArray>(TABLE, sg, "subjects.segments", "name")?;
-    let sg_t = Fixed::<Float64Type>::new(
-        TABLE,
-        "subjects.segments.translation",
-        child::<FixedSizeListArray>(TABLE, sg, "subjects.segments", "translation")?,
-    )?;
-    let sg_q = Fixed::<Float64Type>::new(
-        TABLE,
-        "subjects.segments.rotation_xyzw",
-        child::<FixedSizeListArray>(TABLE, sg, "subjects.segments", "rotation_xyzw")?,
-    )?;
+    let sg_t = child_fixed::<Float64Type>(TABLE, sg, "subjects.segments", "translation")?;
+    let sg_q = child_fixed::<Float64Type>(TABLE, sg, "subjects.segments", "rotation_xyzw")?;
     let sg_occ = child::<BooleanArray>(TABLE, sg, "subjects.segments", "occluded")?;
-    let unl = Fixed::<Float64Type>::new(
-        TABLE,
-        "unlabeled_markers",
-        list_values::<FixedSizeListArray>(TABLE, unlabeled, "unlabeled_markers")?,
-    )?;
+    let unl = Fixed::<Float64Type>::new(TABLE, "unlabeled_markers", unlabeled.values().as_ref())?;
 
     let mut out = Vec::with_capacity(r.rows());
     for row in 0..r.rows() {

@@ -5,17 +5,14 @@
 use std::sync::Arc;
 
 use arrow_array::types::{Float32Type, UInt32Type};
-use arrow_array::{
-    ArrayRef, BooleanArray, FixedSizeListArray, ListArray, PrimitiveArray, RecordBatch, StringArray,
-};
+use arrow_array::{ArrayRef, BooleanArray, ListArray, PrimitiveArray, RecordBatch, StringArray};
 use arrow_schema::{ArrowError, DataType, Field, SchemaRef};
 use serde::{Deserialize, Serialize};
 
 use super::{GoalKind, Stage};
 use crate::CLIPS_TABLE as TABLE;
 use crate::columns::{
-    At, Fixed, Reader, fixed_array, fixed_type, list_array, list_type, list_values, prim,
-    table_schema,
+    At, Reader, fixed_array, fixed_type, list_array, list_type, list_values, prim, table_schema,
 };
 use crate::error::SchemaError;
 use crate::hand::Hand;
@@ -135,7 +132,7 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<ClipRow>, SchemaErro
     let text = r.column::<StringArray>("text")?;
     let variants = r.column::<ListArray>("text_variants")?;
     let variant_values = list_values::<StringArray>(TABLE, variants, "text_variants")?;
-    let goal = Fixed::<Float32Type>::new(TABLE, "goal", r.column::<FixedSizeListArray>("goal")?)?;
+    let goal = r.fixed::<Float32Type>("goal")?;
     let goal_kind = r.column::<StringArray>("goal_kind")?;
     let object_id = r.column::<StringArray>("object_id")?;
     let hand = r.column::<StringArray>("hand")?;

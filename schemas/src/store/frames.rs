@@ -5,16 +5,15 @@ use std::sync::Arc;
 
 use arrow_array::types::{Float32Type, Float64Type, UInt32Type};
 use arrow_array::{
-    ArrayRef, BooleanArray, FixedSizeListArray, ListArray, PrimitiveArray, RecordBatch,
-    StringArray, StructArray,
+    ArrayRef, BooleanArray, ListArray, PrimitiveArray, RecordBatch, StringArray, StructArray,
 };
 use arrow_schema::{ArrowError, DataType, Field, Fields, SchemaRef};
 
 use super::{JOINT_COUNT, JOINTS_DIM, POSE_DIM};
 use crate::FRAMES_TABLE as TABLE;
 use crate::columns::{
-    At, Fixed, Reader, child, fixed_array, fixed_type, list_array, list_type, list_values, prim,
-    struct_array, table_schema,
+    At, Reader, child, child_fixed, fixed_array, fixed_type, list_array, list_type, list_values,
+    prim, struct_array, table_schema,
 };
 use crate::error::SchemaError;
 use crate::validate::{finite, finite_scalar, monotonic, require, unit_quaternion, wide};
@@ -155,27 +154,16 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<FrameRow>, SchemaErr
     let take = r.column::<StringArray>("take_id")?;
     let index = r.column::<PrimitiveArray<UInt32Type>>("frame_index")?;
     let time = r.column::<PrimitiveArray<Float64Type>>("time_s")?;
-    let poses =
-        Fixed::<Float32Type>::new(TABLE, "poses", r.column::<FixedSizeListArray>("poses")?)?;
-    let trans =
-        Fixed::<Float32Type>::new(TABLE, "trans", r.column::<FixedSizeListArray>("trans")?)?;
+    let poses = r.fixed::<Float32Type>("poses")?;
+    let trans = r.fixed::<Float32Type>("trans")?;
     let betas = r.column::<ListArray>("betas")?;
     let beta_values = list_values::<PrimitiveArray<Float32Type>>(TABLE, betas, "betas")?;
-    let joints =
-        Fixed::<Float32Type>::new(TABLE, "joints", r.column::<FixedSizeListArray>("joints")?)?;
+    let joints = r.fixed::<Float32Type>("joints")?;
     let objects = r.column::<ListArray>("objects")?;
     let obj = list_values::<StructArray>(TABLE, objects, "objects")?;
     let obj_id = child::<StringArray>(TABLE, obj, "objects", "object_id")?;
-    let obj_t = Fixed::<Float32Type>::new(
-        TABLE,
-        "objects.translation",
-        child::<FixedSizeListArray>(TABLE, obj, "objects", "translation")?,
-    )?;
-    let obj_q = Fixed::<Float32Type>::new(
-        TABLE,
-        "objects.rotation_xyzw",
-        child::<FixedSizeListArray>(TABLE, obj, "objects", "rotation_xyzw")?,
-    )?;
+    let obj_t = child_fixed::<Float32Type>(TABLE, obj, "objects", "translation")?;
+    let obj_q = child_fixed::<Float32Type>(TABLE, obj, "objects", "rotation_xyzw")?;
     let cl = r.column::<BooleanArray>("contact_left")?;
     let cr = r.column::<BooleanArray>("contact_right")?;
     let mirrored = r.column::<BooleanArray>("mirrored")?;

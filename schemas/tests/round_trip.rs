@@ -1,0 +1,162 @@
+//! Every record family survives Rust -> RecordBatch -> Arrow IPC stream / zstd Parquet ->
+//! RecordBatch -> Rust unchanged, including nulls, empty lists and every enum value.
+
+mod common;
+
+use arrow_array::{Array, StringArray};
+use common::*;
+use lingo_schemas::*;
+
+#[test]
+fn vicon_frames_round_trip() {
+    let rows = vicon_frames();
+    ViconFrame::validate(&rows).unwrap();
+    assert_round_trips(&rows);
+}
+
+#[test]
+fn every_timecode_standard_round_trips() {
+    let template = vicon_frames().remove(0);
+    let rows: Vec<ViconFrame> = TimecodeStandard::ALL
+        .iter()
+        .enumerate()
+        .map(|(i, &standard)| {
+            let mut f = template.clone();
+            f.frame_number = i as u32;
+            if let Some(tc) = f.timecode.as_mut() {
+                tc.standard = standard;
+            }
+            f
+        })
+        .collect();
+    assert_round_trips(&rows);
+}
+
+#[test]
+fn headset_samples_round_trip() {
+    let rows = headset_samples();
+    HeadsetSample::validate(&rows).unwrap();
+    assert_round_trips(&rows);
+}
+
+#[test]
+fn every_event_variant_round_trips() {
+    let rows = session_events();
+    SessionEvent::validate(&rows).unwrap();
+    // Guard the fixture itself: it must cover every kind named in the schema docs.
+    let mut names: Vec<&str> = rows.iter().map(|e| e.kind.name()).collect();
+    names.sort_unstable();
+    names.dedup();
+    let mut all: Vec<&str> = event::KIND_NAMES.split('|').collect();
+    all.sort_unstable();
+    assert_eq!(names, all);
+    assert_round_trips(&rows);
+}
+
+#[test]
+fn every_locomotion_direction_round_trips() {
+    let rows: Vec<SessionEvent> = LocomotionDirection::ALL
+        .iter()
+        .enumerate()
+        .map(|(i, &direction)| SessionEvent {
+            id: i as u64,
+            host_ns: i as i64,
+            origin: "controller".into(),
+            kind: EventKind::LocomotionHint { direction },
+        })
+        .collect();
+    assert_round_trips(&rows);
+}
+
+#[test]
+fn event_attributes_are_plain_nullable_columns() {
+    let rows = session_events();
+    let batch = SessionEvent::to_record_batch(&rows).unwrap();
+    let hand =
+        batch.column_by_name("hand").unwrap().as_any().downcast_ref::<StringArray>().unwrap();
+    let kind =
+        batch.column_by_name("kind").unwrap().as_any().downcast_ref::<StringArray>().unwrap();
+    for (i, e) in rows.iter().enumerate() {
+        assert_eq!(kind.value(i), e.kind.name());
+        let expected = match &e.kind {
+            EventKind::Grasp { hand, .. } | EventKind::Release { hand, .. } => Some(hand.as_str()),
+            EventKind::Correction { action: CorrectionAction::SetHand { hand }, .. } => {
+                Some(hand.as_str())
+            }
+            _ => None,
+        };
+        assert_eq!(hand.is_valid(i).then(|| hand.value(i)), expected, "row {i}");
+    }
+}
+
+#[test]
+fn events_serialise_to_tagged_json_and_back() {
+    let rows = session_events();
+    let text = serde_json::to_string(&rows).unwrap();
+    let back: Vec<SessionEvent> = serde_json::from_str(&text).unwrap();
+    assert_eq!(back, rows);
+    let grasp = serde_json::to_value(&rows[6]).unwrap();
+    assert_eq!(grasp["kind"], "grasp");
+    assert_eq!(grasp["hand"], "left");
+    assert_eq!(grasp["id"], 7);
+}
+
+#[test]
+fn store_frames_round_trip() {
+    let rows = frame_rows();
+    FrameRow::validate(&rows).unwrap();
+    assert_round_trips(&rows);
+}
+
+#[test]
+fn store_clips_round_trip() {
+    let rows = clip_rows();
+    ClipRow::validate(&rows).unwrap();
+    assert_round_trips(&rows);
+}
+
+#[test]
+fn empty_batches_round_trip() {
+    assert_round_trips::<ViconFrame>(&[]);
+    assert_round_trips::<HeadsetSample>(&[]);
+    assert_round_trips::<SessionEvent>(&[]);
+    assert_round_trips::<FrameRow>(&[]);
+    assert_round_trips::<ClipRow>(&[]);
+}
+
+#[test]
+fn schemas_carry_version_and_table_name() {
+    let schemas = [
+        (ViconFrame::schema(), VICON_TABLE),
+        (HeadsetSample::schema(), HEADSET_TABLE),
+        (SessionEvent::schema(), EVENTS_TABLE),
+        (FrameRow::schema(), FRAMES_TABLE),
+        (ClipRow::schema(), CLIPS_TABLE),
+    ];
+    for (schema, table) in schemas {
+        assert_eq!(schema.metadata()[SCHEMA_VERSION_KEY], SCHEMA_VERSION);
+        assert_eq!(schema.metadata()[TABLE_NAME_KEY], table);
+    }
+    assert_eq!(<ViconFrame as Record>::TABLE, VICON_TABLE);
+}
+
+#[test]
+fn fixed_vectors_use_fixed_size_lists() {
+    use arrow_schema::DataType;
+    let frames = FrameRow::schema();
+    for (name, size) in [("poses", 165), ("trans", 3), ("joints", 84)] {
+        match frames.field_with_name(name).unwrap().data_type() {
+            DataType::FixedSizeList(item, n) => {
+                assert_eq!(*n, size, "{name}");
+                assert_eq!(item.data_type(), &DataType::Float32, "{name}");
+            }
+            other => panic!("{name}: {other}"),
+        }
+    }
+}
+
+#[test]
+fn estimate_capture_subtracts_latency() {
+    assert_eq!(ViconFrame::estimate_capture_ns(1_000_000_000, 0.0125), 987_500_000);
+    assert_eq!(ViconFrame::estimate_capture_ns(5, 0.0), 5);
+}
