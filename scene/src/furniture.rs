@@ -129,7 +129,8 @@ impl CatalogEntry {
 pub struct ModelPart {
     /// Material name from the MTL file (or `default`).
     pub material: String,
-    /// Linear RGBA base colour: MTL `Kd` with dissolve `d` as alpha.
+    /// Linear RGBA base colour: MTL `Kd` (times the mean colour of its `map_Kd` JPEG texture,
+    /// if any) with dissolve `d` as alpha.
     pub rgba: [f32; 4],
     /// Triangles in the model frame: metres, bottom centre at the origin, front towards +z.
     pub mesh: TriMesh,
@@ -236,7 +237,17 @@ impl Catalog {
             .map_err(|e| model_err(format!("invalid OBJ: {e}")))?;
         // A missing or broken MTL leaves the model grey rather than failing it.
         let materials = materials.unwrap_or_default();
-        build_model(entry, &models, &materials).map_err(model_err)
+        // Textures are not carried into the GLB; their mean colour tints the material instead.
+        let tints: Vec<Option<[f32; 3]>> = materials
+            .iter()
+            .map(|m| {
+                let tex = m.diffuse_texture.as_ref()?;
+                let member = format!("{dir}{}", tex.replace('\\', "/"));
+                let bytes = read_member(&mut zip, &self.path, &member).ok()?;
+                mean_jpeg_colour(&bytes)
+            })
+            .collect();
+        build_model(entry, &models, &materials, &tints).map_err(model_err)
     }
 }
 
@@ -277,10 +288,38 @@ struct Group {
     triangles: Vec<[u32; 3]>,
 }
 
+/// Mean linear RGB of a JPEG image (sRGB pixels decoded to linear first); `None` when the
+/// bytes are not a decodable JPEG (a PNG texture, say), so the caller keeps the plain `Kd`.
+pub fn mean_jpeg_colour(bytes: &[u8]) -> Option<[f32; 3]> {
+    use zune_jpeg::zune_core::bytestream::ZCursor;
+    use zune_jpeg::zune_core::colorspace::ColorSpace;
+    use zune_jpeg::zune_core::options::DecoderOptions;
+    let opts = DecoderOptions::default().jpeg_set_out_colorspace(ColorSpace::RGB);
+    let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), opts);
+    let pixels = dec.decode().ok()?;
+    if dec.output_colorspace() != Some(ColorSpace::RGB) || pixels.len() < 3 {
+        return None;
+    }
+    let mut lut = [0.0f64; 256];
+    for (i, l) in lut.iter_mut().enumerate() {
+        let c = i as f64 / 255.0;
+        *l = if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) };
+    }
+    let mut sum = [0.0f64; 3];
+    for px in pixels.chunks_exact(3) {
+        for k in 0..3 {
+            sum[k] += lut[px[k] as usize];
+        }
+    }
+    let n = (pixels.len() / 3) as f64;
+    Some(sum.map(|s| (s / n) as f32))
+}
+
 fn build_model(
     entry: &CatalogEntry,
     models: &[tobj::Model],
     materials: &[tobj::Material],
+    tints: &[Option<[f32; 3]>],
 ) -> Result<FurnitureModel, String> {
     let rot = entry.model_rotation;
     let mut groups: Vec<(Option<usize>, Group)> = Vec::new();
@@ -301,7 +340,12 @@ fn build_model(
             None => {
                 let (material, rgba) = match mesh.material_id.and_then(|i| materials.get(i)) {
                     Some(mat) => {
-                        let kd = mat.diffuse.unwrap_or([0.8, 0.8, 0.8]);
+                        let mut kd = mat.diffuse.unwrap_or([0.8, 0.8, 0.8]);
+                        if let Some(Some(t)) =
+                            mesh.material_id.map(|i| tints.get(i).copied().flatten())
+                        {
+                            kd = [kd[0] * t[0], kd[1] * t[1], kd[2] * t[2]];
+                        }
                         let a = mat.dissolve.unwrap_or(1.0).clamp(0.0, 1.0);
                         (mat.name.clone(), [kd[0], kd[1], kd[2], a])
                     }

@@ -106,3 +106,18 @@ fn model_rotation_is_applied_so_the_scale_is_uniform() {
         assert!((s[i] / s[0] - 1.0).abs() < 0.05, "per-axis scales {s:?} are not uniform");
     }
 }
+
+#[test]
+fn textured_materials_take_their_texture_mean_colour() {
+    let Some(cat) = library() else { return };
+    // The tablecloth's MTL says Kd 1 1 1 with map_Kd red_checked.jpg (red and white checks):
+    // the mean must come out clearly red, not the plain white Kd.
+    let entry = cat.find("Blend Swap CC-0#tableWithTablecloth").unwrap();
+    let model = cat.load_model(entry).unwrap();
+    let cloth = model.parts.iter().find(|p| p.material == "tablecloth").unwrap();
+    let [r, g, b, a] = cloth.rgba;
+    assert!(r > 1.5 * g && r > 1.5 * b && a == 1.0, "tablecloth colour {:?}", cloth.rgba);
+    // An untextured material keeps its Kd exactly (0.7254902 in the MTL).
+    let wood = model.parts.iter().find(|p| p.material == "table").unwrap();
+    assert_eq!(wood.rgba, [0.7254902, 0.7254902, 0.7254902, 1.0]);
+}
