@@ -1,5 +1,6 @@
 //! Every record family survives Rust -> RecordBatch -> Arrow IPC stream / zstd Parquet ->
 //! RecordBatch -> Rust unchanged, including nulls, empty lists and every enum value.
+#![allow(clippy::unwrap_used)] // tests may unwrap; helpers outside #[test] fns need this
 
 mod common;
 
@@ -159,4 +160,46 @@ fn fixed_vectors_use_fixed_size_lists() {
 fn estimate_capture_subtracts_latency() {
     assert_eq!(ViconFrame::estimate_capture_ns(1_000_000_000, 0.0125), 987_500_000);
     assert_eq!(ViconFrame::estimate_capture_ns(5, 0.0), 5);
+}
+
+#[test]
+fn sliced_batches_decode_their_own_rows() {
+    // Slicing leaves non-zero offsets into lists and fixed-size lists.
+    let rows = vicon_frames();
+    let batch = ViconFrame::to_record_batch(&rows).unwrap();
+    assert_eq!(ViconFrame::from_record_batch(&batch.slice(1, 2)).unwrap(), rows[1..3]);
+    let rows = frame_rows();
+    let batch = FrameRow::to_record_batch(&rows).unwrap();
+    assert_eq!(FrameRow::from_record_batch(&batch.slice(1, 3)).unwrap(), rows[1..4]);
+    let rows = session_events();
+    let batch = SessionEvent::to_record_batch(&rows).unwrap();
+    assert_eq!(SessionEvent::from_record_batch(&batch.slice(2, 5)).unwrap(), rows[2..7]);
+    let rows = clip_rows();
+    let batch = ClipRow::to_record_batch(&rows).unwrap();
+    assert_eq!(ClipRow::from_record_batch(&batch.slice(1, 2)).unwrap(), rows[1..3]);
+}
+
+#[test]
+fn every_decoder_refuses_every_other_table_without_panicking() {
+    // Strip the table name so each decoder has to find the mismatch in the columns themselves.
+    let batches = [
+        ViconFrame::to_record_batch(&vicon_frames()).unwrap(),
+        HeadsetSample::to_record_batch(&headset_samples()).unwrap(),
+        SessionEvent::to_record_batch(&session_events()).unwrap(),
+        FrameRow::to_record_batch(&frame_rows()).unwrap(),
+        ClipRow::to_record_batch(&clip_rows()).unwrap(),
+    ];
+    for (i, b) in batches.iter().enumerate() {
+        let b = with_metadata(b, &[(SCHEMA_VERSION_KEY, SCHEMA_VERSION)]);
+        let results = [
+            ViconFrame::from_record_batch(&b).is_ok(),
+            HeadsetSample::from_record_batch(&b).is_ok(),
+            SessionEvent::from_record_batch(&b).is_ok(),
+            FrameRow::from_record_batch(&b).is_ok(),
+            ClipRow::from_record_batch(&b).is_ok(),
+        ];
+        for (j, ok) in results.into_iter().enumerate() {
+            assert_eq!(ok, i == j, "batch {i} decoded by decoder {j}");
+        }
+    }
 }

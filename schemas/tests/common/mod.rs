@@ -89,7 +89,7 @@ pub fn with_metadata(batch: &RecordBatch, pairs: &[(&str, &str)]) -> RecordBatch
     let meta: std::collections::HashMap<String, String> =
         pairs.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
     let schema = batch.schema().as_ref().clone().with_metadata(meta);
-    batch.clone().with_schema(Arc::new(schema)).unwrap()
+    RecordBatch::try_new(Arc::new(schema), batch.columns().to_vec()).unwrap()
 }
 
 pub fn marker(name: &str, xyz: [f64; 3], occluded: bool) -> LabeledMarker {
@@ -244,7 +244,7 @@ pub fn session_events() -> Vec<SessionEvent> {
         .map(|(i, kind)| SessionEvent {
             id: i as u64 + 1,
             host_ns: 1_000 * i as i64,
-            origin: if i % 2 == 0 { "assistant".into() } else { "daemon".into() },
+            origin: if i.is_multiple_of(2) { "assistant".into() } else { "daemon".into() },
             kind,
         })
         .collect()
@@ -269,7 +269,7 @@ pub fn frame_row(take: &str, index: u32, mirrored: bool, objects: Vec<ObjectPose
         betas: (0..10).map(|b| b as f32 * -0.1).collect(),
         joints,
         objects,
-        contact_left: index % 2 == 0,
+        contact_left: index.is_multiple_of(2),
         contact_right: mirrored,
         mirrored,
     }
