@@ -16,7 +16,8 @@
 //! - hand-held affordances: a hand anchor at the object's box centre.
 //! - every interaction of a static object gets stand anchors 0.35 m outside its edges,
 //!   facing it; hand-held objects get them around their support. Stand anchors closer than
-//!   0.25 m to a wall or within 0.2 m of another floor-standing object are dropped.
+//!   0.3 m to a wall or within 0.3 m of another floor-standing object are dropped (a body
+//!   of radius 0.25 m must fit there).
 
 use std::path::{Path, PathBuf};
 
@@ -302,9 +303,9 @@ const STAND_GAP: f32 = 0.35;
 /// Pelvis height above a seat or mattress surface, metres.
 const PELVIS_ABOVE_SEAT: f32 = 0.10;
 /// Clearance kept between a stand anchor and a wall, metres.
-const WALL_CLEARANCE: f32 = 0.25;
+const WALL_CLEARANCE: f32 = 0.3;
 /// Clearance kept between a stand anchor and another floor-standing object, metres.
-const OBJECT_CLEARANCE: f32 = 0.2;
+const OBJECT_CLEARANCE: f32 = 0.3;
 
 /// Composes a room from a parsed layout; `label` names the layout in errors.
 pub fn compose(

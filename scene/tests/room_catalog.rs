@@ -1,4 +1,5 @@
 //! The Sweet Home 3D furniture library reader against Debian's installed CC0 library.
+#![allow(clippy::unwrap_used)] // test helpers unwrap like the tests do
 
 use std::io::Read;
 use std::path::Path;
@@ -54,13 +55,9 @@ fn loaded_models_match_catalogue_dimensions_within_a_millimetre() {
         let model = cat.load_model(entry).unwrap();
         let b = model.aabb();
         let size = entry.size_m();
-        for i in 0..3 {
-            assert!(
-                ((b.max[i] - b.min[i]) - size[i]).abs() < 1e-3,
-                "{id} axis {i}: {} vs {}",
-                b.max[i] - b.min[i],
-                size[i]
-            );
+        for (i, want) in size.iter().enumerate() {
+            let got = b.max[i] - b.min[i];
+            assert!((got - want).abs() < 1e-3, "{id} axis {i}: {got} vs {want}");
         }
         assert!(b.min[1].abs() < 1e-6, "{id}: bottom at {}", b.min[1]);
         assert!(

@@ -1,4 +1,5 @@
 //! The GLB writer: files read back by the `gltf` crate with the same geometry and names.
+#![allow(clippy::unwrap_used)] // test helpers unwrap like the tests do
 
 use lingo_scene::TriMesh;
 use lingo_scene::glb::{glb_bytes, vertex_normals, write_glb};

@@ -1,6 +1,7 @@
 //! The committed built-in room is exactly what the layout and the catalogue produce.
 //!
 //! Run with `LINGO_WRITE_ROOM=1` to (re)write `assets/rooms/living_room.{glb,spec.json}`.
+#![allow(clippy::unwrap_used)] // test helpers unwrap like the tests do
 
 use std::path::{Path, PathBuf};
 
