@@ -185,8 +185,9 @@ pub fn line_of_sight(map: &WalkableMap, a: [f32; 3], b: [f32; 3]) -> bool {
         if !map.is_walkable_cell(ix, iz) {
             return false;
         }
-        if ix == ex && iz == ez {
-            return true;
+        // The segment ends inside this cell (or on its boundary).
+        if t_max_x.min(t_max_z) >= 1.0 || (ix == ex && iz == ez) {
+            break;
         }
         if (t_max_x - t_max_z).abs() < 1e-6 {
             // Through a corner: both side cells must be free too (no corner cutting).
@@ -205,7 +206,8 @@ pub fn line_of_sight(map: &WalkableMap, a: [f32; 3], b: [f32; 3]) -> bool {
             t_max_z += t_delta_z;
         }
     }
-    map.is_walkable_cell(ix, iz) && ix == ex && iz == ez
+    // The cell holding the end point is walkable too.
+    map.is_walkable_cell(ex, ez)
 }
 
 /// Greedy string pulling: from each kept waypoint, jump to the farthest later waypoint in line
