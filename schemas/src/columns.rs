@@ -161,6 +161,7 @@ impl<'a> Reader<'a> {
             });
         }
         if !field.is_nullable()
+            && col.null_count() > 0
             && let Some(row) = (0..col.len()).find(|&i| col.is_null(i))
         {
             return Err(SchemaError::UnexpectedNull { table, row, field: name.to_string() });

@@ -30,7 +30,7 @@ pub mod version;
 pub mod vicon;
 
 pub use error::{ManifestError, SchemaError};
-pub use event::{CorrectionAction, EventKind, LocomotionDirection, SessionEvent};
+pub use event::{CorrectionAction, EventKind, Instruction, LocomotionDirection, SessionEvent};
 pub use hand::Hand;
 pub use headset::{HeadsetSample, LocationFlags};
 pub use manifest::{
