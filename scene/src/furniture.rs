@@ -256,7 +256,7 @@ fn open_zip(path: &Path) -> Result<zip::ZipArchive<std::fs::File>, CatalogError>
         .map_err(|source| CatalogError::Io { file: path.to_path_buf(), source })?;
     zip::ZipArchive::new(file).map_err(|source| CatalogError::Zip {
         file: path.to_path_buf(),
-        member: String::new(),
+        member: "(zip directory: expected a .sh3f zip archive)".to_string(),
         source,
     })
 }

@@ -118,3 +118,14 @@ fn textured_materials_take_their_texture_mean_colour() {
     let wood = model.parts.iter().find(|p| p.material == "table").unwrap();
     assert_eq!(wood.rgba, [0.7254902, 0.7254902, 0.7254902, 1.0]);
 }
+
+#[test]
+fn a_file_that_is_no_zip_is_an_error_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("broken.sh3f");
+    std::fs::write(&p, b"this is not a zip archive").unwrap();
+    let e = Catalog::open(&p).unwrap_err().to_string();
+    assert!(e.contains("broken.sh3f") && e.contains("zip"), "{e}");
+    let e = Catalog::open(&dir.path().join("missing.sh3f")).unwrap_err().to_string();
+    assert!(e.contains("missing.sh3f"), "{e}");
+}
