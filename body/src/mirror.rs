@@ -1,8 +1,6 @@
 //! Left/right mirroring across the x = 0 plane for poses, translations, joints and meshes.
 //! Every function here is an exact involution: mirroring twice gives the input bit for bit.
 
-use std::borrow::Cow;
-
 use crate::error::{BodyError, Result};
 use crate::joints::{MIRROR_JOINTS, MIRROR_MOTION_JOINTS, NUM_JOINTS, POSE_LEN};
 use crate::model::BodyModel;
@@ -67,19 +65,21 @@ fn mirror_points_with(
 
 /// A mirrored mesh: vertices, and the faces to draw them with.
 #[derive(Debug, Clone, PartialEq)]
-pub struct MirroredMesh<'a> {
+pub struct MirroredMesh {
     /// Mirrored vertex positions.
     pub vertices: Vec<[f64; 3]>,
-    /// Faces: the model's own faces when a vertex correspondence exists, otherwise the
-    /// model's faces with their winding flipped.
-    pub faces: Cow<'a, [[u32; 3]]>,
+    /// Faces: the given faces when a vertex correspondence exists, otherwise the given faces
+    /// with their winding flipped (so that they face outward again).
+    pub faces: Vec<[u32; 3]>,
 }
 
 impl BodyModel {
     /// Mirrors a mesh of this model (e.g. a posed mesh): negates x and, when the model has a
     /// left/right vertex correspondence, permutes vertices by it so that vertex `i` stays the
     /// same anatomical point; without one, it keeps the order and flips the winding.
-    pub fn mirror_mesh(&self, vertices: &[[f64; 3]]) -> Result<MirroredMesh<'_>> {
+    /// `faces` are the faces the vertices are drawn with (normally [`BodyModel::faces`], or
+    /// the faces of an earlier mirrored mesh), so that mirroring twice is exact.
+    pub fn mirror_mesh(&self, vertices: &[[f64; 3]], faces: &[[u32; 3]]) -> Result<MirroredMesh> {
         let nv = self.v_template.len();
         if vertices.len() != nv {
             return Err(BodyError::Length {
@@ -97,12 +97,12 @@ impl BodyModel {
                         [-q[0], q[1], q[2]]
                     })
                     .collect();
-                Ok(MirroredMesh { vertices: v, faces: Cow::Borrowed(&self.faces) })
+                Ok(MirroredMesh { vertices: v, faces: faces.to_vec() })
             }
             None => {
                 let v = vertices.iter().map(|q| [-q[0], q[1], q[2]]).collect();
-                let f = self.faces.iter().map(|&[a, b, c]| [a, c, b]).collect();
-                Ok(MirroredMesh { vertices: v, faces: Cow::Owned(f) })
+                let f = faces.iter().map(|&[a, b, c]| [a, c, b]).collect();
+                Ok(MirroredMesh { vertices: v, faces: f })
             }
         }
     }

@@ -1,0 +1,176 @@
+//! Loading model files: round trip of the built-in body, accepted dtypes and layouts, and
+//! errors that name the key for malformed files.
+
+mod common;
+
+use common::{Arr, synthetic, write_npz};
+use lingo_body::{BodyError, BodyModel, BodyParams};
+
+#[test]
+fn write_npz_then_load_gives_the_same_model() {
+    let m = BodyModel::builtin();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("builtin.npz");
+    m.write_npz(&path).unwrap();
+    let back = BodyModel::load(&path).unwrap();
+    assert!(back == *m, "reloaded model differs");
+    assert_eq!(back.rest_joints(), m.rest_joints());
+    assert_eq!(back.mirror_correspondence(), m.mirror_correspondence());
+    let mut a = m.info();
+    let b = back.info();
+    assert_eq!(b.source, path.display().to_string());
+    a.source = b.source.clone();
+    assert_eq!(a, b);
+    let pose = vec![0.2; 165];
+    let p = BodyParams { betas: &[0.5, 0.5], pose: &pose, trans: [0.0; 3] };
+    assert_eq!(m.skin(&p).unwrap(), back.skin(&p).unwrap());
+}
+
+#[test]
+fn info_reports_counts_and_serialises() {
+    let m = BodyModel::builtin();
+    let info = m.info();
+    assert_eq!(info.source, "built-in");
+    assert_eq!(info.vertices, m.v_template().len());
+    assert_eq!(info.faces, m.faces().len());
+    assert_eq!(info.joints, 55);
+    assert_eq!(info.betas, 10);
+    assert!(!info.has_pose_correctives && !info.has_hand_pca && info.has_mirror_correspondence);
+    let json = serde_json::to_value(&info).unwrap();
+    assert_eq!(json["vertices"], info.vertices);
+    assert!(json["standing_height_m"].as_f64().unwrap() > 1.5);
+}
+
+fn load_with(arrays: Vec<(&'static str, Arr)>, fortran: &[&str]) -> Result<BodyModel, BodyError> {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("model.npz");
+    write_npz(&path, &arrays, fortran);
+    BodyModel::load(&path)
+}
+
+fn without(key: &str) -> Vec<(&'static str, Arr)> {
+    synthetic().arrays().into_iter().filter(|(k, _)| *k != key).collect()
+}
+
+fn replace(key: &'static str, a: Arr) -> Vec<(&'static str, Arr)> {
+    let mut v = without(key);
+    v.push((key, a));
+    v
+}
+
+#[test]
+fn missing_key_is_named() {
+    let err = load_with(without("J_regressor"), &[]).unwrap_err();
+    assert!(matches!(&err, BodyError::MissingKey { key, .. } if key == "J_regressor"), "{err:?}");
+    assert!(err.to_string().contains("J_regressor") && err.to_string().contains("model.npz"));
+}
+
+#[test]
+fn misshapen_array_names_key_expected_and_found_shape() {
+    let err =
+        load_with(replace("weights", Arr::F64(vec![6, 54], vec![0.0; 6 * 54])), &[]).unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("weights") && msg.contains("(6, 55)") && msg.contains("[6, 54]"), "{msg}");
+    let err =
+        load_with(replace("kintree_table", Arr::I64(vec![55], vec![0; 55])), &[]).unwrap_err();
+    assert!(err.to_string().contains("kintree_table"), "{err}");
+}
+
+#[test]
+fn wrong_dtype_names_key() {
+    let err =
+        load_with(replace("v_template", Arr::Bool(vec![6, 3], vec![true; 18])), &[]).unwrap_err();
+    assert!(matches!(&err, BodyError::BadDtype { key, .. } if key == "v_template"), "{err:?}");
+    assert!(err.to_string().contains("|b1") || err.to_string().contains("b1"), "{err}");
+    // float indices that are not whole numbers
+    let err = load_with(replace("f", Arr::F32(vec![3, 3], vec![0.5; 9])), &[]).unwrap_err();
+    assert!(err.to_string().contains("`f`"), "{err}");
+}
+
+#[test]
+fn bad_values_are_rejected_with_the_key() {
+    let err = load_with(replace("f", Arr::I32(vec![1, 3], vec![0, 1, 6])), &[]).unwrap_err();
+    assert!(err.to_string().contains("`f`") && err.to_string().contains("vertex 6"), "{err}");
+    let mut kin: Vec<i64> =
+        lingo_body::joints::SMPLX_PARENTS.iter().map(|&p| i64::from(p)).collect();
+    kin[5] = 30; // parent after child
+    kin.extend(0..55);
+    let err = load_with(replace("kintree_table", Arr::I64(vec![2, 55], kin)), &[]).unwrap_err();
+    assert!(
+        err.to_string().contains("kintree_table") && err.to_string().contains("joint 5"),
+        "{err}"
+    );
+    let mut vt = synthetic().v_template;
+    vt[4] = f64::NAN;
+    let err = load_with(replace("v_template", Arr::F64(vec![6, 3], vt)), &[]).unwrap_err();
+    assert!(
+        err.to_string().contains("v_template") && err.to_string().contains("not finite"),
+        "{err}"
+    );
+}
+
+#[test]
+fn pickle_and_non_npz_files_get_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let pkl = dir.path().join("SMPLX_NEUTRAL.pkl");
+    std::fs::write(&pkl, b"\x80\x02}q\x00.").unwrap();
+    let msg = BodyModel::load(&pkl).unwrap_err().to_string();
+    assert!(msg.contains(".npz") && msg.contains("SMPLX_NEUTRAL.pkl"), "{msg}");
+    let junk = dir.path().join("junk.npz");
+    std::fs::write(&junk, b"not a zip at all").unwrap();
+    let msg = BodyModel::load(&junk).unwrap_err().to_string();
+    assert!(msg.contains("junk.npz"), "{msg}");
+    let msg = BodyModel::load(dir.path().join("absent.npz")).unwrap_err().to_string();
+    assert!(msg.contains("absent.npz"), "{msg}");
+    assert!(BodyModel::from_npz_bytes(b"PK\x03\x04garbage", "bytes").is_err());
+}
+
+#[test]
+fn accepts_f64_int64_fortran_order_and_minus_one_root() {
+    let s = synthetic();
+    let reference = load_with(s.arrays(), &[]).unwrap();
+    let nv = s.nv;
+    // J_regressor in Fortran order: element [j, v] at v * 55 + j
+    let mut jr_f = vec![0.0; 55 * nv];
+    for j in 0..55 {
+        for v in 0..nv {
+            jr_f[v * 55 + j] = s.j_regressor[j * nv + v];
+        }
+    }
+    let mut kin: Vec<i64> =
+        lingo_body::joints::SMPLX_PARENTS.iter().map(|&p| i64::from(p)).collect();
+    kin.extend(0..55);
+    let mut arrays = without("J_regressor");
+    arrays.retain(|(k, _)| *k != "kintree_table" && *k != "f");
+    arrays.push(("J_regressor", Arr::F64(vec![55, nv as u64], jr_f)));
+    arrays.push(("kintree_table", Arr::I64(vec![2, 55], kin)));
+    arrays.push(("f", Arr::I64(vec![3, 3], s.faces.iter().map(|&x| i64::from(x)).collect())));
+    let m = load_with(arrays, &["J_regressor"]).unwrap();
+    assert!(m == reference);
+    assert_eq!(m.parents()[0], None);
+    assert_eq!(m.parents()[20], Some(18));
+}
+
+#[test]
+fn hand_pca_is_read_and_expands_to_hand_poses() {
+    let mut arrays = synthetic().arrays();
+    let comps: Vec<f64> = (0..6 * 45).map(|i| (i % 45) as f64 * 0.01 + (i / 45) as f64).collect();
+    let mean: Vec<f64> = (0..45).map(|i| i as f64 * 0.001).collect();
+    arrays.push(("hands_componentsl", Arr::F64(vec![6, 45], comps.clone())));
+    arrays.push(("hands_meanl", Arr::F64(vec![45], mean.clone())));
+    arrays.push((
+        "hands_componentsr",
+        Arr::F32(vec![6, 45], comps.iter().map(|&x| x as f32).collect()),
+    ));
+    arrays.push(("hands_meanr", Arr::F64(vec![45], mean.clone())));
+    let m = load_with(arrays, &[]).unwrap();
+    assert!(m.info().has_hand_pca);
+    let hp = m.hand_pose_from_pca(&[1.0, 0.0, 2.0], &[]).unwrap();
+    assert_eq!(hp.len(), 90);
+    for k in 0..45 {
+        let want = mean[k] + comps[k] + 2.0 * comps[2 * 45 + k];
+        assert!((hp[k] - want).abs() < 1e-12);
+        assert_eq!(hp[45 + k], mean[k]);
+    }
+    assert!(m.hand_pose_from_pca(&[0.0; 7], &[]).is_err());
+}
