@@ -214,19 +214,35 @@ impl<R: Read + Seek> NpzIn<R> {
         &mut self,
         key: &str,
         expected: &str,
-        decode: impl FnOnce(
-            Kind,
-            npyz::NpyFile<npyz::zip::read::ZipFile<'_>>,
-        ) -> std::io::Result<Vec<T>>,
+        decode: impl FnOnce(Kind, npyz::NpyFile<&[u8]>) -> std::io::Result<Vec<T>>,
     ) -> Result<Option<Array<T>>> {
         let file = self.file.clone();
-        let npy = match self.archive.by_name(key) {
-            Ok(Some(npy)) => npy,
-            Ok(None) => return Ok(None),
-            Err(e) => {
-                return Err(BodyError::Io { file, what: format!("array `{key}`"), source: e });
+        // read the member whole, then parse from memory (element-wise reads through the
+        // inflater are slow for the large bases)
+        let member = npyz::npz::file_name_from_array_name(key);
+        let mut bytes = Vec::new();
+        match self.archive.zip_archive().by_name(&member) {
+            Ok(mut f) => {
+                f.read_to_end(&mut bytes).map_err(|e| BodyError::Io {
+                    file: file.clone(),
+                    what: format!("array `{key}`: decompressing"),
+                    source: e,
+                })?;
             }
-        };
+            Err(npyz::zip::result::ZipError::FileNotFound) => return Ok(None),
+            Err(e) => {
+                return Err(BodyError::Io {
+                    file,
+                    what: format!("array `{key}`"),
+                    source: std::io::Error::other(e.to_string()),
+                });
+            }
+        }
+        let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| BodyError::Io {
+            file: file.clone(),
+            what: format!("array `{key}`: not a valid .npy member"),
+            source: e,
+        })?;
         let dtype = npy.dtype();
         let Some(kind) = kind_of(&dtype) else {
             return Err(BodyError::BadDtype {
@@ -306,16 +322,21 @@ impl<W: Write + Seek> NpzOut<W> {
         };
         let options = npyz::zip::write::FileOptions::default()
             .compression_method(npyz::zip::CompressionMethod::Deflated);
-        let mut w = self
-            .writer
-            .array::<T>(key, options)
-            .map_err(wrap)?
+        // serialise into memory first: element-wise writes straight into the deflate stream
+        // are an order of magnitude slower
+        let mut buf = Vec::new();
+        let mut w = npyz::WriteOptions::<T>::new()
             .default_dtype()
             .shape(shape)
+            .writer(&mut buf)
             .begin_nd()
             .map_err(wrap)?;
         w.extend(data).map_err(wrap)?;
-        w.finish().map_err(wrap)
+        w.finish().map_err(wrap)?;
+        let zw = self.writer.zip_writer();
+        zw.start_file(npyz::npz::file_name_from_array_name(key), options)
+            .map_err(|e| wrap(std::io::Error::other(e.to_string())))?;
+        zw.write_all(&buf).map_err(wrap)
     }
 
     /// Finishes the archive (writes the zip directory).

@@ -1,5 +1,6 @@
 //! Properties of the built-in procedural body: a closed outward mesh, symmetric, with
 //! joints that are the designed ones and shape directions that do what their docs say.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::HashMap;
 

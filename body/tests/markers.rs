@@ -1,5 +1,6 @@
 //! The built-in marker layout: the 43 CSM names, on the built-in body, each marker just
 //! outside the skin; and user layouts load from JSON.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use lingo_body::default_body::generate_builtin_layout;
 use lingo_body::{BodyModel, BodyParams, MarkerLayout};

@@ -1,5 +1,6 @@
 //! Mirroring is an exact involution, and mirroring a posed symmetric body equals posing the
 //! mirrored parameters.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 

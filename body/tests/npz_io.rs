@@ -1,5 +1,6 @@
 //! Loading model files: round trip of the built-in body, accepted dtypes and layouts, and
 //! errors that name the key for malformed files.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 

@@ -1,4 +1,5 @@
 //! Forward kinematics and skinning against independent computations.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 

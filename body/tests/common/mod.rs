@@ -1,6 +1,6 @@
 //! Test helpers: writing npz files with chosen dtypes, a small synthetic SMPL-X-layout model,
 //! and an independent reference implementation of SMPL-X posing built on nalgebra.
-#![allow(dead_code)]
+#![allow(clippy::unwrap_used, clippy::expect_used, dead_code)]
 
 use std::path::Path;
 
