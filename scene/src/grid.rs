@@ -24,7 +24,10 @@
 //!    hole, or a duplicated face) abstains.
 //! 3. **Decision**: a cell centre is inside when at least two axes voted and all voters agree.
 //!    Otherwise (votes disagree, or only one axis could vote) the **generalized winding number**
-//!    of the mesh at the cell centre decides (`|w| >= 0.5`, see [`crate::query`]). So an open
+//!    of the mesh at the cell centre decides (`|w| >= 0.5`, see [`crate::query`]; evaluated
+//!    with a one-level far-field approximation as in Barill et al. 2018, so that the cost per
+//!    cell is about the number of triangle clusters plus the triangles near the cell). Cells
+//!    that are already occupied (surface, or an earlier mesh) are not decided again. So an open
 //!    box still reads as solid: the rays through the missing face abstain and the two other
 //!    axes agree.
 //!
@@ -35,7 +38,7 @@ use std::path::Path;
 
 use crate::error::SceneError;
 use crate::mesh::{Aabb, TriMesh};
-use crate::query::winding_number_f64;
+use crate::query::FastWinding;
 
 /// Default cell edge, metres.
 pub const DEFAULT_CELL: f32 = 0.02;
@@ -131,11 +134,9 @@ impl OccupancyGrid {
                 ),
             });
         }
-        let mut dims = [0usize; 3];
-        for i in 0..3 {
-            let n = ((bounds.max[i] - bounds.min[i]) / cell - 1e-4).ceil().max(1.0);
-            dims[i] = n as usize;
-        }
+        let dims: [usize; 3] = std::array::from_fn(|i| {
+            ((bounds.max[i] - bounds.min[i]) / cell - 1e-4).ceil().max(1.0) as usize
+        });
         let total = dims[0].checked_mul(dims[1]).and_then(|v| v.checked_mul(dims[2]));
         let total = match total {
             Some(t) if t <= (1usize << 34) => t,
@@ -191,6 +192,11 @@ impl OccupancyGrid {
             return true;
         }
         let k = self.index([ix as usize, iy as usize, iz as usize]);
+        (self.bits[k / 64] >> (k % 64)) & 1 == 1
+    }
+
+    fn is_set(&self, c: [usize; 3]) -> bool {
+        let k = self.index(c);
         (self.bits[k / 64] >> (k % 64)) & 1 == 1
     }
 
@@ -365,10 +371,15 @@ impl OccupancyGrid {
             }
         }
 
-        // 3. Decide each cell.
+        // 3. Decide each cell (cells already occupied, by the surface pass or an earlier mesh,
+        // need no decision). The fast winding evaluator is built on first need.
+        let mut winding: Option<FastWinding> = None;
         for iy in 0..s[1] {
             for iz in 0..s[2] {
                 for ix in 0..s[0] {
+                    if self.is_set([lo[0] + ix, lo[1] + iy, lo[2] + iz]) {
+                        continue;
+                    }
                     let vote = votes[sub_index([ix, iy, iz])];
                     let voted = (0..3).filter(|a| vote & (1 << (2 * a)) != 0).count();
                     let inside = (0..3).filter(|a| vote & (1 << (2 * a + 1)) != 0).count();
@@ -381,7 +392,10 @@ impl OccupancyGrid {
                             o[2] + ((lo[2] + iz) as f64 + 0.5) * h,
                         ];
                         stats.winding_evaluations += 1;
-                        winding_number_f64(&verts, &m.triangles, c).abs()
+                        winding
+                            .get_or_insert_with(|| FastWinding::new(verts.clone(), &m.triangles))
+                            .eval(c)
+                            .abs()
                             >= crate::query::WINDING_INSIDE
                     };
                     if is_in {
@@ -585,10 +599,8 @@ fn tri_box_overlap(c: [f64; 3], half: f64, tri: &[[f64; 3]; 3]) -> bool {
     let v = tri.map(|p| [p[0] - c[0], p[1] - c[1], p[2] - c[2]]);
     let e = [sub3(v[1], v[0]), sub3(v[2], v[1]), sub3(v[0], v[2])];
     // Box face normals.
-    for i in 0..3 {
-        let mn = v[0][i].min(v[1][i]).min(v[2][i]);
-        let mx = v[0][i].max(v[1][i]).max(v[2][i]);
-        if mn > half || mx < -half {
+    for ((&a, &b), &c) in v[0].iter().zip(&v[1]).zip(&v[2]) {
+        if a.min(b).min(c) > half || a.max(b).max(c) < -half {
             return false;
         }
     }

@@ -34,8 +34,7 @@ struct QueryMesh {
     name: String,
     aabb: Aabb,
     parry: parry3d::shape::TriMesh,
-    vertices: Vec<[f64; 3]>,
-    triangles: Vec<[u32; 3]>,
+    winding: FastWinding,
 }
 
 /// A scene prepared for point and ray queries (meshes with their BVHs, and the bounds).
@@ -74,6 +73,7 @@ pub fn winding_number(mesh: &TriMesh, p: [f32; 3]) -> f64 {
 }
 
 /// Winding number over f64 vertex data, as [`winding_number`].
+#[allow(dead_code)]
 pub(crate) fn winding_number_f64(
     vertices: &[[f64; 3]],
     triangles: &[[u32; 3]],
@@ -92,6 +92,124 @@ pub(crate) fn winding_number_f64(
         }
     }
     sum / (4.0 * std::f64::consts::PI)
+}
+
+/// Opening-angle factor of the far-field approximation: a cluster is approximated by its
+/// dipole when the query point is farther than `FAR_FIELD_BETA ×` its radius.
+const FAR_FIELD_BETA: f64 = 3.0;
+
+/// One spatial cluster of triangles with its far-field (dipole) summary.
+#[derive(Debug, Clone)]
+struct Cluster {
+    start: usize,
+    end: usize,
+    center: [f64; 3],
+    area_normal: [f64; 3],
+    radius: f64,
+}
+
+/// Generalized winding number of one mesh, accelerated as in Barill et al. ("Fast Winding
+/// Numbers for Soups and Clouds", 2018) with a single level: triangles are bucketed into
+/// spatial clusters; a cluster far from the query point (distance > β·radius) contributes its
+/// first-order dipole term `N·(c − p) / (4π |c − p|³)` (N the sum of area-weighted normals),
+/// near clusters are summed exactly.
+#[derive(Debug, Clone)]
+pub(crate) struct FastWinding {
+    vertices: Vec<[f64; 3]>,
+    triangles: Vec<[u32; 3]>,
+    clusters: Vec<Cluster>,
+}
+
+impl FastWinding {
+    /// Prepares a mesh (indices must be in range; out-of-range triangles are dropped).
+    pub(crate) fn new(vertices: Vec<[f64; 3]>, triangles: &[[u32; 3]]) -> FastWinding {
+        let nv = vertices.len() as u32;
+        let tris: Vec<[u32; 3]> =
+            triangles.iter().copied().filter(|t| t.iter().all(|&i| i < nv)).collect();
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for v in &vertices {
+            for i in 0..3 {
+                lo[i] = lo[i].min(v[i]);
+                hi[i] = hi[i].max(v[i]);
+            }
+        }
+        let target = (tris.len() / 32).clamp(1, 4096) as f64;
+        let k = target.cbrt().ceil().max(1.0) as usize;
+        let centroid = |t: &[u32; 3]| {
+            let [a, b, c] = t.map(|i| vertices[i as usize]);
+            [0, 1, 2].map(|i| (a[i] + b[i] + c[i]) / 3.0)
+        };
+        let bucket = |t: &[u32; 3]| {
+            let c = centroid(t);
+            let mut idx = 0usize;
+            for i in 0..3 {
+                let ext = (hi[i] - lo[i]).max(1e-12);
+                let b = (((c[i] - lo[i]) / ext * k as f64) as usize).min(k - 1);
+                idx = idx * k + b;
+            }
+            idx
+        };
+        let mut keyed: Vec<(usize, [u32; 3])> = tris.iter().map(|t| (bucket(t), *t)).collect();
+        keyed.sort_unstable_by_key(|e| e.0);
+        let triangles: Vec<[u32; 3]> = keyed.iter().map(|e| e.1).collect();
+        let mut clusters = Vec::new();
+        let mut s = 0;
+        while s < keyed.len() {
+            let mut e = s;
+            while e < keyed.len() && keyed[e].0 == keyed[s].0 {
+                e += 1;
+            }
+            let mut n = [0.0; 3];
+            let mut wc = [0.0; 3];
+            let mut area = 0.0;
+            let mut mean = [0.0; 3];
+            for t in &triangles[s..e] {
+                let [a, b, c] = t.map(|i| vertices[i as usize]);
+                let an = cross(sub(b, a), sub(c, a));
+                let ar = 0.5 * norm(an);
+                let ct = centroid(t);
+                for i in 0..3 {
+                    n[i] += 0.5 * an[i];
+                    wc[i] += ar * ct[i];
+                    mean[i] += ct[i];
+                }
+                area += ar;
+            }
+            let center =
+                if area > 0.0 { wc.map(|v| v / area) } else { mean.map(|v| v / (e - s) as f64) };
+            let mut radius: f64 = 0.0;
+            for t in &triangles[s..e] {
+                for &i in t {
+                    radius = radius.max(norm(sub(vertices[i as usize], center)));
+                }
+            }
+            clusters.push(Cluster { start: s, end: e, center, area_normal: n, radius });
+            s = e;
+        }
+        FastWinding { vertices, triangles, clusters }
+    }
+
+    /// The (approximate) generalized winding number at `p`.
+    pub(crate) fn eval(&self, p: [f64; 3]) -> f64 {
+        let mut sum = 0.0;
+        for c in &self.clusters {
+            let d = sub(c.center, p);
+            let dist = norm(d);
+            if dist > FAR_FIELD_BETA * c.radius && dist > 0.0 {
+                sum += dot(c.area_normal, d) / (dist * dist * dist);
+            } else {
+                for t in &self.triangles[c.start..c.end] {
+                    let [a, b, cc] = t.map(|i| self.vertices[i as usize]);
+                    let s = solid_angle(a, b, cc, p);
+                    if s.is_finite() {
+                        sum += s;
+                    }
+                }
+            }
+        }
+        sum / (4.0 * std::f64::consts::PI)
+    }
 }
 
 /// Signed solid angle of triangle `abc` seen from `p` (Van Oosterom & Strackee), in
@@ -176,12 +294,10 @@ impl SceneQuery {
                 name: m.name.clone(),
                 aabb: m.aabb(),
                 parry,
-                vertices: m
-                    .vertices
-                    .iter()
-                    .map(|v| [v[0] as f64, v[1] as f64, v[2] as f64])
-                    .collect(),
-                triangles: m.triangles.clone(),
+                winding: FastWinding::new(
+                    m.vertices.iter().map(|v| v.map(|c| c as f64)).collect(),
+                    &m.triangles,
+                ),
             });
         }
         Ok(SceneQuery { bounds, meshes: out })
@@ -203,7 +319,7 @@ impl SceneQuery {
         self.meshes
             .iter()
             .filter(|m| m.aabb.contains(p))
-            .map(|m| winding_number_f64(&m.vertices, &m.triangles, pd).abs())
+            .map(|m| m.winding.eval(pd).abs())
             .fold(0.0, f64::max)
     }
 
@@ -213,7 +329,7 @@ impl SceneQuery {
         self.meshes
             .iter()
             .filter(|m| m.aabb.contains(p))
-            .any(|m| winding_number_f64(&m.vertices, &m.triangles, pd).abs() >= WINDING_INSIDE)
+            .any(|m| m.winding.eval(pd).abs() >= WINDING_INSIDE)
     }
 
     /// True when `p` is occupied: outside the bounds, or inside some mesh.

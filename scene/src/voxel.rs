@@ -171,7 +171,7 @@ pub fn predictive_center(pelvis: [f32; 3], stage: VoxelStage) -> [f32; 2] {
         VoxelStage::Locomotion { goal } => {
             let d = [goal[0] - pelvis[0], goal[2] - pelvis[2]];
             let len = (d[0] * d[0] + d[1] * d[1]).sqrt();
-            if !(len > 1e-3) {
+            if len.is_nan() || len <= 1e-3 {
                 here
             } else if len <= PREDICTIVE_OFFSET {
                 [goal[0], goal[2]]

@@ -1,5 +1,6 @@
 //! The occupancy grid: exact cells for grid-aligned boxes, open and duplicated boxes still
 //! solid, everything outside the bounds occupied, and a save/load round trip.
+#![allow(clippy::unwrap_used)] // tests may unwrap, also in their helpers
 
 use lingo_scene::grid::OccupancyGrid;
 use lingo_scene::{Aabb, TriMesh};

@@ -1,4 +1,5 @@
 //! Loading glTF/GLB and OBJ: transforms applied, names kept, corrupt input named in errors.
+#![allow(clippy::unwrap_used)] // tests may unwrap, also in their helpers
 
 use gltf_json as json;
 use json::validation::Checked::Valid;
@@ -44,7 +45,9 @@ fn test_glb() -> Vec<u8> {
         buffer_view: Some(pos_view),
         byte_offset: None,
         count: USize64(3),
-        component_type: Valid(json::accessor::GenericComponentType(json::accessor::ComponentType::F32)),
+        component_type: Valid(json::accessor::GenericComponentType(
+            json::accessor::ComponentType::F32,
+        )),
         extensions: None,
         extras: Default::default(),
         type_: Valid(json::accessor::Type::Vec3),
@@ -58,7 +61,9 @@ fn test_glb() -> Vec<u8> {
         buffer_view: Some(idx_view),
         byte_offset: None,
         count: USize64(3),
-        component_type: Valid(json::accessor::GenericComponentType(json::accessor::ComponentType::U32)),
+        component_type: Valid(json::accessor::GenericComponentType(
+            json::accessor::ComponentType::U32,
+        )),
         extensions: None,
         extras: Default::default(),
         type_: Valid(json::accessor::Type::Scalar),
@@ -166,7 +171,8 @@ fn obj_objects_are_triangulated_with_names() {
             let [a, b, c] = t.map(|i| quad.vertices[i as usize]);
             let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
             let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-            let n = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
+            let n =
+                [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
             0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()
         })
         .sum();

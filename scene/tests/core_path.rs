@@ -1,4 +1,5 @@
 //! Walkable map and A*: dilation by the body radius, obstacles avoided, walls respected.
+#![allow(clippy::unwrap_used)] // tests may unwrap, also in their helpers
 
 use lingo_scene::grid::OccupancyGrid;
 use lingo_scene::path::{PathOptions, find_path, line_of_sight};

@@ -1,5 +1,6 @@
 //! Point queries: analytic signed distance of a unit cube, the bounds closing the scene, and
 //! winding-number inside tests on meshes that are not watertight.
+#![allow(clippy::unwrap_used)] // tests may unwrap, also in their helpers
 
 use lingo_scene::query::{SceneQuery, winding_number};
 use lingo_scene::{Aabb, TriMesh};
@@ -62,7 +63,7 @@ fn winding_number_of_open_box_still_separates_inside() {
     // Deep inside: the missing face subtends less than half of the sphere.
     for p in [[0.5, 0.5, 0.5], [0.2, 0.3, 0.8], [0.5, 0.1, 0.5], [0.9, 0.7, 0.1]] {
         let w = winding_number(&m, p);
-        assert!(w >= 0.5 && w < 1.0, "w({p:?}) = {w}");
+        assert!((0.5..1.0).contains(&w), "w({p:?}) = {w}");
     }
     for p in [[1.5, 0.5, 0.5], [0.5, -0.5, 0.5], [0.5, 1.6, 0.5]] {
         let w = winding_number(&m, p);
@@ -99,4 +100,58 @@ fn ray_cast_hits_the_near_face() {
     assert!((t - 2.0).abs() < 1e-5);
     assert_eq!(q.mesh_name(mesh), Some("cube"));
     assert!(q.cast_ray([-2.0, 2.5, 0.5], [1.0, 0.0, 0.0], 10.0).is_none());
+}
+
+/// A UV sphere of radius `r` at `c`, outward-facing, `n` segments around and n/2 rings.
+fn sphere(c: [f32; 3], r: f32, n: u32) -> TriMesh {
+    let rings = n / 2;
+    let mut v = Vec::new();
+    for i in 0..=rings {
+        let th = std::f32::consts::PI * i as f32 / rings as f32;
+        for j in 0..n {
+            let ph = 2.0 * std::f32::consts::PI * j as f32 / n as f32;
+            v.push([
+                c[0] + r * th.sin() * ph.cos(),
+                c[1] + r * th.cos(),
+                c[2] + r * th.sin() * ph.sin(),
+            ]);
+        }
+    }
+    let mut t = Vec::new();
+    for i in 0..rings {
+        for j in 0..n {
+            let a = i * n + j;
+            let b = i * n + (j + 1) % n;
+            let c2 = (i + 1) * n + j;
+            let d = (i + 1) * n + (j + 1) % n;
+            t.push([a, b, d]);
+            t.push([a, d, c2]);
+        }
+    }
+    TriMesh::new("sphere", v, t)
+}
+
+#[test]
+fn fast_winding_matches_exact_sum_away_from_the_surface() {
+    let m = sphere([0.0; 3], 1.0, 64);
+    assert!(m.triangles.len() > 2000);
+    // Open it: drop the triangles of the top cap (y > 0.8): a non-watertight shell.
+    let mut open = m.clone();
+    open.triangles.retain(|t| !t.iter().all(|&i| open.vertices[i as usize][1] > 0.8));
+    let q = SceneQuery::new(std::slice::from_ref(&open), big_bounds()).unwrap();
+    let mut n = 0;
+    for k in 0..400 {
+        let f = k as f32;
+        let p = [(f * 0.37).sin() * 0.99, (f * 0.53).cos() * 0.99, (f * 0.71).sin() * 0.99];
+        let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        if (r - 1.0).abs() < 0.05 || p[1] > 0.75 {
+            continue;
+        }
+        n += 1;
+        let exact = winding_number(&open, p);
+        let fast = q.winding_number(p);
+        assert!((fast - exact.abs()).abs() < 0.01, "at {p:?}: fast {fast}, exact {exact}");
+        assert_eq!(q.inside_meshes(p), r < 1.0, "at {p:?}: w = {exact}");
+    }
+    assert!(n > 200);
 }

@@ -1,5 +1,6 @@
 //! Dual voxel grids: exact values against analytic boxes, heading rotation, where the
 //! predictive grid goes.
+#![allow(clippy::unwrap_used)] // tests may unwrap, also in their helpers
 
 use lingo_scene::grid::OccupancyGrid;
 use lingo_scene::voxel::{PREDICTIVE_OFFSET, VOXEL_RES, predictive_center, voxel_grid};
