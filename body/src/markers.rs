@@ -110,15 +110,28 @@ impl MarkerLayout {
             });
         }
         let adj = vertex_faces(nv, model.faces());
-        let faces = self
+        let faces: Vec<Vec<[u32; 3]>> = self
             .markers
             .iter()
             .map(|m| adj[m.vertex as usize].iter().map(|&f| model.faces()[f as usize]).collect())
             .collect();
+        let mut support: Vec<u32> = faces.iter().flatten().flatten().copied().collect();
+        support.extend(self.markers.iter().map(|m| m.vertex));
+        support.sort_unstable();
+        support.dedup();
+        // every index below is in `support` by construction, so the search always succeeds
+        let local = |v: u32| support.binary_search(&v).unwrap_or(0) as u32;
+        let local_faces =
+            faces.iter().map(|fs| fs.iter().map(|f| f.map(local)).collect()).collect();
+        let local_vertices = self.markers.iter().map(|m| local(m.vertex)).collect();
         Ok(BoundMarkers {
+            num_vertices: nv,
             vertices: self.markers.iter().map(|m| m.vertex).collect(),
             offsets: self.markers.iter().map(|m| m.offset).collect(),
             faces,
+            support,
+            local_vertices,
+            local_faces,
         })
     }
 }
@@ -126,9 +139,35 @@ impl MarkerLayout {
 /// A layout bound to one model: marker vertices, offsets and their adjacent faces.
 #[derive(Debug, Clone)]
 pub struct BoundMarkers {
+    num_vertices: usize,
     vertices: Vec<u32>,
     offsets: Vec<f64>,
     faces: Vec<Vec<[u32; 3]>>,
+    support: Vec<u32>,
+    local_vertices: Vec<u32>,
+    local_faces: Vec<Vec<[u32; 3]>>,
+}
+
+fn place(
+    vertices: &[[f64; 3]],
+    marker_vertices: &[u32],
+    offsets: &[f64],
+    faces: &[Vec<[u32; 3]>],
+    out: &mut Vec<[f64; 3]>,
+) {
+    out.clear();
+    for ((&v, &off), faces) in marker_vertices.iter().zip(offsets).zip(faces) {
+        let mut n = [0.0; 3];
+        for f in faces {
+            let c = face_cross(vertices, *f);
+            for k in 0..3 {
+                n[k] += c[k];
+            }
+        }
+        let n = normalize(n);
+        let p = vertices[v as usize];
+        out.push([p[0] + off * n[0], p[1] + off * n[1], p[2] + off * n[2]]);
+    }
 }
 
 impl BoundMarkers {
@@ -137,38 +176,54 @@ impl BoundMarkers {
         &self.vertices
     }
 
-    /// Vertex indices needed to place the markers (each marker vertex and its one-ring),
-    /// for callers that pose only part of the mesh.
-    pub fn support_vertices(&self) -> Vec<u32> {
-        let mut s: Vec<u32> = self.faces.iter().flatten().flatten().copied().collect();
-        s.extend(&self.vertices);
-        s.sort_unstable();
-        s.dedup();
-        s
+    /// Vertex indices needed to place the markers (each marker vertex and its one-ring).
+    pub fn support_vertices(&self) -> &[u32] {
+        &self.support
     }
 
     /// Marker positions on a posed mesh: vertex + offset x (area-weighted vertex normal of the
     /// posed mesh). `vertices` is the full posed mesh of the bound model.
-    pub fn positions_into(&self, vertices: &[[f64; 3]], out: &mut Vec<[f64; 3]>) {
-        out.clear();
-        for ((&v, &off), faces) in self.vertices.iter().zip(&self.offsets).zip(&self.faces) {
-            let mut n = [0.0; 3];
-            for f in faces {
-                let c = face_cross(vertices, *f);
-                for k in 0..3 {
-                    n[k] += c[k];
-                }
-            }
-            let n = normalize(n);
-            let p = vertices[v as usize];
-            out.push([p[0] + off * n[0], p[1] + off * n[1], p[2] + off * n[2]]);
+    pub fn positions_into(&self, vertices: &[[f64; 3]], out: &mut Vec<[f64; 3]>) -> Result<()> {
+        if vertices.len() != self.num_vertices {
+            return Err(BodyError::Length {
+                what: "posed mesh vertices",
+                found: vertices.len(),
+                expected: self.num_vertices.to_string(),
+            });
         }
+        place(vertices, &self.vertices, &self.offsets, &self.faces, out);
+        Ok(())
     }
 
     /// Like [`BoundMarkers::positions_into`], into a new vector.
-    pub fn positions(&self, vertices: &[[f64; 3]]) -> Vec<[f64; 3]> {
+    pub fn positions(&self, vertices: &[[f64; 3]]) -> Result<Vec<[f64; 3]>> {
         let mut out = Vec::with_capacity(self.vertices.len());
-        self.positions_into(vertices, &mut out);
-        out
+        self.positions_into(vertices, &mut out)?;
+        Ok(out)
+    }
+
+    /// Poses only the vertices the markers need and places the markers (the fast path for
+    /// fitting): same result as skinning the full mesh and calling `positions_into`.
+    pub fn pose_into(
+        &self,
+        model: &BodyModel,
+        params: &crate::skinning::BodyParams<'_>,
+        ws: &mut crate::skinning::SkinWorkspace,
+        out: &mut Vec<[f64; 3]>,
+    ) -> Result<()> {
+        if model.num_vertices() != self.num_vertices {
+            return Err(BodyError::Length {
+                what: "model vertices",
+                found: model.num_vertices(),
+                expected: format!("{} (the model this layout was bound to)", self.num_vertices),
+            });
+        }
+        let mut scratch = std::mem::take(&mut ws.subset);
+        let r = model.skin_vertices_into(params, ws, &self.support, &mut scratch);
+        if r.is_ok() {
+            place(&scratch, &self.local_vertices, &self.offsets, &self.local_faces, out);
+        }
+        ws.subset = scratch;
+        r
     }
 }

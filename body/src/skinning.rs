@@ -43,6 +43,8 @@ pub struct SkinWorkspace {
     delta: Vec<[f64; 12]>,
     joints: Vec<[f64; 3]>,
     vertices: Vec<[f64; 3]>,
+    /// Scratch for partial skinning (marker placement).
+    pub(crate) subset: Vec<[f64; 3]>,
 }
 
 impl SkinWorkspace {
@@ -81,6 +83,7 @@ impl BodyModel {
             delta: vec![[0.0; 12]; NUM_JOINTS],
             joints: vec![[0.0; 3]; NUM_JOINTS],
             vertices: vec![[0.0; 3]; nv],
+            subset: Vec::new(),
         }
     }
 

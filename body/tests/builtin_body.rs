@@ -135,3 +135,34 @@ fn girth_beta_grows_waist_circumference_monotonically() {
         last = c;
     }
 }
+
+fn max_displacement(pose_joint: usize, aa: [f64; 3], region: impl Fn([f64; 3]) -> bool) -> f64 {
+    let m = BodyModel::builtin();
+    let mut pose = vec![0.0; 165];
+    pose[3 * pose_joint..3 * pose_joint + 3].copy_from_slice(&aa);
+    let out = m.skin(&BodyParams { betas: &[], pose: &pose, trans: [0.0; 3] }).unwrap();
+    m.v_template()
+        .iter()
+        .zip(&out.vertices)
+        .filter(|(v, _)| region(**v))
+        .map(|(a, b)| {
+            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn skin_weights_are_local_to_each_limb() {
+    // lowering the left arm leaves the waist, legs and the other side in place
+    let d = max_displacement(16, [0.0, 0.0, -1.2], |v| v[1] < -0.15 || v[0] < -0.05);
+    assert!(d < 1e-9, "lowering the left arm moved the body by {d}");
+    // lifting the left thigh barely moves the right leg below the crotch
+    let d = max_displacement(1, [-1.0, 0.0, 0.0], |v| v[0] < -0.03 && v[1] < -0.55);
+    assert!(d < 1e-9, "left hip moved the right leg by {d}");
+    // bending the left knee leaves the thigh's upper half in place
+    let d = max_displacement(4, [1.2, 0.0, 0.0], |v| v[1] > -0.65);
+    assert!(d < 1e-9, "left knee moved the upper thigh by {d}");
+    // the head turning leaves the chest in place
+    let d = max_displacement(15, [0.0, 1.0, 0.0], |v| v[1] < 0.05);
+    assert!(d < 1e-9, "head moved the chest by {d}");
+}

@@ -130,7 +130,7 @@ fn builtin_markers_sit_just_outside_the_skin_at_rest_and_posed() {
     for pose in [vec![0.0; 165], pose] {
         let out =
             model.skin(&BodyParams { betas: &[], pose: &pose, trans: [0.3, 0.0, -0.2] }).unwrap();
-        let positions = bound.positions(&out.vertices);
+        let positions = bound.positions(&out.vertices).unwrap();
         for (m, p) in layout.markers.iter().zip(&positions) {
             let w = winding_number(&out.vertices, model.faces(), *p);
             assert!(w.abs() < 0.5, "marker {} is inside the body (winding {w})", m.name);
@@ -193,7 +193,7 @@ fn user_layout_round_trips_through_json_and_is_checked_against_the_model() {
     // a zero offset puts the marker exactly on its vertex
     let model = BodyModel::builtin();
     let b = back.bind(model).unwrap();
-    let p = b.positions(model.v_template());
+    let p = b.positions(model.v_template()).unwrap();
     assert_eq!(p[1], model.v_template()[7]);
     // an out-of-range vertex is an error naming the marker
     let bad = MarkerLayout {
@@ -210,4 +210,27 @@ fn user_layout_round_trips_through_json_and_is_checked_against_the_model() {
     let dup = r#"{"name":"d","markers":[{"name":"X","vertex":1,"offset":0.0},{"name":"X","vertex":2,"offset":0.0}]}"#;
     let err = MarkerLayout::from_json_str(dup, "dup.json").unwrap_err().to_string();
     assert!(err.contains("dup.json") && err.contains("`X`"), "{err}");
+}
+
+#[test]
+fn partial_marker_posing_matches_full_mesh_placement() {
+    let model = BodyModel::builtin();
+    let bound = MarkerLayout::builtin().bind(model).unwrap();
+    let mut pose = vec![0.0; 165];
+    for (i, p) in pose.iter_mut().enumerate() {
+        *p = ((i as f64) * 1.3).sin() * 0.3;
+    }
+    let params = BodyParams { betas: &[0.4, -0.2], pose: &pose, trans: [1.0, 0.0, 0.5] };
+    let full = model.skin(&params).unwrap();
+    let want = bound.positions(&full.vertices).unwrap();
+    let mut ws = model.workspace();
+    let mut got = Vec::new();
+    bound.pose_into(model, &params, &mut ws, &mut got).unwrap();
+    assert_eq!(got.len(), 43);
+    for (a, b) in got.iter().zip(&want) {
+        for c in 0..3 {
+            assert!((a[c] - b[c]).abs() < 1e-12);
+        }
+    }
+    assert!(bound.positions(&full.vertices[..10]).is_err());
 }
