@@ -377,14 +377,15 @@ fn generate() -> BodyModel {
         }
         let row = regress_row(&verts, joints[k]);
         for &(i, w) in &row {
+            // every vertex has a partner on the exactly symmetric grid; guard anyway
+            let q = if partner[i] == u32::MAX { i } else { partner[i] as usize };
             if mk == k {
                 // midline joint: average with the mirror to make the row exactly symmetric
-                let q = partner[i] as usize;
                 j_reg[k * nv + i] += 0.5 * w;
                 j_reg[k * nv + q] += 0.5 * w;
             } else {
                 j_reg[k * nv + i] = w;
-                j_reg[mk * nv + partner[i] as usize] = w;
+                j_reg[mk * nv + q] = w;
             }
         }
     }

@@ -78,6 +78,11 @@ pub const MOTION_JOINTS: [usize; 28] = [
     40, 49,
 ];
 
+/// Names of the 28 motion-model joints, in [`MOTION_JOINTS`] order.
+pub fn motion_joint_names() -> [&'static str; 28] {
+    MOTION_JOINTS.map(|j| JOINT_NAMES[j])
+}
+
 /// Picks the 28 motion-model joints out of 55 posed SMPL-X joints; `None` if fewer than 55.
 pub fn select_motion_joints(joints: &[[f64; 3]]) -> Option<[[f64; 3]; 28]> {
     if joints.len() < NUM_JOINTS {

@@ -4,6 +4,25 @@
 //! layout (so that everything runs without licensed model files).
 //!
 //! Conventions (see DESIGN.md): Y up, metres, AMASS pose layout (55 x 3 axis-angle = 165).
+//! Pose vectors are absolute (as AMASS stores them; no hand mean is added). `betas` index the
+//! file's `shapedirs` columns directly; in SMPL-X 2020 files columns 300..400 are expression.
+//!
+//! ```
+//! use lingo_body::{BodyModel, BodyParams, MarkerLayout, mirror_pose};
+//!
+//! let model = BodyModel::builtin();
+//! let mut ws = model.workspace();
+//! let mut pose = vec![0.0; 165];
+//! pose[3 * 18 + 1] = 0.8; // bend the left elbow
+//! let params = BodyParams { betas: &[0.5], pose: &pose, trans: [0.0, 0.9, 0.0] };
+//! model.skin_into(&params, &mut ws).unwrap();
+//! assert_eq!(ws.vertices().len(), model.num_vertices());
+//! let markers = MarkerLayout::builtin().bind(model).unwrap();
+//! let positions = markers.positions(ws.vertices()).unwrap();
+//! assert_eq!(positions.len(), 43);
+//! let mirrored = mirror_pose(&pose).unwrap();
+//! assert_eq!(mirrored[3 * 19 + 1], -0.8); // now the right elbow
+//! ```
 
 pub mod default_body;
 pub mod error;

@@ -227,6 +227,14 @@ impl BodyModel {
         Ok(Self::from_raw(raw, ModelSource::File(path.to_path_buf())))
     }
 
+    /// The model at `path`, or the built-in body when no path is given (for `--model`).
+    pub fn load_or_builtin(path: Option<&Path>) -> Result<std::borrow::Cow<'static, BodyModel>> {
+        match path {
+            Some(p) => Ok(std::borrow::Cow::Owned(Self::load(p)?)),
+            None => Ok(std::borrow::Cow::Borrowed(Self::builtin())),
+        }
+    }
+
     /// Loads a model from npz bytes in memory; `name` is used in error messages.
     pub fn from_npz_bytes(bytes: &[u8], name: &str) -> Result<Self> {
         let mut npz = NpzIn::from_reader(std::io::Cursor::new(bytes), name)?;

@@ -2,6 +2,8 @@
 //! joints that are the designed ones and shape directions that do what their docs say.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use std::collections::HashMap;
 
 use lingo_body::default_body::designed_joints;
@@ -165,4 +167,17 @@ fn skin_weights_are_local_to_each_limb() {
     // the head turning leaves the chest in place
     let d = max_displacement(15, [0.0, 1.0, 0.0], |v| v[1] < 0.05);
     assert!(d < 1e-9, "head moved the chest by {d}");
+}
+
+#[test]
+fn every_designed_joint_is_inside_the_body() {
+    let m = BodyModel::builtin();
+    for (j, p) in m.rest_joints().iter().enumerate() {
+        let w = common::winding_number(m.v_template(), m.faces(), *p);
+        assert!(
+            (w - 1.0).abs() < 0.05,
+            "joint {j} ({}) has winding number {w}",
+            lingo_body::joints::JOINT_NAMES[j]
+        );
+    }
 }

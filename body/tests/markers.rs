@@ -2,24 +2,11 @@
 //! outside the skin; and user layouts load from JSON.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::winding_number;
 use lingo_body::default_body::generate_builtin_layout;
 use lingo_body::{BodyModel, BodyParams, MarkerLayout};
-
-/// Generalised winding number of a closed mesh about a point (1 inside, 0 outside).
-fn winding_number(v: &[[f64; 3]], f: &[[u32; 3]], p: [f64; 3]) -> f64 {
-    let mut total = 0.0;
-    for t in f {
-        let a = sub(v[t[0] as usize], p);
-        let b = sub(v[t[1] as usize], p);
-        let c = sub(v[t[2] as usize], p);
-        let (la, lb, lc) = (norm(a), norm(b), norm(c));
-        let det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
-            + a[2] * (b[0] * c[1] - b[1] * c[0]);
-        let den = la * lb * lc + dot(a, b) * lc + dot(b, c) * la + dot(c, a) * lb;
-        total += 2.0 * det.atan2(den);
-    }
-    total / (4.0 * std::f64::consts::PI)
-}
 
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]

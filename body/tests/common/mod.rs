@@ -207,3 +207,29 @@ impl Lcg {
         ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
     }
 }
+
+/// Generalised winding number of a closed mesh about a point (1 inside, 0 outside).
+pub fn winding_number(v: &[[f64; 3]], f: &[[u32; 3]], p: [f64; 3]) -> f64 {
+    let mut total = 0.0;
+    for t in f {
+        let a = wsub(v[t[0] as usize], p);
+        let b = wsub(v[t[1] as usize], p);
+        let c = wsub(v[t[2] as usize], p);
+        let (la, lb, lc) = (wnorm(a), wnorm(b), wnorm(c));
+        let det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+            + a[2] * (b[0] * c[1] - b[1] * c[0]);
+        let den = la * lb * lc + wdot(a, b) * lc + wdot(b, c) * la + wdot(c, a) * lb;
+        total += 2.0 * det.atan2(den);
+    }
+    total / (4.0 * std::f64::consts::PI)
+}
+
+fn wsub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn wdot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn wnorm(a: [f64; 3]) -> f64 {
+    wdot(a, a).sqrt()
+}
