@@ -103,6 +103,12 @@ impl OccupancyGrid {
                     what: format!("mesh '{}' has a triangle index >= its {nv} vertices", m.name),
                 });
             }
+            if let Some(bad) = m.vertices.iter().position(|v| v.iter().any(|c| !c.is_finite())) {
+                return Err(SceneError::InvalidParameter {
+                    name: "meshes",
+                    what: format!("mesh '{}' vertex {bad} is not finite", m.name),
+                });
+            }
             if m.triangles.is_empty() {
                 continue;
             }

@@ -15,7 +15,7 @@
 //!
 //! Seen from above with +X to the right and +Z down the image (a right-handed view from +Y).
 //! Each column of the occupancy grid is coloured by the height of its highest occupied cell
-//! above the floor (blue low to red at 2.5 m; hill-shaded so that edges read), the bare floor is
+//! above the floor (blue low to red at 1.6 m and above; hill-shaded so that edges read), the bare floor is
 //! light grey, and where a walkable map is given its blocked but unoccupied cells are tinted
 //! red. Overlays: the two voxel boxes as rotated rectangles (current white, predictive
 //! orange), a path (blue), the pelvis (red disc with a heading tick) and the goal (green cross).
@@ -155,6 +155,9 @@ pub fn height_color(t: f32) -> [u8; 3] {
     [0, 1, 2].map(|i| (a[i] + (b[i] - a[i]) * f) as u8)
 }
 
+/// Height (above the floor) that takes the top of the colour ramp in [`top_down`], metres.
+pub const TOP_DOWN_MAX_HEIGHT: f32 = 1.6;
+
 const SCALE: usize = 6;
 const GAP: usize = 2;
 const STRIP: usize = 8;
@@ -249,7 +252,7 @@ pub fn top_down(
             let k = iz * nx + ix;
             let c = match top[k] {
                 Some(t) => {
-                    let base = height_color(t / 2.5);
+                    let base = height_color(t / TOP_DOWN_MAX_HEIGHT);
                     let prev = if ix > 0 && iz > 0 { top[k - nx - 1].unwrap_or(0.0) } else { t };
                     let shade = (1.0 + 8.0 * (t - prev)).clamp(0.55, 1.35);
                     base.map(|v| (v as f32 * shade).min(255.0) as u8)

@@ -88,6 +88,12 @@ impl Scene {
         OccupancyGrid::build(&self.meshes, self.spec.bounds, self.spec.floor_y, cell)
     }
 
+    /// The occupancy of the static part of the scene only (hand-held objects left out), as
+    /// the body sees it while those objects travel with a hand.
+    pub fn static_occupancy_grid(&self, cell: f32) -> Result<OccupancyGrid, SceneError> {
+        OccupancyGrid::build(&self.static_meshes(), self.spec.bounds, self.spec.floor_y, cell)
+    }
+
     /// Prepares point and ray queries (winding number, signed distance) on the scene.
     pub fn query(&self) -> Result<SceneQuery, SceneError> {
         SceneQuery::new(&self.meshes, self.spec.bounds)

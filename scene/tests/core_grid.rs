@@ -175,3 +175,14 @@ fn save_and_load_round_trip() {
     let e = OccupancyGrid::from_bytes(b"nonsense", "junk.bin").unwrap_err().to_string();
     assert!(e.contains("junk.bin"), "{e}");
 }
+
+#[test]
+fn non_finite_vertices_are_an_error_naming_the_mesh() {
+    let mut m = TriMesh::cuboid("broken_box", [0.1; 3], [0.5; 3]);
+    m.vertices[3][1] = f32::NAN;
+    let e = OccupancyGrid::build(&[m.clone()], bounds(), 0.0, H).unwrap_err().to_string();
+    assert!(e.contains("broken_box") && e.contains("vertex 3"), "{e}");
+    let e = lingo_scene::query::SceneQuery::new(&[m], bounds()).err().unwrap().to_string();
+    assert!(e.contains("broken_box"), "{e}");
+    assert!(OccupancyGrid::build(&[], bounds(), 0.0, 0.0).is_err());
+}

@@ -134,3 +134,27 @@ fn top_down_map_shows_furniture_floor_and_markers() {
     // The pelvis disc is drawn red at its position.
     assert_eq!(img.pixel(60, 60), Some([200, 20, 20]));
 }
+
+#[test]
+fn static_grid_leaves_hand_held_objects_out() {
+    let mut s = spec("table", [1.5, 0.72, 1.3]);
+    let cup_box = Aabb { min: [1.4, 0.7, 1.2], max: [1.5, 0.82, 1.3] };
+    s.objects.push(SceneObject {
+        id: "cup_0".into(),
+        category: "cup".into(),
+        meshes: vec!["cup".into()],
+        mobility: Mobility::HandHeld,
+        aabb: cup_box,
+        interactions: vec![],
+    });
+    let scene =
+        Scene::from_parts(vec![table(), TriMesh::cuboid("cup", cup_box.min, cup_box.max)], s)
+            .unwrap();
+    let all = scene.occupancy_grid(0.02).unwrap();
+    let fixed = scene.static_occupancy_grid(0.02).unwrap();
+    let in_cup = [1.45, 0.76, 1.25];
+    let in_table = [1.5, 0.3, 1.3];
+    assert!(all.occupied_at(in_cup) && all.occupied_at(in_table));
+    assert!(!fixed.occupied_at(in_cup) && fixed.occupied_at(in_table));
+    assert_eq!(scene.static_meshes().len(), 1);
+}
