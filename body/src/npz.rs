@@ -253,6 +253,20 @@ impl<R: Read + Seek> NpzIn<R> {
             });
         };
         let shape = npy.shape().to_vec();
+        // never trust the header's size: the data must actually be in the member
+        let item = match &dtype {
+            DType::Plain(ts) => ts.size_field(),
+            _ => 0,
+        };
+        let need = shape.iter().try_fold(item, |acc, &d| acc.checked_mul(d));
+        if need.is_none_or(|n| n > bytes.len() as u64) {
+            return Err(BodyError::BadShape {
+                file,
+                key: key.into(),
+                expected: format!("a shape whose data fits in the {} bytes stored", bytes.len()),
+                found: shape,
+            });
+        }
         let fortran = matches!(npy.order(), npyz::Order::Fortran);
         let data = decode(kind, npy).map_err(|e| BodyError::Io {
             file: file.clone(),

@@ -175,3 +175,43 @@ fn hand_pca_is_read_and_expands_to_hand_poses() {
     }
     assert!(m.hand_pose_from_pca(&[0.0; 7], &[]).is_err());
 }
+
+#[test]
+fn corrupted_and_truncated_files_are_errors_not_panics() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = dir.path().join("good.npz");
+    write_npz(&good, &synthetic().arrays(), &[]);
+    let bytes = std::fs::read(&good).unwrap();
+    // truncations at many lengths
+    for cut in (0..bytes.len()).step_by(97) {
+        let r = BodyModel::from_npz_bytes(&bytes[..cut], "cut");
+        assert!(r.is_err(), "truncated at {cut} still loaded");
+    }
+    // single-byte corruptions: must never panic (they may or may not be detected)
+    let mut rng = common::Lcg(99);
+    for _ in 0..300 {
+        let mut b = bytes.clone();
+        let i = ((rng.next() + 1.0) * 0.5 * b.len() as f64) as usize % b.len();
+        b[i] ^= 0x5a;
+        let _ = BodyModel::from_npz_bytes(&b, "flipped");
+    }
+    // a header that claims far more data than is stored
+    let huge = dir.path().join("huge.npz");
+    let raw = [("weights", common::raw_npy_f64("(100000000000, 55)", &[0.0; 6 * 55]))];
+    common::write_npz_raw(&huge, &without("weights"), &[], &raw);
+    let err = BodyModel::load(&huge).unwrap_err();
+    assert!(matches!(&err, BodyError::BadShape { key, .. } if key == "weights"), "{err:?}");
+    // the hand-written member itself is well formed: with the right shape it loads
+    let ok = dir.path().join("ok.npz");
+    let mut w = vec![0.0; 6 * 55];
+    for v in 0..6 {
+        w[v * 55] = 1.0;
+    }
+    common::write_npz_raw(
+        &ok,
+        &without("weights"),
+        &[],
+        &[("weights", common::raw_npy_f64("(6, 55)", &w))],
+    );
+    assert!(BodyModel::load(&ok).is_ok());
+}

@@ -36,7 +36,23 @@ fn put<T: npyz::AutoSerialize + Copy>(
 /// Writes the arrays into an npz; names listed in `fortran` are stored in Fortran order
 /// (their data must then be given in Fortran order too).
 pub fn write_npz(path: &Path, arrays: &[(&str, Arr)], fortran: &[&str]) {
+    write_npz_raw(path, arrays, fortran, &[]);
+}
+
+/// Like [`write_npz`], plus members whose `.npy` bytes are given verbatim.
+pub fn write_npz_raw(
+    path: &Path,
+    arrays: &[(&str, Arr)],
+    fortran: &[&str],
+    raw: &[(&str, Vec<u8>)],
+) {
     let mut w = npyz::npz::NpzWriter::create(path).unwrap();
+    for (name, bytes) in raw {
+        use std::io::Write;
+        let zw = w.zip_writer();
+        zw.start_file(format!("{name}.npy"), npyz::zip::write::FileOptions::default()).unwrap();
+        zw.write_all(bytes).unwrap();
+    }
     for (name, a) in arrays {
         let f = fortran.contains(name);
         match a {
@@ -232,4 +248,20 @@ fn wdot(a: [f64; 3], b: [f64; 3]) -> f64 {
 }
 fn wnorm(a: [f64; 3]) -> f64 {
     wdot(a, a).sqrt()
+}
+
+/// A version-1.0 `.npy` file with a hand-written header and raw little-endian f64 data.
+pub fn raw_npy_f64(shape_text: &str, data: &[f64]) -> Vec<u8> {
+    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape_text}, }}");
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend((header.len() as u16).to_le_bytes());
+    out.extend(header.as_bytes());
+    for x in data {
+        out.extend(x.to_le_bytes());
+    }
+    out
 }
