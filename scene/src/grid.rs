@@ -245,16 +245,30 @@ impl OccupancyGrid {
     /// Occupancy at world point `p`: true outside the bounds, else the bit of its cell.
     #[inline]
     pub fn occupied_at(&self, p: [f32; 3]) -> bool {
-        if !self.bounds.contains(p) {
-            return true;
-        }
-        match self.cell_of(p) {
-            Some(c) => {
-                let k = self.index(c);
-                (self.bits[k / 64] >> (k % 64)) & 1 == 1
+        match (self.axis_cell(0, p[0]), self.axis_cell(1, p[1]), self.axis_cell(2, p[2])) {
+            (Some(ix), Some(iy), Some(iz)) => {
+                self.bit((iy * self.dims[2] + iz) * self.dims[0] + ix)
             }
-            None => true,
+            _ => true,
         }
+    }
+
+    /// The cell index along `axis` of coordinate `v`, or `None` when `v` lies outside the
+    /// bounds or the grid on that axis. A point is inside the bounds and grid exactly when all
+    /// three axes give `Some`, so lookups can be split by axis (as the voxel sampler does).
+    #[inline]
+    pub(crate) fn axis_cell(&self, axis: usize, v: f32) -> Option<usize> {
+        if !(v >= self.bounds.min[axis] && v <= self.bounds.max[axis]) {
+            return None;
+        }
+        let f = ((v - self.origin[axis]) / self.cell).floor();
+        if f >= 0.0 && (f as usize) < self.dims[axis] { Some(f as usize) } else { None }
+    }
+
+    /// The bit at packed index `k` (see the module docs for the order).
+    #[inline]
+    pub(crate) fn bit(&self, k: usize) -> bool {
+        (self.bits[k / 64] >> (k % 64)) & 1 == 1
     }
 
     /// Number of occupied cells.

@@ -142,23 +142,34 @@ pub fn voxel_grid(grid: &OccupancyGrid, center_xz: [f32; 2], heading_deg: f32) -
     let step = 2.0 * VOXEL_HALF_EXTENT / VOXEL_RES as f32;
     let hstep = (VOXEL_Y_MAX - VOXEL_Y_MIN) / VOXEL_RES as f32;
     let mut data = vec![0u8; VOXEL_RES * VOXEL_RES * VOXEL_RES];
-    // Horizontal positions are shared by all heights: compute them once.
-    let mut xz = Vec::with_capacity(VOXEL_RES * VOXEL_RES);
+    // Horizontal positions are shared by all heights: resolve their grid columns once
+    // (`None` outside the bounds), then each height adds its layer offset. This is the same
+    // per-axis test as `OccupancyGrid::occupied_at`, so the values are identical to it.
+    let [nx, _, nz] = grid.dims();
+    let mut columns: Vec<Option<usize>> = Vec::with_capacity(VOXEL_RES * VOXEL_RES);
     for f in 0..VOXEL_RES {
         let a = -VOXEL_HALF_EXTENT + (f as f32 + 0.5) * step;
         for l in 0..VOXEL_RES {
             let b = -VOXEL_HALF_EXTENT + (l as f32 + 0.5) * step;
-            xz.push([
-                center_xz[0] + a * fw[0] + b * left[0],
-                center_xz[1] + a * fw[1] + b * left[1],
-            ]);
+            let x = center_xz[0] + a * fw[0] + b * left[0];
+            let z = center_xz[1] + a * fw[1] + b * left[1];
+            columns.push(match (grid.axis_cell(0, x), grid.axis_cell(2, z)) {
+                (Some(ix), Some(iz)) => Some(iz * nx + ix),
+                _ => None,
+            });
         }
     }
     for h in 0..VOXEL_RES {
         let y = floor_y + VOXEL_Y_MIN + (h as f32 + 0.5) * hstep;
         let row = &mut data[h * VOXEL_RES * VOXEL_RES..(h + 1) * VOXEL_RES * VOXEL_RES];
-        for (out, p) in row.iter_mut().zip(&xz) {
-            *out = grid.occupied_at([p[0], y, p[1]]) as u8;
+        match grid.axis_cell(1, y) {
+            None => row.fill(1),
+            Some(iy) => {
+                let layer = iy * nz * nx;
+                for (out, col) in row.iter_mut().zip(&columns) {
+                    *out = col.is_none_or(|c| grid.bit(layer + c)) as u8;
+                }
+            }
         }
     }
     VoxelGrid { center_xz, heading_deg, floor_y, data }
