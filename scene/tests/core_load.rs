@@ -10,6 +10,17 @@ use std::borrow::Cow;
 /// A GLB with a parent node (translation + 90° about +Y) and a child node (scale 2) holding one
 /// triangle, built with gltf-json.
 fn test_glb() -> Vec<u8> {
+    let (json_bytes, bin) = build(json::mesh::Mode::Triangles, None);
+    let glb = gltf::binary::Glb {
+        header: gltf::binary::Header { magic: *b"glTF", version: 2, length: 0 },
+        json: Cow::Owned(json_bytes),
+        bin: Some(Cow::Owned(bin)),
+    };
+    glb.to_vec().unwrap()
+}
+
+/// The document's JSON and its binary buffer; `uri` names an external buffer file.
+fn build(mode: json::mesh::Mode, uri: Option<&str>) -> (Vec<u8>, Vec<u8>) {
     let positions: [[f32; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     let indices: [u32; 3] = [0, 1, 2];
     let mut bin = Vec::new();
@@ -25,7 +36,7 @@ fn test_glb() -> Vec<u8> {
     let buffer = root.push(json::Buffer {
         byte_length: USize64(bin.len() as u64),
         name: None,
-        uri: None,
+        uri: uri.map(str::to_string),
         extensions: None,
         extras: Default::default(),
     });
@@ -85,7 +96,7 @@ fn test_glb() -> Vec<u8> {
             extras: Default::default(),
             indices: Some(idx),
             material: None,
-            mode: Valid(json::mesh::Mode::Triangles),
+            mode: Valid(mode),
             targets: None,
         }],
         weights: None,
@@ -111,13 +122,7 @@ fn test_glb() -> Vec<u8> {
         nodes: vec![parent],
     });
     root.scene = Some(scene);
-    let json_bytes = root.to_vec().unwrap();
-    let glb = gltf::binary::Glb {
-        header: gltf::binary::Header { magic: *b"glTF", version: 2, length: 0 },
-        json: Cow::Owned(json_bytes),
-        bin: Some(Cow::Owned(bin)),
-    };
-    glb.to_vec().unwrap()
+    (root.to_vec().unwrap(), bin)
 }
 
 #[test]
@@ -209,4 +214,31 @@ fn corrupt_files_give_errors_naming_them() {
 
     let e = load_gltf_slice(b"{not json", "label-xyz").unwrap_err().to_string();
     assert!(e.contains("label-xyz"), "{e}");
+}
+
+#[test]
+fn gltf_with_external_buffer_and_strip_primitive() {
+    let dir = tempfile::tempdir().unwrap();
+    let (json_bytes, bin) = build(json::mesh::Mode::TriangleStrip, Some("data.bin"));
+    std::fs::write(dir.path().join("data.bin"), &bin).unwrap();
+    let p = dir.path().join("scene.gltf");
+    std::fs::write(&p, &json_bytes).unwrap();
+    let meshes = load_path(&p).unwrap();
+    // A 3-index strip is one triangle, transformed like the GLB's.
+    let glb = load_gltf_slice(&test_glb(), "x").unwrap();
+    assert_eq!(meshes[0].vertices, glb[0].vertices);
+    assert_eq!(meshes[0].triangles, vec![[0, 1, 2]]);
+    // Without its buffer file the error names the document.
+    std::fs::remove_file(dir.path().join("data.bin")).unwrap();
+    let e = load_path(&p).unwrap_err().to_string();
+    assert!(e.contains("scene.gltf"), "{e}");
+    // A points-only document holds no triangles: an error, not an empty scene.
+    let (points, bin) = build(json::mesh::Mode::Points, None);
+    let glb = gltf::binary::Glb {
+        header: gltf::binary::Header { magic: *b"glTF", version: 2, length: 0 },
+        json: Cow::Owned(points),
+        bin: Some(Cow::Owned(bin)),
+    };
+    let e = load_gltf_slice(&glb.to_vec().unwrap(), "points.glb").unwrap_err().to_string();
+    assert!(e.contains("points.glb") && e.contains("no triangle"), "{e}");
 }
