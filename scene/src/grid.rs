@@ -33,6 +33,10 @@
 //!
 //! A cell is occupied when it is a surface cell or its centre is inside some mesh. For meshes
 //! whose faces lie on grid planes this is exactly "the cell centre is inside the solid".
+//!
+//! **Room shells**: a mesh whose bounding box spans the scene bounds horizontally (within one
+//! cell on each side in x and z) is taken for the room itself (floor, walls and ceiling in one
+//! mesh); what it encloses is the free room, so it gets the surface pass only.
 
 use std::path::Path;
 
@@ -72,6 +76,8 @@ pub struct BuildStats {
     pub winding_evaluations: usize,
     /// Occupied cells in the finished grid.
     pub occupied_cells: usize,
+    /// Meshes taken for room shells (surface only, see the module docs).
+    pub shells: usize,
 }
 
 impl OccupancyGrid {
@@ -334,6 +340,11 @@ impl OccupancyGrid {
                     }
                 }
             }
+        }
+
+        if crate::query::is_room_shell(&ab, &self.bounds, self.cell) {
+            stats.shells += 1;
+            return;
         }
 
         // 2. Parity votes along x, y and z. Per cell: bit 2a = axis a voted, bit 2a+1 = inside.

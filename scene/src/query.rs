@@ -17,6 +17,8 @@
 //! * **The scene's bounds** (the room interior of the spec) close the scene: every point
 //!   outside them counts as occupied, and the signed distance is that of the union of the
 //!   meshes' solids and the complement of the bounds.
+//! * **Room shells**: a mesh that spans the bounds horizontally (see [`is_room_shell`]) is the
+//!   room itself; it counts for distances but never encloses "inside" space.
 //!
 //! Signs: negative inside (occupied), positive in free space.
 
@@ -35,6 +37,8 @@ struct QueryMesh {
     aabb: Aabb,
     parry: parry3d::shape::TriMesh,
     winding: FastWinding,
+    /// A room shell (see [`is_room_shell`]): counts for distances, not for inside tests.
+    shell: bool,
 }
 
 /// A scene prepared for point and ray queries (meshes with their BVHs, and the bounds).
@@ -248,6 +252,15 @@ fn aabb_distance(b: &Aabb, p: [f32; 3]) -> f32 {
     d2.sqrt()
 }
 
+/// True when a mesh's box spans `bounds` horizontally (within `tol` on each side in x and
+/// z): the room itself (floor, walls, ceiling in one mesh), whose enclosed space is the free
+/// room. Such meshes are surfaces only, for inside tests and for the occupancy grid.
+pub fn is_room_shell(mesh_box: &Aabb, bounds: &Aabb, tol: f32) -> bool {
+    [0, 2]
+        .iter()
+        .all(|&i| mesh_box.min[i] <= bounds.min[i] + tol && mesh_box.max[i] >= bounds.max[i] - tol)
+}
+
 /// Signed distance to the complement of `bounds`: positive inside the bounds (distance to the
 /// nearest face), negative outside (minus the distance to the box).
 pub fn bounds_signed_distance(bounds: &Aabb, p: [f32; 3]) -> f32 {
@@ -299,6 +312,7 @@ impl SceneQuery {
             out.push(QueryMesh {
                 name: m.name.clone(),
                 aabb: m.aabb(),
+                shell: is_room_shell(&m.aabb(), &bounds, crate::grid::DEFAULT_CELL),
                 parry,
                 winding: FastWinding::new(
                     m.vertices.iter().map(|v| v.map(|c| c as f64)).collect(),
@@ -324,7 +338,7 @@ impl SceneQuery {
         let pd = [p[0] as f64, p[1] as f64, p[2] as f64];
         self.meshes
             .iter()
-            .filter(|m| m.aabb.contains(p))
+            .filter(|m| !m.shell && m.aabb.contains(p))
             .map(|m| m.winding.eval(pd).abs())
             .fold(0.0, f64::max)
     }
@@ -334,7 +348,7 @@ impl SceneQuery {
         let pd = [p[0] as f64, p[1] as f64, p[2] as f64];
         self.meshes
             .iter()
-            .filter(|m| m.aabb.contains(p))
+            .filter(|m| !m.shell && m.aabb.contains(p))
             .any(|m| m.winding.eval(pd).abs() >= WINDING_INSIDE)
     }
 

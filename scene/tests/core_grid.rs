@@ -186,3 +186,28 @@ fn non_finite_vertices_are_an_error_naming_the_mesh() {
     assert!(e.contains("broken_box"), "{e}");
     assert!(OccupancyGrid::build(&[], bounds(), 0.0, 0.0).is_err());
 }
+
+#[test]
+fn a_room_shell_mesh_leaves_the_room_free() {
+    // Floor, walls and ceiling as one closed, inward-facing box around the bounds, plus a
+    // table: the room's interior stays free, the table is solid.
+    let b = bounds();
+    let mut shell = TriMesh::cuboid(
+        "room",
+        [-0.05, -0.05, -0.05],
+        [b.max[0] + 0.05, b.max[1] + 0.05, b.max[2] + 0.05],
+    );
+    for t in &mut shell.triangles {
+        t.swap(1, 2);
+    }
+    let table = Aabb { min: [0.4, 0.0, 0.6], max: [1.2, 0.44, 1.0] };
+    let (g, stats) = OccupancyGrid::build_with_stats(
+        &[shell, TriMesh::cuboid("table", table.min, table.max)],
+        b,
+        0.0,
+        H,
+    )
+    .unwrap();
+    assert_eq!(stats.shells, 1);
+    assert_cells(&g, |c| inside(&table, c));
+}

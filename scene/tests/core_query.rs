@@ -155,3 +155,18 @@ fn fast_winding_matches_exact_sum_away_from_the_surface() {
     }
     assert!(n > 200);
 }
+
+#[test]
+fn a_room_shell_counts_for_distance_but_not_inside() {
+    let b = Aabb { min: [0.0; 3], max: [4.0, 2.5, 4.0] };
+    let mut shell = TriMesh::cuboid("room", [-0.01, -0.01, -0.01], [4.01, 2.51, 4.01]);
+    for t in &mut shell.triangles {
+        t.swap(1, 2);
+    }
+    assert!(lingo_scene::query::is_room_shell(&shell.aabb(), &b, 0.02));
+    let q = SceneQuery::new(&[shell, TriMesh::cuboid("cube", [1.0; 3], [2.0; 3])], b).unwrap();
+    assert!(!q.is_occupied([3.0, 1.0, 3.0]));
+    assert!(q.is_occupied([1.5, 1.5, 1.5]));
+    // Nearest surface to a point 0.3 m above the floor is the shell's floor, 0.31 m below.
+    assert!((q.distance([3.0, 0.3, 3.0]) - 0.31).abs() < 1e-5);
+}
