@@ -16,7 +16,7 @@ pub struct PathOptions {
 
 /// A path found by [`find_path`].
 #[derive(Debug, Clone, PartialEq)]
-pub struct Path {
+pub struct WalkPath {
     /// World-frame waypoints at floor height, from the start to the goal (both included, as
     /// given).
     pub waypoints: Vec<[f32; 3]>,
@@ -60,7 +60,7 @@ pub fn find_path(
     start: [f32; 3],
     goal: [f32; 3],
     opts: PathOptions,
-) -> Option<Path> {
+) -> Option<WalkPath> {
     let (sx, sz) = map.cell_of(start[0], start[2])?;
     let (gx, gz) = map.cell_of(goal[0], goal[2])?;
     if !map.is_walkable_cell(sx as isize, sz as isize)
@@ -149,7 +149,7 @@ pub fn find_path(
         pts = simplify(map, &pts);
     }
     let length = horizontal_length(&pts);
-    Some(Path { waypoints: pts, length })
+    Some(WalkPath { waypoints: pts, length })
 }
 
 /// True when the straight segment between two world points stays on walkable cells: every
