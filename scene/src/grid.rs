@@ -492,6 +492,16 @@ impl OccupancyGrid {
         let dims = [word(12) as usize, word(16) as usize, word(20) as usize];
         let f: Vec<f32> = (0..11).map(|i| f32::from_bits(word(24 + 4 * i))).collect();
         let bounds = Aabb { min: [f[5], f[6], f[7]], max: [f[8], f[9], f[10]] };
+        // Check the payload length against the header's dims before allocating anything.
+        let body = &bytes[HEADER..];
+        let n_words = dims[0]
+            .checked_mul(dims[1])
+            .and_then(|v| v.checked_mul(dims[2]))
+            .map(|n| n.div_ceil(64))
+            .filter(|&w| w.checked_mul(8) == Some(body.len()))
+            .ok_or_else(|| {
+                ferr(format!("{} payload bytes do not match the header dims {dims:?}", body.len()))
+            })?;
         let grid = Self::empty(bounds, f[4], f[3]).map_err(|e| ferr(format!("header: {e}")))?;
         if grid.dims != dims || grid.origin != [f[0], f[1], f[2]] {
             return Err(ferr(format!(
@@ -501,9 +511,7 @@ impl OccupancyGrid {
                 grid.origin
             )));
         }
-        let n_words = grid.bits.len();
-        let body = &bytes[HEADER..];
-        if body.len() != n_words * 8 {
+        if grid.bits.len() != n_words {
             return Err(ferr(format!(
                 "{} payload bytes, expected {} ({} u64 words)",
                 body.len(),
