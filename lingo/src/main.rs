@@ -1,1 +1,109 @@
-fn main() {}
+//! `lingo`: the one command line for the lingo pipeline.
+//!
+//! Each job of the pipeline is a subcommand. Jobs that later work fills are listed, say so in
+//! their help, and exit with an error when run, so that nothing pretends to work.
+
+mod bench;
+mod body_cmd;
+mod demo;
+mod files;
+mod machine;
+mod scene_cmd;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// lingo: VR-assisted VICON capture, an SMPL-X dataset with language, and LINGO motion synthesis.
+///
+/// Scenes are given as SCENE: the name of a built-in room (see `lingo scene list`) or a path
+/// to a .glb/.gltf/.obj file with its interaction spec beside it as `<stem>.spec.json`.
+/// World frame everywhere: right-handed, Y up, metres; headings in degrees about +Y, 0 = +Z.
+#[derive(Debug, Parser)]
+#[command(name = "lingo", version, propagate_version = true, max_term_width = 100)]
+struct Cli {
+    /// More log output (-v info, -vv debug); RUST_LOG overrides.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run every step that exists so far on built-in defaults and print where the outputs are.
+    Demo(demo::DemoArgs),
+    /// The SMPL-X body: inspect a model, export the built-in default body.
+    #[command(subcommand)]
+    Body(body_cmd::BodyCommand),
+    /// Scenes: list built-in rooms, inspect one, voxelize around a body, plan a walk, compose rooms.
+    #[command(subcommand)]
+    Scene(scene_cmd::SceneCommand),
+    /// Benchmarks: print one JSON line per figure (value, unit, target, machine).
+    Bench(bench::BenchArgs),
+    /// [not built yet] Run the capture daemon (VICON + headset + consoles -> takes/).
+    #[command(disable_help_flag = false)]
+    Capture(NotBuilt),
+    /// [not built yet] Serve a VICON DataStream emulator from a take, C3D or CSM file.
+    ViconEmu(NotBuilt),
+    /// [not built yet] Plan instruction sequences (Markov chain) or decompose an instruction.
+    Plan(NotBuilt),
+    /// [not built yet] Start the actor, controller or assistant console.
+    Console(NotBuilt),
+    /// [not built yet] Turn raw takes into the Parquet store (fit, bind, cut, mirror, augment).
+    Postprocess(NotBuilt),
+    /// [not built yet] Train the motion diffusion model and scheduler from a store.
+    Train(NotBuilt),
+    /// [not built yet] Synthesize multi-stage motion in a scene from text and a goal.
+    Synth(NotBuilt),
+}
+
+/// Arguments of a job that is not built yet: anything is accepted and reported.
+#[derive(Debug, clap::Args)]
+struct NotBuilt {
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+    rest: Vec<String>,
+}
+
+fn not_built(job: &str) -> anyhow::Result<()> {
+    anyhow::bail!(
+        "`lingo {job}` is not built yet: it is planned work (see the project's issues). \
+         Run `lingo --help` for the jobs that work today."
+    )
+}
+
+fn init_tracing(verbose: u8) {
+    let default = match verbose {
+        0 => "warn",
+        1 => "info",
+        _ => "debug",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_tracing(cli.verbose);
+    let result = match cli.command {
+        Command::Demo(args) => demo::run(&args),
+        Command::Body(cmd) => body_cmd::run(cmd),
+        Command::Scene(cmd) => scene_cmd::run(cmd),
+        Command::Bench(args) => bench::run(&args),
+        Command::Capture(_) => not_built("capture"),
+        Command::ViconEmu(_) => not_built("vicon-emu"),
+        Command::Plan(_) => not_built("plan"),
+        Command::Console(_) => not_built("console"),
+        Command::Postprocess(_) => not_built("postprocess"),
+        Command::Train(_) => not_built("train"),
+        Command::Synth(_) => not_built("synth"),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -26,6 +26,9 @@ const ROOMS: &[Room] = &[Room {
 
 const NAMES: &[&str] = &["living_room"];
 
+/// The built-in room that commands use when none is named.
+pub const DEFAULT: &str = "living_room";
+
 /// Errors resolving a built-in room or a scene path.
 #[derive(Debug, thiserror::Error)]
 pub enum BuiltinError {

@@ -1,0 +1,141 @@
+//! `lingo bench`: the performance targets of DESIGN.md §6 as JSON lines.
+//!
+//! Each line holds one figure: its name, value, unit, the target where DESIGN.md or an issue
+//! gives one, whether it was met, and the machine it ran on. Everything runs on one thread.
+
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use anyhow::Result;
+use serde::Serialize;
+
+use crate::machine::Machine;
+
+/// Arguments of `lingo bench`.
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// Run only the benchmarks whose name contains this text.
+    #[arg(long)]
+    pub only: Option<String>,
+    /// Seconds to spend measuring each benchmark (after one warm-up call).
+    #[arg(long, default_value_t = 2.0)]
+    pub seconds: f64,
+}
+
+/// One benchmark figure, printed as a JSON line.
+#[derive(Debug, Serialize)]
+struct Figure<'a> {
+    bench: &'a str,
+    value: f64,
+    unit: &'a str,
+    stat: &'a str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    target: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    met: Option<bool>,
+    samples: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    detail: Option<serde_json::Value>,
+    machine: &'a Machine,
+}
+
+/// Timing samples of one benchmark, in milliseconds per call.
+struct Samples(Vec<f64>);
+
+impl Samples {
+    /// Calls `f` once to warm up, then repeatedly for about `budget` (at least 5 calls).
+    fn measure(budget: Duration, mut f: impl FnMut()) -> Samples {
+        f();
+        let mut out = Vec::new();
+        let start = Instant::now();
+        while out.len() < 5 || (start.elapsed() < budget && out.len() < 100_000) {
+            let t = Instant::now();
+            f();
+            out.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        out.sort_by(f64::total_cmp);
+        Samples(out)
+    }
+
+    fn quantile(&self, q: f64) -> f64 {
+        let i = ((self.0.len() - 1) as f64 * q).round() as usize;
+        self.0[i.min(self.0.len() - 1)]
+    }
+}
+
+/// Prints the median (with p99 in the detail) of `samples` against an optional target in ms.
+fn report(machine: &Machine, bench: &str, samples: &Samples, target_ms: Option<f64>) {
+    let median = samples.quantile(0.5);
+    let fig = Figure {
+        bench,
+        value: median,
+        unit: "ms",
+        stat: "median",
+        target: target_ms,
+        met: target_ms.map(|t| median <= t),
+        samples: samples.0.len(),
+        detail: Some(serde_json::json!({
+            "p99_ms": samples.quantile(0.99),
+            "min_ms": samples.quantile(0.0),
+        })),
+        machine,
+    };
+    println!("{}", serde_json::to_string(&fig).unwrap_or_default());
+}
+
+/// Runs the benchmarks and prints one JSON line per figure on stdout.
+pub fn run(args: &BenchArgs) -> Result<()> {
+    let machine = Machine::detect();
+    let budget = Duration::from_secs_f64(args.seconds.max(0.05));
+    let wanted = |name: &str| args.only.as_deref().is_none_or(|o| name.contains(o));
+
+    if wanted("scene.precompute_grid") || wanted("scene.dual_voxels") {
+        let scene = lingo_scene::builtin::load(lingo_scene::builtin::DEFAULT)?;
+        let grid = crate::scene_cmd::precompute(&scene)?;
+        if wanted("scene.precompute_grid") {
+            let s = Samples::measure(budget, || {
+                black_box(crate::scene_cmd::precompute(black_box(&scene)).ok());
+            });
+            report(&machine, "scene.precompute_grid", &s, None);
+        }
+        if wanted("scene.dual_voxels") {
+            let pelvis = scene_pelvis(&scene);
+            let goal = [pelvis[0] + 2.0, pelvis[1], pelvis[2] + 1.0];
+            let stage = lingo_scene::voxel::VoxelStage::Locomotion { goal };
+            let s = Samples::measure(budget, || {
+                black_box(lingo_scene::voxel::dual_voxels(&grid, pelvis, 30.0, stage));
+            });
+            report(&machine, "scene.dual_voxels", &s, Some(5.0));
+        }
+    }
+
+    if wanted("body.skin_full_mesh") {
+        let model = lingo_body::BodyModel::builtin();
+        let mut pose = vec![0.0f64; lingo_body::POSE_LEN];
+        for (i, p) in pose.iter_mut().enumerate() {
+            *p = 0.3 * ((i as f64) * 0.7).sin();
+        }
+        let betas = [0.5f64, -0.3];
+        let params = lingo_body::BodyParams { betas: &betas, pose: &pose, trans: [0.1, 0.9, 0.2] };
+        let mut ws = model.workspace();
+        model.skin_into(&params, &mut ws)?;
+        let s = Samples::measure(budget, || {
+            let _ = model.skin_into(black_box(&params), &mut ws);
+            black_box(ws.vertices());
+        });
+        report(&machine, "body.skin_full_mesh", &s, Some(2.0));
+    }
+    Ok(())
+}
+
+/// A free spot in the scene for the benchmark's body position: the first stand anchor.
+fn scene_pelvis(scene: &lingo_scene::Scene) -> [f32; 3] {
+    scene
+        .spec
+        .objects
+        .iter()
+        .flat_map(|o| o.interactions.iter().flat_map(|i| i.anchors.iter()))
+        .find(|a| a.kind == lingo_scene::AnchorKind::Stand)
+        .map(|a| a.position)
+        .unwrap_or_else(|| scene.spec.bounds.center())
+}

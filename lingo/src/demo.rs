@@ -1,0 +1,238 @@
+//! `lingo demo`: every step that exists so far, on built-in defaults, with its outputs listed.
+//!
+//! Today that is the body (summary, SMPL-X-layout export, a seated pose placed in the room) and
+//! the scene (summary, occupancy precompute, dual voxel grids for a walk and for sitting, a walk
+//! planned with A*). Later stages (capture, post-processing, training, synthesis) join as they
+//! are built.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use lingo_body::{BodyModel, BodyParams};
+use lingo_scene::walkable::WalkableParams;
+use lingo_scene::{Affordance, AnchorKind, Scene, TriMesh, VoxelStage, WalkableMap, builtin};
+
+use crate::scene_cmd;
+
+/// Arguments of `lingo demo`.
+#[derive(Debug, clap::Args)]
+pub struct DemoArgs {
+    /// Directory for the outputs (created; files in it are overwritten).
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    /// Built-in room or scene path to run in.
+    #[arg(long, default_value = builtin::DEFAULT)]
+    pub scene: String,
+}
+
+/// Runs the demo and prints each step and where its outputs are.
+pub fn run(args: &DemoArgs) -> Result<()> {
+    let out = &args.out;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut written: Vec<(PathBuf, &str)> = Vec::new();
+
+    // 1. The body.
+    let t = Instant::now();
+    let model = BodyModel::builtin();
+    println!("[body] built-in body ready in {:.0} ms", t.elapsed().as_secs_f64() * 1e3);
+    print!("{}", crate::body_cmd::info_text(&model.info()));
+    let npz = out.join("default_body.npz");
+    crate::body_cmd::export_default(&npz)?;
+    written.push((npz, "built-in body, SMPL-X npz layout (numpy.load)"));
+    let markers = out.join("default_markers.json");
+    crate::body_cmd::write_markers(&markers)?;
+    written.push((markers, "its 43-marker Plug-in-Gait-style layout"));
+
+    // 2. The scene.
+    let scene = scene_cmd::resolve(&args.scene)?;
+    println!(
+        "\n[scene] '{}': {} meshes, {} objects",
+        scene.id,
+        scene.meshes.len(),
+        scene.spec.objects.len()
+    );
+    let t = Instant::now();
+    let grid = scene_cmd::precompute(&scene)?;
+    let [nx, ny, nz] = grid.dims();
+    println!(
+        "[scene] occupancy grid {nx}×{ny}×{nz} at {:.0} cm in {:.2} s",
+        grid.cell() * 100.0,
+        t.elapsed().as_secs_f64()
+    );
+
+    // 3. A walk from the bed to the sofa, then sitting down on it.
+    let walkable = WalkableMap::from_grid(&grid, WalkableParams::default());
+    let (seat, seat_heading, approach) = sofa_seat(&scene)?;
+    let start = walk_start(&scene);
+    let walk = scene_cmd::plan_walk(&walkable, start, [approach[0], approach[2]])?;
+    for note in &walk.notes {
+        println!("[walk] note: {note}");
+    }
+    println!(
+        "[walk] A* from the bed ({:.2}, {:.2}) to the sofa: {} waypoints, {:.2} m",
+        start[0],
+        start[1],
+        walk.path.waypoints.len(),
+        walk.path.length
+    );
+    let path_png = out.join("walk_top.png");
+    let overlay = lingo_scene::preview::TopDownOverlay {
+        path: &walk.path.waypoints,
+        goal: walk.path.waypoints.last().copied(),
+        ..Default::default()
+    };
+    let img = lingo_scene::preview::top_down(&grid, Some(&walkable), &overlay, 2);
+    crate::files::write_png_rgb(&path_png, img.width as u32, img.height as u32, &img.rgb)?;
+    written.push((path_png, "top-down map: walkable floor and the planned walk"));
+
+    // Dual voxels for the first walking segment: pelvis at the start, heading to the next waypoint.
+    let w = &walk.path.waypoints;
+    let first = w.first().copied().unwrap_or([start[0], 0.0, start[1]]);
+    let next = w.get(1).copied().unwrap_or(approach);
+    let heading = (next[0] - first[0]).atan2(next[2] - first[2]).to_degrees();
+    let pelvis = [first[0], 0.93, first[2]];
+    let stage = VoxelStage::Locomotion { goal: approach };
+    let walk_vox =
+        scene_cmd::voxelize(&grid, pelvis, heading, stage, &out.join("walk_voxels.npy"))?;
+    report_voxels("walk", &walk_vox, &mut written);
+
+    // Dual voxels for sitting down: pelvis at the approach anchor, predictive grid on the sofa.
+    let sofa_center = sofa_center(&scene)?;
+    let stage = VoxelStage::SceneInteraction { object_center: sofa_center };
+    let sit_vox = scene_cmd::voxelize(
+        &grid,
+        [approach[0], 0.93, approach[2]],
+        seat_heading,
+        stage,
+        &out.join("sit_voxels.npy"),
+    )?;
+    report_voxels("sit", &sit_vox, &mut written);
+
+    // 4. The body seated on the sofa, in the room's frame: open both GLBs in Blender or a viewer.
+    let room_glb = out.join(format!("{}.glb", scene.id));
+    let bytes = builtin::glb_bytes(&scene.id).ok();
+    if let Some(bytes) = bytes {
+        std::fs::write(&room_glb, bytes)
+            .with_context(|| format!("writing {}", room_glb.display()))?;
+        written.push((room_glb, "the room (glTF binary)"));
+    }
+    let body_glb = out.join("seated_body.glb");
+    write_seated_body(model, seat, seat_heading, &body_glb)?;
+    written.push((body_glb, "the built-in body seated on the sofa, in room coordinates"));
+
+    println!("\nOutputs in {}:", out.display());
+    for (path, what) in &written {
+        println!("  {:<40} {what}", display_rel(path, out));
+    }
+    println!(
+        "\nNot built yet (later work): capture, planner, consoles, post-processing, training, synthesis."
+    );
+    Ok(())
+}
+
+fn report_voxels(
+    label: &str,
+    v: &scene_cmd::Voxelized,
+    written: &mut Vec<(PathBuf, &'static str)>,
+) {
+    println!(
+        "[voxels] {label}: current grid {} occupied, predictive grid {} occupied (of 32768)",
+        v.dual.current.count(),
+        v.dual.predictive.count()
+    );
+    written.push((v.npy.clone(), "dual voxel grids, uint8 (2, 32, 32, 32)"));
+    written.push((v.slices_png.clone(), "their height slices"));
+    written.push((v.top_png.clone(), "top-down map with both grid boxes"));
+}
+
+fn display_rel(path: &Path, base: &Path) -> String {
+    path.strip_prefix(base).unwrap_or(path).display().to_string()
+}
+
+/// Where the demo walk starts: in front of the bed, else near the middle of one wall.
+fn walk_start(scene: &Scene) -> [f32; 2] {
+    let bed_stand = scene
+        .spec
+        .objects
+        .iter()
+        .filter(|o| o.category == "bed")
+        .flat_map(|o| o.interactions.iter().flat_map(|i| i.anchors.iter()))
+        .find(|a| a.kind == AnchorKind::Stand);
+    match bed_stand {
+        Some(a) => [a.position[0], a.position[2]],
+        None => {
+            let b = scene.bounds();
+            [0.5 * (b.min[0] + b.max[0]), b.max[2] - 0.6]
+        }
+    }
+}
+
+/// The object to sit on: the first sofa, else the first object that offers sitting.
+fn seat_object(scene: &Scene) -> Result<&lingo_scene::SceneObject> {
+    let sits = |o: &&lingo_scene::SceneObject| {
+        o.interactions.iter().any(|i| i.affordance == Affordance::Sit)
+    };
+    let objects = &scene.spec.objects;
+    objects
+        .iter()
+        .filter(sits)
+        .find(|o| o.category == "sofa")
+        .or_else(|| objects.iter().find(sits))
+        .context("the demo scene has no sofa or other object to sit on")
+}
+
+/// The first seat: pelvis anchor, its heading, and a point 0.6 m in front of it to walk to.
+fn sofa_seat(scene: &Scene) -> Result<([f32; 3], f32, [f32; 3])> {
+    let sofa = seat_object(scene)?;
+    let seat = sofa
+        .anchors(Affordance::Sit, AnchorKind::Pelvis)
+        .next()
+        .with_context(|| format!("object '{}' offers sitting but has no pelvis anchor", sofa.id))?;
+    let heading = seat.heading_deg.unwrap_or(0.0);
+    let (s, c) = heading.to_radians().sin_cos();
+    let approach = [seat.position[0] + 0.6 * s, 0.0, seat.position[2] + 0.6 * c];
+    Ok((seat.position, heading, approach))
+}
+
+fn sofa_center(scene: &Scene) -> Result<[f32; 3]> {
+    Ok(seat_object(scene)?.aabb.center())
+}
+
+/// Poses the body seated (hips and knees bent 90°) with its pelvis on `seat`, facing
+/// `heading_deg`, and writes it as a GLB in the scene's world frame.
+fn write_seated_body(
+    model: &BodyModel,
+    seat: [f32; 3],
+    heading_deg: f32,
+    out: &Path,
+) -> Result<()> {
+    let mut pose = vec![0.0f64; lingo_body::POSE_LEN];
+    let half_pi = std::f64::consts::FRAC_PI_2;
+    pose[1] = f64::from(heading_deg).to_radians(); // root yaw about +Y
+    for hip in [1, 2] {
+        pose[3 * hip] = -half_pi; // thighs forward
+    }
+    for knee in [4, 5] {
+        pose[3 * knee] = half_pi; // shins down again
+    }
+    for (shoulder, sign) in [(16, -1.0), (17, 1.0)] {
+        pose[3 * shoulder + 2] = sign * 1.2; // arms down from the T-pose
+    }
+    let pelvis_rest = model.rest_joints()[0];
+    let trans = [
+        f64::from(seat[0]) - pelvis_rest[0],
+        f64::from(seat[1]) - pelvis_rest[1],
+        f64::from(seat[2]) - pelvis_rest[2],
+    ];
+    let posed = model
+        .skin(&BodyParams { betas: &[], pose: &pose, trans })
+        .context("posing the built-in body")?;
+    let body = TriMesh::new(
+        "body",
+        posed.vertices.iter().map(|v| [v[0] as f32, v[1] as f32, v[2] as f32]).collect(),
+        model.faces().to_vec(),
+    );
+    lingo_scene::glb::write_glb(out, &[(body, [0.85, 0.55, 0.4, 1.0])])
+        .with_context(|| format!("writing {}", out.display()))
+}
