@@ -322,6 +322,24 @@ impl BodyModel {
         out.finish()
     }
 
+    /// This model with its pose-corrective blend shapes replaced (npz layout `[v][c][k]`,
+    /// V·3·486 values; all zeros removes them). For experiments and for benchmarking the
+    /// corrective product on the built-in body, which ships without correctives.
+    pub fn with_posedirs(&self, posedirs: Vec<f32>) -> Result<BodyModel> {
+        let want = self.v_template.len() * 3 * POSE_FEATURES;
+        if posedirs.len() != want {
+            return Err(BodyError::BadShape {
+                file: self.source.to_string(),
+                key: "posedirs".into(),
+                expected: format!("{want} values (V, 3, 486)"),
+                found: vec![posedirs.len() as u64],
+            });
+        }
+        let mut model = self.clone();
+        model.posedirs = Some(posedirs).filter(|p| p.iter().any(|&x| x != 0.0));
+        Ok(model)
+    }
+
     /// Where the model came from.
     pub fn source(&self) -> &ModelSource {
         &self.source

@@ -168,11 +168,7 @@ impl BodyModel {
             if let (true, Some(pd)) = (use_pd, &self.posedirs) {
                 for (c, pc) in p.iter_mut().enumerate() {
                     let row = &pd[(v * 3 + c) * POSE_FEATURES..(v * 3 + c + 1) * POSE_FEATURES];
-                    let mut acc = 0.0;
-                    for (a, f) in row.iter().zip(feature.iter()) {
-                        acc += f64::from(*a) * f;
-                    }
-                    *pc += acc;
+                    *pc += corrective_dot(row, feature);
                 }
             }
             *out = blend_vertex(&self.weights, delta, v, p, t);
@@ -205,7 +201,7 @@ impl BodyModel {
             if let (true, Some(pd)) = (use_pd, &self.posedirs) {
                 for (c, pc) in p.iter_mut().enumerate() {
                     let row = &pd[(v * 3 + c) * POSE_FEATURES..(v * 3 + c + 1) * POSE_FEATURES];
-                    *pc += row.iter().zip(&ws.feature).map(|(a, f)| f64::from(*a) * f).sum::<f64>();
+                    *pc += corrective_dot(row, &ws.feature);
                 }
             }
             out.push(blend_vertex(&self.weights, &ws.delta, v, p, params.trans));
@@ -262,4 +258,23 @@ fn blend_vertex(
         p[1] + (m[3] * p[0] + m[4] * p[1] + m[5] * p[2] + m[10]) + t[1],
         p[2] + (m[6] * p[0] + m[7] * p[1] + m[8] * p[2] + m[11]) + t[2],
     ]
+}
+
+/// `row · feature` for one vertex coordinate's pose correctives. Eight independent partial
+/// sums let the compiler vectorise the loop: one running sum is latency-bound, and this
+/// product dominates skinning for models with dense correctives (official SMPL-X).
+#[inline]
+fn corrective_dot(row: &[f32], feature: &[f64]) -> f64 {
+    const LANES: usize = 8;
+    let mut acc = [0.0f64; LANES];
+    let rows = row.chunks_exact(LANES);
+    let feats = feature.chunks_exact(LANES);
+    let tail: f64 =
+        rows.remainder().iter().zip(feats.remainder()).map(|(a, f)| f64::from(*a) * f).sum();
+    for (r, f) in rows.zip(feats) {
+        for k in 0..LANES {
+            acc[k] += f64::from(r[k]) * f[k];
+        }
+    }
+    acc.iter().sum::<f64>() + tail
 }

@@ -226,3 +226,41 @@ fn motion_joint_selection_picks_the_designed_28() {
     assert_eq!(sel.iter().map(|p| p[0] as usize).collect::<Vec<_>>(), want);
     assert!(select_motion_joints(&joints[..30]).is_none());
 }
+
+/// `with_posedirs` adds exactly `posedirs · (R − I)` to the unposed shape: with the root at
+/// rest and only one joint bent, a vertex with weight only on the root moves by the corrective
+/// alone, which the test computes by hand from the rotation matrix.
+#[test]
+fn with_posedirs_adds_the_corrective_term() {
+    let base = BodyModel::builtin();
+    let nv = base.num_vertices();
+    // Correctives only on feature 0 (joint 1, element R[0][0] - 1), pushing every vertex +y.
+    let mut pd = vec![0.0f32; nv * 3 * 486];
+    for v in 0..nv {
+        pd[(v * 3 + 1) * 486] = 0.25;
+    }
+    let m = base.with_posedirs(pd).unwrap();
+    assert!(m.info().has_pose_correctives);
+    let angle = 0.6f64;
+    let mut pose = vec![0.0; 165];
+    pose[4] = angle; // joint 1 (left hip), y component: R[0][0] = cos(angle)
+    let out = m.skin(&BodyParams { betas: &[], pose: &pose, trans: [0.0; 3] }).unwrap();
+    let rest = base.skin(&BodyParams { betas: &[], pose: &pose, trans: [0.0; 3] }).unwrap();
+    let expected_dy = 0.25 * (angle.cos() - 1.0);
+    // Vertices skinned to the root alone see the shift unrotated.
+    let root_only: Vec<usize> = (0..nv)
+        .filter(|&v| {
+            let w: Vec<(usize, f64)> = base.weights().of(v).filter(|(_, w)| *w > 0.0).collect();
+            w.len() == 1 && w[0].0 == 0
+        })
+        .collect();
+    assert!(!root_only.is_empty());
+    for v in root_only {
+        let dy = out.vertices[v][1] - rest.vertices[v][1];
+        assert!((dy - expected_dy).abs() < 1e-6, "vertex {v}: {dy} vs {expected_dy}");
+        assert!((out.vertices[v][0] - rest.vertices[v][0]).abs() < 1e-9);
+    }
+    // A wrong length is refused, naming the key.
+    let err = base.with_posedirs(vec![0.0; 5]).unwrap_err().to_string();
+    assert!(err.contains("posedirs"), "{err}");
+}
