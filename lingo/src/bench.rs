@@ -63,9 +63,23 @@ impl Samples {
     }
 }
 
-/// Prints the median (with p99 in the detail) of `samples` against an optional target in ms.
-fn report(machine: &Machine, bench: &str, samples: &Samples, target_ms: Option<f64>) {
+/// Prints the median (with p99 and `extra` in the detail) of `samples` against an optional
+/// target in ms.
+fn report(
+    machine: &Machine,
+    bench: &str,
+    samples: &Samples,
+    target_ms: Option<f64>,
+    extra: serde_json::Value,
+) {
     let median = samples.quantile(0.5);
+    let mut detail = serde_json::json!({
+        "p99_ms": samples.quantile(0.99),
+        "min_ms": samples.quantile(0.0),
+    });
+    if let (Some(d), serde_json::Value::Object(e)) = (detail.as_object_mut(), extra) {
+        d.extend(e);
+    }
     let fig = Figure {
         bench,
         value: median,
@@ -74,10 +88,7 @@ fn report(machine: &Machine, bench: &str, samples: &Samples, target_ms: Option<f
         target: target_ms,
         met: target_ms.map(|t| median <= t),
         samples: samples.0.len(),
-        detail: Some(serde_json::json!({
-            "p99_ms": samples.quantile(0.99),
-            "min_ms": samples.quantile(0.0),
-        })),
+        detail: Some(detail),
         machine,
     };
     println!("{}", serde_json::to_string(&fig).unwrap_or_default());
@@ -96,7 +107,13 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             let s = Samples::measure(budget, || {
                 black_box(crate::scene_cmd::precompute(black_box(&scene)).ok());
             });
-            report(&machine, "scene.precompute_grid", &s, None);
+            let extra = serde_json::json!({
+                "scene": scene.id,
+                "cells": grid.dims(),
+                "cell_m": grid.cell(),
+                "triangles": scene.meshes.iter().map(|m| m.triangles.len()).sum::<usize>(),
+            });
+            report(&machine, "scene.precompute_grid", &s, None, extra);
         }
         if wanted("scene.dual_voxels") {
             let pelvis = scene_pelvis(&scene);
@@ -105,7 +122,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             let s = Samples::measure(budget, || {
                 black_box(lingo_scene::voxel::dual_voxels(&grid, pelvis, 30.0, stage));
             });
-            report(&machine, "scene.dual_voxels", &s, Some(5.0));
+            let extra = serde_json::json!({"grids": 2, "voxels_per_grid": 32 * 32 * 32});
+            report(&machine, "scene.dual_voxels", &s, Some(5.0), extra);
         }
     }
 
@@ -123,7 +141,41 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             let _ = model.skin_into(black_box(&params), &mut ws);
             black_box(ws.vertices());
         });
-        report(&machine, "body.skin_full_mesh", &s, Some(2.0));
+        let extra = serde_json::json!({
+            "model": "built-in",
+            "vertices": model.num_vertices(),
+            "pose_correctives": model.info().has_pose_correctives,
+        });
+        report(&machine, "body.skin_full_mesh", &s, Some(2.0), extra);
+    }
+    if wanted("body.skin_full_mesh_dense_correctives") {
+        // The built-in body ships without pose correctives; official SMPL-X files have dense
+        // ones (V x 3 x 486). Fill them with small pseudo-random values to measure that cost.
+        let base = lingo_body::BodyModel::builtin();
+        let n = base.num_vertices() * 3 * 486;
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let pd: Vec<f32> = (0..n)
+            .map(|_| {
+                state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+                ((state >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 1e-3
+            })
+            .collect();
+        let model = base.with_posedirs(pd)?;
+        let pose: Vec<f64> =
+            (0..lingo_body::POSE_LEN).map(|i| 0.3 * ((i as f64) * 0.7).sin()).collect();
+        let params = lingo_body::BodyParams { betas: &[0.5], pose: &pose, trans: [0.0; 3] };
+        let mut ws = model.workspace();
+        model.skin_into(&params, &mut ws)?;
+        let s = Samples::measure(budget, || {
+            let _ = model.skin_into(black_box(&params), &mut ws);
+            black_box(ws.vertices());
+        });
+        let extra = serde_json::json!({
+            "model": "built-in with dense pose correctives",
+            "vertices": model.num_vertices(),
+            "pose_features": 486,
+        });
+        report(&machine, "body.skin_full_mesh_dense_correctives", &s, None, extra);
     }
     Ok(())
 }

@@ -118,7 +118,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         written.push((room_glb, "the room (glTF binary)"));
     }
     let body_glb = out.join("seated_body.glb");
-    write_seated_body(model, seat, seat_heading, &body_glb)?;
+    write_seated_body(model, seat, scene.spec.floor_y, seat_heading, &body_glb)?;
     written.push((body_glb, "the built-in body seated on the sofa, in room coordinates"));
 
     println!("\nOutputs in {}:", out.display());
@@ -204,6 +204,7 @@ fn sofa_center(scene: &Scene) -> Result<[f32; 3]> {
 fn write_seated_body(
     model: &BodyModel,
     seat: [f32; 3],
+    floor_y: f32,
     heading_deg: f32,
     out: &Path,
 ) -> Result<()> {
@@ -228,9 +229,12 @@ fn write_seated_body(
     let posed = model
         .skin(&BodyParams { betas: &[], pose: &pose, trans })
         .context("posing the built-in body")?;
+    // Seat heights and leg lengths differ: lift the body so that no foot goes through the floor.
+    let lowest = posed.vertices.iter().map(|v| v[1]).fold(f64::INFINITY, f64::min);
+    let lift = (f64::from(floor_y) - lowest).max(0.0);
     let body = TriMesh::new(
         "body",
-        posed.vertices.iter().map(|v| [v[0] as f32, v[1] as f32, v[2] as f32]).collect(),
+        posed.vertices.iter().map(|v| [v[0] as f32, (v[1] + lift) as f32, v[2] as f32]).collect(),
         model.faces().to_vec(),
     );
     lingo_scene::glb::write_glb(out, &[(body, [0.85, 0.55, 0.4, 1.0])])
