@@ -1,5 +1,8 @@
 //! The capture daemon: VICON and headset source adapters, time alignment, VR-to-VICON
 //! calibration, the crash-safe take recorder and the control server for the consoles.
 //!
-//! Not built yet: the capture-daemon and hardware-bridge issues fill this crate. It holds no
-//! code until then, so that nothing here pretends to work.
+//! Hardware bridges (VICON DataStream FFI, OpenXR) come in a later issue behind cargo features;
+//! everything here runs on replayed, imported or synthetic sources behind the same traits.
+
+pub mod clock;
+pub mod source;

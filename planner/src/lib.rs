@@ -1,4 +1,17 @@
-//! The Markov-chain motion planner (instruction sequences under constraints, with balanced
-//! motion-type counts) and task decomposition of complex instructions into stages.
+//! Instruction planning for capture sessions.
 //!
-//! Not built yet: the planner issue fills this crate.
+//! The capture daemon asks a [`Planner`] for the instruction that the actor's headset shows
+//! next. Today the instructions come from a file ([`scripted`]); the Markov-chain planner
+//! with balanced motion-type counts and task decomposition (the planner issue) implements
+//! the same trait.
+
+pub use lingo_schemas::Instruction;
+
+/// A source of instructions for a capture session, consulted when the controller advances.
+pub trait Planner: Send {
+    /// The next instruction, or `None` when the plan is exhausted.
+    fn next_instruction(&mut self) -> Option<Instruction>;
+    /// Up to `n` instructions that would follow, without consuming them (for the controller's
+    /// "upcoming" list).
+    fn upcoming(&self, n: usize) -> Vec<Instruction>;
+}
