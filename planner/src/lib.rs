@@ -5,7 +5,10 @@
 //! with balanced motion-type counts and task decomposition (the planner issue) implements
 //! the same trait.
 
+pub mod scripted;
+
 pub use lingo_schemas::Instruction;
+pub use scripted::{ScriptedPlanError, ScriptedPlanner};
 
 /// A source of instructions for a capture session, consulted when the controller advances.
 pub trait Planner: Send {

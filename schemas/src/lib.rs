@@ -18,6 +18,7 @@
 //! [`SchemaError::MissingVersion`].
 
 mod columns;
+pub mod control;
 pub mod error;
 pub mod event;
 pub mod hand;
@@ -29,6 +30,7 @@ pub mod validate;
 pub mod version;
 pub mod vicon;
 
+pub use control::{ClientBody, ClientMessage, ErrorCode, PROTOCOL_VERSION, Role, ServerMessage};
 pub use error::{ManifestError, SchemaError};
 pub use event::{CorrectionAction, EventKind, Instruction, LocomotionDirection, SessionEvent};
 pub use hand::Hand;
