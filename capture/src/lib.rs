@@ -6,3 +6,6 @@
 
 pub mod clock;
 pub mod source;
+pub mod control;
+pub mod daemon;
+pub mod session;

@@ -1,0 +1,213 @@
+//! The WebSocket control server: authenticates each console at the upgrade, then reads its
+//! JSON messages, hands accepted ones to the [`Session`] and forwards broadcasts (status,
+//! instructions, recorded events) to it.
+//!
+//! A refused upgrade gets HTTP 401 with the reason in the body. After the upgrade, nothing a
+//! client sends closes the connection or disturbs the recording: malformed JSON, unknown
+//! messages, oversize messages and wrong versions each get an `error` reply.
+
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::{Arc, Mutex};
+
+use futures_util::{SinkExt, StreamExt};
+use lingo_schemas::control::{MAX_CLIENT_MESSAGE_BYTES, ProtocolError, parse_client_message};
+use lingo_schemas::{ErrorCode, PROTOCOL_VERSION, Role, ServerMessage};
+use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::{broadcast, watch};
+use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::tungstenite::handshake::server::{ErrorResponse, Request, Response};
+use tokio_tungstenite::tungstenite::http::{StatusCode, header};
+use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
+
+use crate::clock::HostClock;
+use crate::control::auth::{Tokens, presented_token};
+use crate::session::Session;
+
+/// Largest frame the WebSocket layer itself accepts; larger than
+/// [`MAX_CLIENT_MESSAGE_BYTES`] so that an oversize message still gets a `too_large` reply
+/// instead of a dropped connection.
+pub const MAX_WS_MESSAGE_BYTES: usize = 1 << 20;
+
+/// What every connection shares.
+pub struct ServerShared {
+    /// The role tokens.
+    pub tokens: Tokens,
+    /// The session the messages act on.
+    pub session: Arc<Mutex<Session>>,
+    /// Broadcasts to every console (status, instructions, events).
+    pub broadcast: broadcast::Sender<ServerMessage>,
+    /// The host clock that stamps accepted messages.
+    pub clock: HostClock,
+    /// Consoles connected now.
+    pub clients: AtomicU32,
+}
+
+/// Accepts consoles on `listener` until `shutdown` turns true.
+pub async fn serve(
+    listener: TcpListener,
+    shared: Arc<ServerShared>,
+    mut shutdown: watch::Receiver<bool>,
+) {
+    loop {
+        tokio::select! {
+            accepted = listener.accept() => match accepted {
+                Ok((stream, peer)) => {
+                    let shared = shared.clone();
+                    let stop = shutdown.clone();
+                    tokio::spawn(async move { connection(stream, peer, shared, stop).await });
+                }
+                Err(e) => {
+                    tracing::warn!("accept failed: {e}");
+                    tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+                }
+            },
+            changed = shutdown.changed() => {
+                if changed.is_err() || *shutdown.borrow() {
+                    break;
+                }
+            }
+        }
+    }
+}
+
+/// Decides the role of an upgrade request, or the 401 reason.
+fn authenticate(tokens: &Tokens, request: &Request) -> Result<Role, &'static str> {
+    let authorization = request.headers().get(header::AUTHORIZATION).and_then(|v| v.to_str().ok());
+    let Some(token) = presented_token(authorization, request.uri().query()) else {
+        return Err("missing token: send 'Authorization: Bearer <token>' or '?token=<token>'");
+    };
+    tokens.role_of(&token).ok_or("wrong token")
+}
+
+fn unauthorized(reason: &str) -> ErrorResponse {
+    let mut resp = ErrorResponse::new(Some(reason.to_string()));
+    *resp.status_mut() = StatusCode::UNAUTHORIZED;
+    resp
+}
+
+async fn connection(
+    stream: TcpStream,
+    peer: SocketAddr,
+    shared: Arc<ServerShared>,
+    mut shutdown: watch::Receiver<bool>,
+) {
+    let _ = stream.set_nodelay(true);
+    let mut role = None;
+    let callback = |req: &Request, resp: Response| -> Result<Response, ErrorResponse> {
+        match authenticate(&shared.tokens, req) {
+            Ok(r) => {
+                role = Some(r);
+                Ok(resp)
+            }
+            Err(reason) => {
+                tracing::warn!(%peer, reason, "console refused");
+                Err(unauthorized(reason))
+            }
+        }
+    };
+    let config = WebSocketConfig::default().max_message_size(Some(MAX_WS_MESSAGE_BYTES));
+    let ws =
+        match tokio_tungstenite::accept_hdr_async_with_config(stream, callback, Some(config)).await
+        {
+            Ok(ws) => ws,
+            Err(e) => {
+                tracing::debug!(%peer, "handshake failed: {e}");
+                return;
+            }
+        };
+    let Some(role) = role else { return };
+    tracing::info!(%peer, role = role.as_str(), "console connected");
+    shared.clients.fetch_add(1, Ordering::Relaxed);
+    let mut rx = shared.broadcast.subscribe();
+    let (mut tx, mut incoming) = ws.split();
+    let instruction = lock(&shared.session).instruction_message();
+    let hello = [ServerMessage::Welcome { role, protocol: PROTOCOL_VERSION }, instruction];
+    let mut ok = true;
+    for m in &hello {
+        ok &= send(&mut tx, m).await;
+    }
+    while ok {
+        tokio::select! {
+            msg = incoming.next() => {
+                let Some(msg) = msg else { break };
+                let reply = match msg {
+                    Ok(Message::Text(text)) => Some(answer(&shared, role, text.as_str())),
+                    Ok(Message::Binary(bytes)) => Some(match std::str::from_utf8(&bytes) {
+                        Ok(text) => answer(&shared, role, text),
+                        Err(_) => ProtocolError {
+                            id: None,
+                            code: ErrorCode::BadJson,
+                            message: "binary message is not UTF-8 JSON".into(),
+                        }
+                        .to_reply(),
+                    }),
+                    Ok(Message::Close(_)) => break,
+                    Ok(_) => None,
+                    Err(e) => {
+                        tracing::debug!(%peer, "read failed: {e}");
+                        break;
+                    }
+                };
+                if let Some(reply) = reply {
+                    ok = send(&mut tx, &reply).await;
+                }
+            }
+            pushed = rx.recv() => match pushed {
+                Ok(m) => ok = send(&mut tx, &m).await,
+                Err(broadcast::error::RecvError::Lagged(n)) => {
+                    tracing::debug!(%peer, "console lagged, {n} broadcasts skipped");
+                }
+                Err(broadcast::error::RecvError::Closed) => break,
+            },
+            changed = shutdown.changed() => {
+                if changed.is_err() || *shutdown.borrow() {
+                    let _ = tx.send(Message::Close(None)).await;
+                    break;
+                }
+            }
+        }
+    }
+    shared.clients.fetch_sub(1, Ordering::Relaxed);
+    tracing::info!(%peer, role = role.as_str(), "console disconnected");
+}
+
+fn lock(session: &Mutex<Session>) -> std::sync::MutexGuard<'_, Session> {
+    // A poisoned session lock means a handler panicked; the state is still usable for the
+    // remaining consoles, and refusing everything would stop the take from being stopped.
+    session.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// The reply to one text message: parse, stamp on the host clock, act.
+fn answer(shared: &ServerShared, role: Role, text: &str) -> ServerMessage {
+    let host_ns = shared.clock.now_ns();
+    if text.len() > MAX_CLIENT_MESSAGE_BYTES {
+        // Checked before parsing so that a huge message costs no JSON work.
+        return ProtocolError {
+            id: None,
+            code: ErrorCode::TooLarge,
+            message: format!(
+                "message of {} bytes, at most {MAX_CLIENT_MESSAGE_BYTES}",
+                text.len()
+            ),
+        }
+        .to_reply();
+    }
+    match parse_client_message(text) {
+        Ok(msg) => lock(&shared.session).handle(role, msg, host_ns),
+        Err(e) => e.to_reply(),
+    }
+}
+
+async fn send<S>(tx: &mut S, msg: &ServerMessage) -> bool
+where
+    S: SinkExt<Message> + Unpin,
+{
+    match serde_json::to_string(msg) {
+        Ok(text) => tx.send(Message::text(text)).await.is_ok(),
+        Err(e) => {
+            tracing::error!("cannot encode server message: {e}");
+            true
+        }
+    }
+}

@@ -1,0 +1,733 @@
+//! The capture daemon: configuration, and the wiring of sources → take route → recorder plus
+//! the control server and its 10 Hz status broadcast.
+//!
+//! [`Daemon::start`] binds the server (127.0.0.1 unless told otherwise), writes the role
+//! tokens to a 0600 file, starts the sources on their runner threads and returns; the caller
+//! reads [`Daemon::addr`] and [`Daemon::token_file`] and then awaits [`Daemon::run`], which
+//! lasts until the shutdown future resolves (or, with `exit_when_sources_end`, until every
+//! finite source has ended), stops the running take cleanly and reports.
+//! [`run_daemon`] does both and prints `listening ws://ADDR` and `tokens PATH` on stdout.
+
+use std::collections::VecDeque;
+use std::future::Future;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use lingo_planner::{Planner, ScriptedPlanner};
+use lingo_schemas::control::SourceStatus;
+use lingo_schemas::{EventKind, ServerMessage, SourceInfo};
+use serde::{Deserialize, Serialize};
+use tokio::sync::{broadcast, watch};
+
+use crate::clock::HostClock;
+use crate::control::{ServerShared, Tokens};
+use crate::recorder::RecorderConfig;
+use crate::session::{FinishedTake, Session, SessionConfig, TakeRoute};
+use crate::source::replay::ReplaySpeed;
+use crate::source::runner::{RunnerConfig, SourceOutput, spawn_headset_source, spawn_marker_source};
+use crate::source::{HeadsetSource, MarkerSource};
+
+/// Period of the status broadcast (10 Hz).
+pub const STATUS_PERIOD: Duration = Duration::from_millis(100);
+
+/// Capacity of the broadcast channel to the consoles; a console that lags further loses the
+/// oldest messages, never stalls the daemon.
+pub const BROADCAST_CAPACITY: usize = 1024;
+
+/// Why the daemon could not start or run.
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    /// The configuration file could not be read or parsed.
+    #[error("config {file}: {message}")]
+    Config {
+        /// The file.
+        file: String,
+        /// What is wrong (key and expected value).
+        message: String,
+    },
+    /// A source spec is not one of the accepted forms.
+    #[error("bad {what} source '{spec}': expected {expected}")]
+    BadSpec {
+        /// `markers` or `headset`.
+        what: &'static str,
+        /// The spec given.
+        spec: String,
+        /// The accepted forms.
+        expected: &'static str,
+    },
+    /// A source could not be opened (file named in the message).
+    #[error("opening {what} source '{spec}': {message}")]
+    Source {
+        /// `markers` or `headset`.
+        what: &'static str,
+        /// The spec given.
+        spec: String,
+        /// What failed.
+        message: String,
+    },
+    /// The server could not bind.
+    #[error("binding {addr}: {source}")]
+    Bind {
+        /// Address asked for.
+        addr: SocketAddr,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// Tokens could not be generated or written.
+    #[error(transparent)]
+    Auth(#[from] crate::control::AuthError),
+    /// The planner file could not be loaded.
+    #[error(transparent)]
+    Plan(#[from] lingo_planner::ScriptedPlanError),
+    /// A take could not start or stop.
+    #[error(transparent)]
+    Session(#[from] crate::session::SessionError),
+}
+
+/// Where marker frames come from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum MarkerSpec {
+    /// The synthetic test source at this rate.
+    Synthetic {
+        /// Frame rate, Hz.
+        rate_hz: f64,
+    },
+    /// Replay of a recorded take's markers.
+    Replay(PathBuf),
+    /// A Character Studio Marker text file.
+    Csm(PathBuf),
+    /// A C3D file.
+    C3d(PathBuf),
+}
+
+const MARKER_FORMS: &str = "synthetic[:RATE_HZ] | replay:TAKE_DIR | csm:FILE | c3d:FILE";
+const HEADSET_FORMS: &str = "synthetic | replay:TAKE_DIR | none";
+
+impl FromStr for MarkerSpec {
+    type Err = DaemonError;
+    fn from_str(spec: &str) -> Result<Self, DaemonError> {
+        let bad = || DaemonError::BadSpec { what: "markers", spec: spec.into(), expected: MARKER_FORMS };
+        let (kind, arg) = match spec.split_once(':') {
+            Some((k, a)) => (k, Some(a)),
+            None => (spec, None),
+        };
+        match (kind, arg) {
+            ("synthetic", None) => Ok(MarkerSpec::Synthetic { rate_hz: 240.0 }),
+            ("synthetic", Some(rate)) => match rate.parse::<f64>() {
+                Ok(r) if r.is_finite() && r > 0.0 => Ok(MarkerSpec::Synthetic { rate_hz: r }),
+                _ => Err(bad()),
+            },
+            ("replay", Some(p)) if !p.is_empty() => Ok(MarkerSpec::Replay(p.into())),
+            ("csm", Some(p)) if !p.is_empty() => Ok(MarkerSpec::Csm(p.into())),
+            ("c3d", Some(p)) if !p.is_empty() => Ok(MarkerSpec::C3d(p.into())),
+            _ => Err(bad()),
+        }
+    }
+}
+
+/// Where headset samples come from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum HeadsetSpec {
+    /// The synthetic 90 Hz test source.
+    Synthetic,
+    /// Replay of a recorded take's headset stream.
+    Replay(PathBuf),
+    /// No headset.
+    None,
+}
+
+impl FromStr for HeadsetSpec {
+    type Err = DaemonError;
+    fn from_str(spec: &str) -> Result<Self, DaemonError> {
+        match spec.split_once(':') {
+            None if spec == "synthetic" => Ok(HeadsetSpec::Synthetic),
+            None if spec == "none" => Ok(HeadsetSpec::None),
+            Some(("replay", p)) if !p.is_empty() => Ok(HeadsetSpec::Replay(p.into())),
+            _ => Err(DaemonError::BadSpec {
+                what: "headset",
+                spec: spec.into(),
+                expected: HEADSET_FORMS,
+            }),
+        }
+    }
+}
+
+/// Recorder settings as written in a config file (milliseconds and bytes).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecorderSettings {
+    /// Flush and fsync interval, ms (default 50).
+    pub flush_interval_ms: u64,
+    /// Rotate a segment past this size, bytes.
+    pub segment_max_bytes: Option<u64>,
+    /// Rotate a segment past this age, s.
+    pub segment_max_age_s: Option<f64>,
+    /// Records the queue between sources and the writer holds.
+    pub queue_capacity: Option<usize>,
+}
+
+impl Default for RecorderSettings {
+    fn default() -> Self {
+        RecorderSettings {
+            flush_interval_ms: 50,
+            segment_max_bytes: None,
+            segment_max_age_s: None,
+            queue_capacity: None,
+        }
+    }
+}
+
+impl RecorderSettings {
+    /// The recorder's own configuration (its defaults where a setting is absent).
+    pub fn to_recorder_config(&self) -> RecorderConfig {
+        let mut cfg = RecorderConfig {
+            flush_interval: Duration::from_millis(self.flush_interval_ms.max(1)),
+            ..RecorderConfig::default()
+        };
+        if let Some(b) = self.segment_max_bytes {
+            cfg.segment_max_bytes = b;
+        }
+        if let Some(s) = self.segment_max_age_s
+            && s.is_finite()
+            && s > 0.0
+        {
+            cfg.segment_max_age = Duration::from_secs_f64(s);
+        }
+        if let Some(q) = self.queue_capacity {
+            cfg.queue_capacity = q.max(1);
+        }
+        cfg
+    }
+}
+
+/// Everything `lingo capture serve` can be told, from a TOML or JSON file and flags.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DaemonConfig {
+    /// Address of the control server; 127.0.0.1 with an OS-chosen port by default.
+    pub bind: SocketAddr,
+    /// Directory of the takes.
+    pub takes_dir: PathBuf,
+    /// Where the role tokens are written (0600); default `<takes_dir>/tokens.json`.
+    pub token_file: Option<PathBuf>,
+    /// Marker source: `synthetic[:RATE]`, `replay:TAKE`, `csm:FILE` or `c3d:FILE`.
+    pub markers: String,
+    /// Markers per frame of the synthetic source.
+    pub synthetic_markers: usize,
+    /// Headset source: `synthetic`, `replay:TAKE` or `none`.
+    pub headset: String,
+    /// Replay speed: `1` (real time), any factor `N`, or `max` (as fast as possible).
+    pub replay_speed: String,
+    /// Scene shown in the headset (for the manifest).
+    pub scene_id: String,
+    /// Pseudonymous actor id (for the manifest).
+    pub actor_id: String,
+    /// Marker layout name (for the manifest).
+    pub marker_layout: String,
+    /// JSON list of instructions for the scripted planner; none: no instructions.
+    pub planner: Option<PathBuf>,
+    /// Recorder settings.
+    pub recorder: RecorderSettings,
+    /// Start a take of this name at once (before the sources start, so it holds every frame).
+    pub auto_take: Option<String>,
+    /// Stop the take and exit once every source has ended (replays and files).
+    pub exit_when_sources_end: bool,
+    /// First reconnect wait of the source runners, ms.
+    pub reconnect_initial_ms: u64,
+}
+
+impl Default for DaemonConfig {
+    fn default() -> Self {
+        DaemonConfig {
+            bind: SocketAddr::from(([127, 0, 0, 1], 0)),
+            takes_dir: PathBuf::from("takes"),
+            token_file: None,
+            markers: "synthetic:240".into(),
+            synthetic_markers: 53,
+            headset: "synthetic".into(),
+            replay_speed: "1".into(),
+            scene_id: "synthetic".into(),
+            actor_id: "anonymous".into(),
+            marker_layout: "synthetic".into(),
+            planner: None,
+            recorder: RecorderSettings::default(),
+            auto_take: None,
+            exit_when_sources_end: false,
+            reconnect_initial_ms: 100,
+        }
+    }
+}
+
+impl DaemonConfig {
+    /// Reads a config file: TOML unless the name ends in `.json`. Unknown keys are errors.
+    pub fn load(path: &Path) -> Result<DaemonConfig, DaemonError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| DaemonError::Config { file: file.clone(), message: e.to_string() })?;
+        if path.extension().is_some_and(|e| e == "json") {
+            serde_json::from_str(&text)
+                .map_err(|e| DaemonError::Config { file, message: e.to_string() })
+        } else {
+            toml::from_str(&text).map_err(|e| DaemonError::Config { file, message: e.to_string() })
+        }
+    }
+
+    /// The tokens file path (the configured one, else `<takes_dir>/tokens.json`).
+    pub fn token_path(&self) -> PathBuf {
+        self.token_file.clone().unwrap_or_else(|| self.takes_dir.join("tokens.json"))
+    }
+}
+
+/// Parses a replay speed: `1`, a positive factor `N`, or `max` (as fast as possible).
+pub fn parse_speed(text: &str) -> Result<ReplaySpeed, DaemonError> {
+    ReplaySpeed::parse(text).ok_or_else(|| DaemonError::BadSpec {
+        what: "replay speed",
+        spec: text.into(),
+        expected: "1, a positive factor N, or max",
+    })
+}
+
+/// Live counters of one source, written by its sink on the runner thread.
+#[derive(Debug, Default)]
+pub struct SourceCounters {
+    name: String,
+    up: AtomicBool,
+    received: AtomicU64,
+    /// Last frame number + 1 (0: none yet).
+    last_frame_plus_one: AtomicU64,
+    gap_frames: AtomicU64,
+    late_frames: AtomicU64,
+}
+
+impl SourceCounters {
+    fn new(name: &str) -> SourceCounters {
+        SourceCounters { name: name.into(), ..SourceCounters::default() }
+    }
+
+    fn on_item(&self, frame: u64) {
+        self.received.fetch_add(1, Ordering::Relaxed);
+        self.last_frame_plus_one.store(frame.saturating_add(1), Ordering::Relaxed);
+    }
+
+    fn on_status(&self, kind: &EventKind) {
+        match kind {
+            EventKind::SourceUp { .. } => self.up.store(true, Ordering::Relaxed),
+            EventKind::SourceDown { .. } => self.up.store(false, Ordering::Relaxed),
+            EventKind::SourceGap { count, .. } => {
+                self.gap_frames.fetch_add(*count, Ordering::Relaxed);
+            }
+            EventKind::LateFrame { .. } => {
+                self.late_frames.fetch_add(1, Ordering::Relaxed);
+            }
+            _ => {}
+        }
+    }
+
+    fn snapshot(&self, rate_hz: f64) -> SourceStatus {
+        let last = self.last_frame_plus_one.load(Ordering::Relaxed);
+        SourceStatus {
+            name: self.name.clone(),
+            up: self.up.load(Ordering::Relaxed),
+            rate_hz,
+            received: self.received.load(Ordering::Relaxed),
+            last_frame: last.checked_sub(1),
+            gap_frames: self.gap_frames.load(Ordering::Relaxed),
+            late_frames: self.late_frames.load(Ordering::Relaxed),
+        }
+    }
+}
+
+/// What a daemon run did.
+#[derive(Debug, Clone)]
+pub struct DaemonReport {
+    /// The address the server was bound to.
+    pub addr: SocketAddr,
+    /// Takes recorded, in order.
+    pub takes: Vec<FinishedTake>,
+    /// Final source figures.
+    pub sources: Vec<SourceStatus>,
+}
+
+struct RunningSource {
+    counters: Arc<SourceCounters>,
+    thread: JoinHandle<()>,
+}
+
+/// A started daemon: server bound, tokens written, sources running.
+pub struct Daemon {
+    addr: SocketAddr,
+    token_file: PathBuf,
+    tokens: Tokens,
+    clock: HostClock,
+    session: Arc<Mutex<Session>>,
+    shared: Arc<ServerShared>,
+    sources: Vec<RunningSource>,
+    stop_sources: Arc<AtomicBool>,
+    stop_server: watch::Sender<bool>,
+    server: tokio::task::JoinHandle<()>,
+    exit_when_sources_end: bool,
+}
+
+fn open_marker_source(
+    cfg: &DaemonConfig,
+    spec: &MarkerSpec,
+) -> Result<Box<dyn MarkerSource>, DaemonError> {
+    let fail = |message: String| DaemonError::Source {
+        what: "markers",
+        spec: cfg.markers.clone(),
+        message,
+    };
+    Ok(match spec {
+        MarkerSpec::Synthetic { rate_hz } => {
+            Box::new(crate::source::synthetic::SyntheticMarkerSource::new(
+                crate::source::synthetic::SyntheticConfig {
+                    rate_hz: *rate_hz,
+                    markers: cfg.synthetic_markers,
+                    ..crate::source::synthetic::SyntheticConfig::default()
+                },
+            ))
+        }
+        MarkerSpec::Csm(path) => Box::new(
+            crate::source::csm::CsmMarkerSource::open(path).map_err(|e| fail(e.to_string()))?,
+        ),
+        MarkerSpec::C3d(path) => Box::new(
+            crate::source::c3d::C3dMarkerSource::open(path).map_err(|e| fail(e.to_string()))?,
+        ),
+        MarkerSpec::Replay(take) => {
+            let speed = parse_speed(&cfg.replay_speed)?;
+            Box::new(
+                crate::source::replay::ReplayMarkerSource::open(take, speed)
+                    .map_err(|e| fail(e.to_string()))?,
+            )
+        }
+    })
+}
+
+fn open_headset_source(
+    cfg: &DaemonConfig,
+    spec: &HeadsetSpec,
+) -> Result<Option<Box<dyn HeadsetSource>>, DaemonError> {
+    let fail = |message: String| DaemonError::Source {
+        what: "headset",
+        spec: cfg.headset.clone(),
+        message,
+    };
+    Ok(match spec {
+        HeadsetSpec::None => None,
+        HeadsetSpec::Synthetic => Some(Box::new(
+            crate::source::synthetic::SyntheticHeadsetSource::new(
+                crate::source::synthetic::SyntheticHeadsetConfig::default(),
+            ),
+        )),
+        HeadsetSpec::Replay(take) => {
+            let speed = parse_speed(&cfg.replay_speed)?;
+            Some(Box::new(
+                crate::source::replay::ReplayHeadsetSource::open(take, speed)
+                    .map_err(|e| fail(e.to_string()))?,
+            ))
+        }
+    })
+}
+
+fn sink_for(
+    counters: Arc<SourceCounters>,
+    route: TakeRoute,
+    broadcast: broadcast::Sender<ServerMessage>,
+) -> impl FnMut(SourceOutput) + Send + 'static {
+    let mut headset_index = 0u64;
+    move |out| match out {
+        SourceOutput::Vicon(frame) => {
+            counters.on_item(u64::from(frame.frame_number));
+            route.record_vicon(frame);
+        }
+        SourceOutput::Headset(sample) => {
+            counters.on_item(headset_index);
+            headset_index += 1;
+            route.record_headset(sample);
+        }
+        SourceOutput::Status(kind) => {
+            counters.on_status(&kind);
+            let origin = counters.name.clone();
+            if let Some(event) = route.record_event(&origin, kind) {
+                let _ = broadcast.send(ServerMessage::Event { event });
+            }
+        }
+    }
+}
+
+impl Daemon {
+    /// Binds the server, writes the tokens file, opens and starts the sources (and the
+    /// automatic take, if configured, before them).
+    pub async fn start(cfg: DaemonConfig) -> Result<Daemon, DaemonError> {
+        let marker_spec: MarkerSpec = cfg.markers.parse()?;
+        let headset_spec: HeadsetSpec = cfg.headset.parse()?;
+        let markers = open_marker_source(&cfg, &marker_spec)?;
+        let headset = open_headset_source(&cfg, &headset_spec)?;
+        let planner: Box<dyn Planner> = match &cfg.planner {
+            Some(path) => Box::new(ScriptedPlanner::from_json_file(path)?),
+            None => Box::new(ScriptedPlanner::new(Vec::new())),
+        };
+
+        let clock = HostClock::new();
+        let listener = tokio::net::TcpListener::bind(cfg.bind)
+            .await
+            .map_err(|source| DaemonError::Bind { addr: cfg.bind, source })?;
+        let addr =
+            listener.local_addr().map_err(|source| DaemonError::Bind { addr: cfg.bind, source })?;
+        let tokens = Tokens::generate()?;
+        let token_file = cfg.token_path();
+        tokens.write_file(&token_file)?;
+
+        let mut infos: Vec<SourceInfo> = vec![markers.info()];
+        if let Some(h) = &headset {
+            infos.push(h.info());
+        }
+        let (broadcast, _) = broadcast::channel(BROADCAST_CAPACITY);
+        let route = TakeRoute::new(clock.clone());
+        let session_cfg = SessionConfig {
+            takes_dir: cfg.takes_dir.clone(),
+            scene_id: cfg.scene_id.clone(),
+            actor_id: cfg.actor_id.clone(),
+            marker_layout: cfg.marker_layout.clone(),
+            sources: infos,
+            planner_seed: 0,
+            recorder: cfg.recorder.to_recorder_config(),
+        };
+        let session = Arc::new(Mutex::new(Session::new(
+            session_cfg,
+            clock.clone(),
+            planner,
+            route.clone(),
+            broadcast.clone(),
+        )));
+        if let Some(name) = &cfg.auto_take {
+            lock(&session).start_take(name, crate::session::DAEMON_ORIGIN)?;
+        }
+
+        let stop_sources = Arc::new(AtomicBool::new(false));
+        let runner_cfg = RunnerConfig {
+            backoff_initial: Duration::from_millis(cfg.reconnect_initial_ms.max(1)),
+            ..RunnerConfig::default()
+        };
+        let mut sources = Vec::new();
+        let counters = Arc::new(SourceCounters::new(&markers.info().name));
+        let thread = spawn_marker_source(
+            markers,
+            clock.clone(),
+            sink_for(counters.clone(), route.clone(), broadcast.clone()),
+            runner_cfg.clone(),
+            stop_sources.clone(),
+        );
+        sources.push(RunningSource { counters, thread });
+        if let Some(h) = headset {
+            let counters = Arc::new(SourceCounters::new(&h.info().name));
+            let thread = spawn_headset_source(
+                h,
+                clock.clone(),
+                sink_for(counters.clone(), route.clone(), broadcast.clone()),
+                runner_cfg,
+                stop_sources.clone(),
+            );
+            sources.push(RunningSource { counters, thread });
+        }
+
+        let shared = Arc::new(ServerShared {
+            tokens: tokens.clone(),
+            session: session.clone(),
+            broadcast,
+            clock: clock.clone(),
+            clients: Default::default(),
+        });
+        let (stop_server, stop_rx) = watch::channel(false);
+        let server = tokio::spawn(crate::control::serve(listener, shared.clone(), stop_rx));
+        tracing::info!(%addr, "control server listening");
+        Ok(Daemon {
+            addr,
+            token_file,
+            tokens,
+            clock,
+            session,
+            shared,
+            sources,
+            stop_sources,
+            stop_server,
+            server,
+            exit_when_sources_end: cfg.exit_when_sources_end,
+        })
+    }
+
+    /// The bound address of the control server.
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// The tokens file.
+    pub fn token_file(&self) -> &Path {
+        &self.token_file
+    }
+
+    /// The role tokens.
+    pub fn tokens(&self) -> &Tokens {
+        &self.tokens
+    }
+
+    /// The session (for in-process control, e.g. a replay's automatic take).
+    pub fn session(&self) -> Arc<Mutex<Session>> {
+        self.session.clone()
+    }
+
+    /// The status report now (sources with their rates over `rates`).
+    fn status(&self, rates: &[f64]) -> ServerMessage {
+        let session = lock(&self.session);
+        let (take, recorder) = session.status();
+        ServerMessage::Status(lingo_schemas::control::StatusReport {
+            host_ns: self.clock.now_ns(),
+            take,
+            sources: self
+                .sources
+                .iter()
+                .zip(rates.iter().copied().chain(std::iter::repeat(0.0)))
+                .map(|(s, r)| s.counters.snapshot(r))
+                .collect(),
+            recorder,
+            instruction: session.current_instruction().cloned(),
+            calibration: None,
+            clients: self.shared.clients.load(Ordering::Relaxed),
+        })
+    }
+
+    /// Broadcasts status at 10 Hz until `shutdown` resolves (or every source ended, when so
+    /// configured); then stops the take, the sources and the server.
+    pub async fn run(self, shutdown: impl Future<Output = ()>) -> Result<DaemonReport, DaemonError> {
+        tokio::pin!(shutdown);
+        let mut ticker = tokio::time::interval(STATUS_PERIOD);
+        ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        // (host time, received count) per source over the last second, for the rates.
+        let mut history: Vec<VecDeque<(i64, u64)>> = vec![VecDeque::new(); self.sources.len()];
+        loop {
+            tokio::select! {
+                () = &mut shutdown => break,
+                _ = ticker.tick() => {
+                    let now = self.clock.now_ns();
+                    let mut rates = Vec::with_capacity(self.sources.len());
+                    for (s, h) in self.sources.iter().zip(history.iter_mut()) {
+                        let n = s.counters.received.load(Ordering::Relaxed);
+                        h.push_back((now, n));
+                        while h.len() > 11 {
+                            h.pop_front();
+                        }
+                        let rate = match (h.front(), h.back()) {
+                            (Some(&(t0, n0)), Some(&(t1, n1))) if t1 > t0 => {
+                                (n1 - n0) as f64 * 1e9 / (t1 - t0) as f64
+                            }
+                            _ => 0.0,
+                        };
+                        rates.push(rate);
+                    }
+                    let _ = self.shared.broadcast.send(self.status(&rates));
+                    if self.exit_when_sources_end
+                        && self.sources.iter().all(|s| s.thread.is_finished())
+                    {
+                        tracing::info!("every source ended");
+                        break;
+                    }
+                }
+            }
+        }
+        self.shutdown()
+    }
+
+    fn shutdown(self) -> Result<DaemonReport, DaemonError> {
+        self.stop_sources.store(true, Ordering::Relaxed);
+        let mut finals = Vec::new();
+        for s in self.sources {
+            if s.thread.join().is_err() {
+                tracing::error!(source = s.counters.name, "source thread panicked");
+            }
+            finals.push(s.counters.snapshot(0.0));
+        }
+        let result = {
+            let mut session = lock(&self.session);
+            if session.running_take().is_some() {
+                session.stop_take(crate::session::DAEMON_ORIGIN).map(|_| ())
+            } else {
+                Ok(())
+            }
+        };
+        let _ = self.stop_server.send(true);
+        self.server.abort();
+        let takes = lock(&self.session).finished_takes().to_vec();
+        result?;
+        Ok(DaemonReport { addr: self.addr, takes, sources: finals })
+    }
+}
+
+fn lock(session: &Mutex<Session>) -> std::sync::MutexGuard<'_, Session> {
+    // A poisoned lock means a console handler panicked; stopping the take cleanly matters more.
+    session.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Starts the daemon, prints `listening ws://ADDR` and `tokens PATH` (one line each, for
+/// consoles and scripts) and runs it until `shutdown` resolves.
+pub async fn run_daemon(
+    cfg: DaemonConfig,
+    shutdown: impl Future<Output = ()>,
+) -> Result<DaemonReport, DaemonError> {
+    let daemon = Daemon::start(cfg).await?;
+    println!("listening ws://{}", daemon.addr());
+    println!("tokens {}", daemon.token_file().display());
+    if let Some((take_id, dir)) = lock(&daemon.session).running_take() {
+        println!("take {take_id} {}", dir.display());
+    }
+    use std::io::Write;
+    let _ = std::io::stdout().flush();
+    daemon.run(shutdown).await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn specs_parse_and_bad_ones_name_the_forms() {
+        assert_eq!("synthetic".parse::<MarkerSpec>().unwrap(), MarkerSpec::Synthetic { rate_hz: 240.0 });
+        assert_eq!(
+            "synthetic:2000".parse::<MarkerSpec>().unwrap(),
+            MarkerSpec::Synthetic { rate_hz: 2000.0 }
+        );
+        assert_eq!("csm:/a/b.csm".parse::<MarkerSpec>().unwrap(), MarkerSpec::Csm("/a/b.csm".into()));
+        assert_eq!("replay:t".parse::<MarkerSpec>().unwrap(), MarkerSpec::Replay("t".into()));
+        let err = "synthetic:-3".parse::<MarkerSpec>().unwrap_err().to_string();
+        assert!(err.contains("synthetic[:RATE_HZ]"), "{err}");
+        assert!("vicon:x".parse::<MarkerSpec>().is_err());
+        assert_eq!("none".parse::<HeadsetSpec>().unwrap(), HeadsetSpec::None);
+        assert_eq!("replay:t".parse::<HeadsetSpec>().unwrap(), HeadsetSpec::Replay("t".into()));
+        assert!("openxr".parse::<HeadsetSpec>().is_err());
+        assert_eq!(parse_speed("max").unwrap(), ReplaySpeed::Max);
+        assert_eq!(parse_speed("4").unwrap(), ReplaySpeed::Factor(4.0));
+        assert!(parse_speed("0").is_err());
+    }
+
+    #[test]
+    fn config_defaults_to_loopback_and_files_override() {
+        let d = DaemonConfig::default();
+        assert!(d.bind.ip().is_loopback());
+        let dir = tempfile::tempdir().unwrap();
+        let toml_path = dir.path().join("c.toml");
+        std::fs::write(&toml_path, "markers = \"synthetic:100\"\n[recorder]\nflush_interval_ms = 20\n").unwrap();
+        let c = DaemonConfig::load(&toml_path).unwrap();
+        assert_eq!(c.markers, "synthetic:100");
+        assert_eq!(c.recorder.flush_interval_ms, 20);
+        assert_eq!(c.bind, d.bind);
+        let json_path = dir.path().join("c.json");
+        std::fs::write(&json_path, r#"{"headset": "none", "colour": 3}"#).unwrap();
+        let err = DaemonConfig::load(&json_path).unwrap_err().to_string();
+        assert!(err.contains("c.json") && err.contains("colour"), "{err}");
+        assert_eq!(c.token_path(), PathBuf::from("takes/tokens.json"));
+    }
+}
