@@ -4,8 +4,10 @@
 //! Hardware bridges (VICON DataStream FFI, OpenXR) come in a later issue behind cargo features;
 //! everything here runs on replayed, imported or synthetic sources behind the same traits.
 
+pub mod align;
 pub mod clock;
 pub mod source;
 pub mod control;
 pub mod daemon;
+pub mod hub;
 pub mod session;

@@ -7,6 +7,13 @@
 //! connect, reconnect with backoff, status events (up, down, gap, late) and the hand-off to the
 //! daemon through a non-blocking fan-out, so that a slow consumer never stalls a source.
 
+pub mod c3d;
+pub mod csm;
+pub mod playback;
+pub mod replay;
+pub mod runner;
+pub mod synthetic;
+
 use lingo_schemas::{HeadsetSample, SourceInfo, ViconFrame};
 
 use crate::clock::HostClock;

@@ -1,0 +1,408 @@
+//! The Character Studio Marker (CSM) text format as a marker source.
+//!
+//! A CSM file is a header of `$Key value` lines (`$Filename`, `$Date`, `$Time`, `$Actor`,
+//! `$Comments` with text on the following lines, `$FirstFrame`, `$LastFrame`, `$Spine`,
+//! `$Rate`), then `$Order` followed by the marker names (on one or several lines), then
+//! `$Points` followed by one row per frame: the frame number and `x y z` per marker, in
+//! millimetres. A marker without data is written `DROPOUT` (one token, or three).
+//!
+//! The file becomes one subject named after `$Actor` (or the file stem). Errors name the file,
+//! the line and the field.
+
+use std::collections::HashSet;
+use std::path::Path;
+
+use lingo_schemas::{SourceInfo, ViconFrame};
+
+use crate::clock::HostClock;
+use crate::source::playback::{MarkerTable, MarkerTablePlayer};
+use crate::source::{MarkerSource, SourceError};
+
+/// What is wrong with a CSM file.
+#[derive(Debug, thiserror::Error)]
+pub enum CsmError {
+    /// The file could not be read.
+    #[error("{file}: {err}")]
+    Io {
+        /// The file.
+        file: String,
+        /// The error.
+        err: std::io::Error,
+    },
+    /// A header line or field is malformed or missing.
+    #[error("{file}:{line}: header field {field}: {message}")]
+    Header {
+        /// The file.
+        file: String,
+        /// 1-based line (0 when a field is missing altogether).
+        line: usize,
+        /// The `$` field.
+        field: String,
+        /// What was expected.
+        message: String,
+    },
+    /// A data row is malformed.
+    #[error("{file}:{line}: frame row, field {field}: {message}")]
+    Row {
+        /// The file.
+        file: String,
+        /// 1-based line.
+        line: usize,
+        /// The column: `frame`, a marker name with its axis, or `columns`.
+        field: String,
+        /// What was expected.
+        message: String,
+    },
+}
+
+/// The header of a CSM file, as written.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CsmHeader {
+    /// `$Filename`.
+    pub filename: Option<String>,
+    /// `$Date`.
+    pub date: Option<String>,
+    /// `$Time`.
+    pub time: Option<String>,
+    /// `$Actor`.
+    pub actor: Option<String>,
+    /// `$Comments` text (lines joined with `\n`).
+    pub comments: Option<String>,
+    /// `$FirstFrame`.
+    pub first_frame: Option<u32>,
+    /// `$LastFrame`.
+    pub last_frame: Option<u32>,
+    /// `$Spine`.
+    pub spine: Option<String>,
+    /// `$Rate`, Hz.
+    pub rate_hz: f64,
+}
+
+/// A parsed CSM file: its header and the marker table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CsmFile {
+    /// The header fields.
+    pub header: CsmHeader,
+    /// The markers, one subject.
+    pub table: MarkerTable,
+}
+
+#[derive(PartialEq)]
+enum Section {
+    Header,
+    Comments,
+    Order,
+    Points,
+}
+
+impl CsmFile {
+    /// Reads and parses a CSM file.
+    pub fn load(path: &Path) -> Result<CsmFile, CsmError> {
+        let file = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|err| CsmError::Io { file: file.clone(), err })?;
+        let text = String::from_utf8_lossy(&bytes);
+        let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        CsmFile::parse(&text, &file, &stem)
+    }
+
+    /// Parses CSM text; `file` names it in errors and `stem` is the subject name fallback.
+    pub fn parse(text: &str, file: &str, stem: &str) -> Result<CsmFile, CsmError> {
+        let header_err = |line: usize, field: &str, message: String| CsmError::Header {
+            file: file.to_string(),
+            line,
+            field: field.to_string(),
+            message,
+        };
+        let mut header = CsmHeader::default();
+        let mut rate: Option<f64> = None;
+        let mut names: Vec<String> = Vec::new();
+        let mut order_line = 0usize;
+        let mut comments: Vec<String> = Vec::new();
+        let mut section = Section::Header;
+        let mut frame_numbers: Vec<u32> = Vec::new();
+        let mut positions: Vec<Option<[f64; 3]>> = Vec::new();
+        let mut points_line = 0usize;
+
+        for (i, raw) in text.lines().enumerate() {
+            let line_no = i + 1;
+            let line = raw.trim();
+            if section == Section::Points {
+                if line.is_empty() {
+                    continue;
+                }
+                if line.starts_with('$') {
+                    return Err(header_err(
+                        line_no,
+                        line,
+                        "no header field may follow $Points".into(),
+                    ));
+                }
+                let n = parse_row(line, line_no, file, &names, &mut positions)?;
+                if let Some(&prev) = frame_numbers.last()
+                    && n <= prev
+                {
+                    return Err(CsmError::Row {
+                        file: file.into(),
+                        line: line_no,
+                        field: "frame".into(),
+                        message: format!("frame number {n} does not increase (previous {prev})"),
+                    });
+                }
+                frame_numbers.push(n);
+                continue;
+            }
+            if let Some(rest) = line.strip_prefix('$') {
+                let (key, value) = match rest.split_once(char::is_whitespace) {
+                    Some((k, v)) => (k, v.trim()),
+                    None => (rest, ""),
+                };
+                let field = format!("${key}");
+                let text_value = || (!value.is_empty()).then(|| value.to_string());
+                let number = |what: &str| -> Result<u32, CsmError> {
+                    value.parse::<u32>().map_err(|_| {
+                        header_err(line_no, &field, format!("expected {what}, found '{value}'"))
+                    })
+                };
+                section = Section::Header;
+                match key.to_ascii_lowercase().as_str() {
+                    "filename" => header.filename = text_value(),
+                    "date" => header.date = text_value(),
+                    "time" => header.time = text_value(),
+                    "actor" => header.actor = text_value(),
+                    "spine" => header.spine = text_value(),
+                    "comments" => {
+                        if !value.is_empty() {
+                            comments.push(value.to_string());
+                        }
+                        section = Section::Comments;
+                    }
+                    "firstframe" => header.first_frame = Some(number("a frame number")?),
+                    "lastframe" => header.last_frame = Some(number("a frame number")?),
+                    "rate" => {
+                        let r = value.parse::<f64>().ok().filter(|r| r.is_finite() && *r > 0.0);
+                        let Some(r) = r else {
+                            return Err(header_err(
+                                line_no,
+                                &field,
+                                format!("expected a positive rate in Hz, found '{value}'"),
+                            ));
+                        };
+                        rate = Some(r);
+                    }
+                    "order" => {
+                        order_line = line_no;
+                        names.extend(value.split_whitespace().map(str::to_string));
+                        section = Section::Order;
+                    }
+                    "points" => {
+                        if rate.is_none() {
+                            return Err(header_err(0, "$Rate", "missing before $Points".into()));
+                        }
+                        if names.is_empty() {
+                            return Err(header_err(
+                                line_no,
+                                "$Order",
+                                "no marker names before $Points".into(),
+                            ));
+                        }
+                        let mut seen = HashSet::new();
+                        for name in &names {
+                            if !seen.insert(name.as_str()) {
+                                return Err(header_err(
+                                    order_line,
+                                    "$Order",
+                                    format!("marker name '{name}' appears twice"),
+                                ));
+                            }
+                        }
+                        points_line = line_no;
+                        section = Section::Points;
+                    }
+                    _ => {
+                        return Err(header_err(
+                            line_no,
+                            &field,
+                            "unknown header field (expected $Filename, $Date, $Time, $Actor, \
+                             $Comments, $FirstFrame, $LastFrame, $Spine, $Rate, $Order or $Points)"
+                                .into(),
+                        ));
+                    }
+                }
+                continue;
+            }
+            match section {
+                Section::Comments => comments.push(line.to_string()),
+                Section::Order => names.extend(line.split_whitespace().map(str::to_string)),
+                _ if line.is_empty() => {}
+                _ => {
+                    return Err(header_err(
+                        line_no,
+                        "header",
+                        format!("expected a '$' header field, found '{}'", truncate(line)),
+                    ));
+                }
+            }
+        }
+        if section != Section::Points {
+            return Err(header_err(0, "$Points", "missing: the file has no frame data".into()));
+        }
+        if frame_numbers.is_empty() {
+            return Err(header_err(points_line, "$Points", "no frame rows follow".into()));
+        }
+        // Comments keep their inner blank lines but not the blank lines before the next field.
+        while comments.last().is_some_and(|c| c.is_empty()) {
+            comments.pop();
+        }
+        header.comments = (!comments.is_empty()).then(|| comments.join("\n"));
+        header.rate_hz = rate.unwrap_or(0.0);
+        let subject = header.actor.clone().unwrap_or_else(|| stem.to_string());
+        let table = MarkerTable {
+            file: file.to_string(),
+            subject,
+            rate_hz: header.rate_hz,
+            units: "mm".into(),
+            marker_names: names,
+            frame_numbers,
+            positions,
+        };
+        Ok(CsmFile { header, table })
+    }
+}
+
+fn truncate(s: &str) -> String {
+    s.chars().take(40).collect()
+}
+
+fn is_dropout(token: &str) -> bool {
+    token.eq_ignore_ascii_case("DROPOUT")
+}
+
+/// Parses one frame row into `out` (one entry per marker); returns the frame number.
+fn parse_row(
+    line: &str,
+    line_no: usize,
+    file: &str,
+    names: &[String],
+    out: &mut Vec<Option<[f64; 3]>>,
+) -> Result<u32, CsmError> {
+    let err = |field: String, message: String| CsmError::Row {
+        file: file.to_string(),
+        line: line_no,
+        field,
+        message,
+    };
+    let mut tokens = line.split_whitespace().peekable();
+    let first = tokens.next().unwrap_or_default();
+    let frame = first
+        .parse::<u32>()
+        .map_err(|_| err("frame".into(), format!("expected a frame number, found '{first}'")))?;
+    for (m, name) in names.iter().enumerate() {
+        let Some(tok) = tokens.next() else {
+            return Err(err(
+                name.clone(),
+                format!(
+                    "frame {frame}: missing marker '{name}' (marker {} of {}): the row ends",
+                    m + 1,
+                    names.len()
+                ),
+            ));
+        };
+        if is_dropout(tok) {
+            // Either one DROPOUT for the marker or one per coordinate.
+            if tokens.peek().is_some_and(|t| is_dropout(t)) {
+                tokens.next();
+                if !tokens.next().is_some_and(is_dropout) {
+                    return Err(err(
+                        name.clone(),
+                        format!("frame {frame}: expected one or three DROPOUT tokens"),
+                    ));
+                }
+            }
+            out.push(None);
+            continue;
+        }
+        let mut xyz = [0.0f64; 3];
+        for (axis, value) in xyz.iter_mut().enumerate() {
+            let tok = if axis == 0 { Some(tok) } else { tokens.next() };
+            let axis_name = ["x", "y", "z"][axis];
+            let Some(tok) = tok else {
+                return Err(err(
+                    format!("{name}.{axis_name}"),
+                    format!("frame {frame}: missing marker '{name}' {axis_name}: the row ends"),
+                ));
+            };
+            *value = tok.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
+                err(
+                    format!("{name}.{axis_name}"),
+                    format!("frame {frame}: expected a number, found '{tok}'"),
+                )
+            })?;
+        }
+        out.push(Some(xyz));
+    }
+    let extra = tokens.count();
+    if extra > 0 {
+        return Err(err(
+            "columns".into(),
+            format!(
+                "frame {frame}: wrong column count: {extra} values more than the {} markers of $Order hold",
+                names.len()
+            ),
+        ));
+    }
+    Ok(frame)
+}
+
+/// A CSM file played as a marker source at its `$Rate`.
+#[derive(Debug, Clone)]
+pub struct CsmMarkerSource {
+    player: MarkerTablePlayer,
+    header: CsmHeader,
+}
+
+impl CsmMarkerSource {
+    /// Opens a CSM file, paced at its rate.
+    pub fn open(path: &Path) -> Result<CsmMarkerSource, CsmError> {
+        Self::open_with(path, true)
+    }
+
+    /// Opens a CSM file; `pace == false` plays it as fast as it is pulled.
+    pub fn open_with(path: &Path, pace: bool) -> Result<CsmMarkerSource, CsmError> {
+        let csm = CsmFile::load(path)?;
+        Ok(Self::from_file(csm, pace))
+    }
+
+    /// Plays an already parsed file.
+    pub fn from_file(csm: CsmFile, pace: bool) -> CsmMarkerSource {
+        let name = format!("csm:{}", csm.table.subject);
+        CsmMarkerSource {
+            player: MarkerTablePlayer::new(csm.table, &name, pace),
+            header: csm.header,
+        }
+    }
+
+    /// The file's header.
+    pub fn header(&self) -> &CsmHeader {
+        &self.header
+    }
+
+    /// The markers being played.
+    pub fn table(&self) -> &MarkerTable {
+        self.player.table()
+    }
+}
+
+impl MarkerSource for CsmMarkerSource {
+    fn info(&self) -> SourceInfo {
+        self.player.info()
+    }
+
+    fn connect(&mut self, clock: &HostClock) -> Result<(), SourceError> {
+        self.player.connect(clock);
+        Ok(())
+    }
+
+    fn next_frame(&mut self, clock: &HostClock) -> Result<Option<ViconFrame>, SourceError> {
+        self.player.next_frame(clock)
+    }
+}
