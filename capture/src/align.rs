@@ -175,8 +175,9 @@ fn median(values: &mut [f64]) -> f64 {
     if values.is_empty() {
         return 0.0;
     }
-    values.sort_by(f64::total_cmp);
-    values[values.len() / 2]
+    // Selection, not a full sort: the window may hold tens of thousands of samples.
+    let mid = values.len() / 2;
+    *values.select_nth_unstable_by(mid, f64::total_cmp).1
 }
 
 fn fit_lower_envelope(
@@ -218,7 +219,9 @@ fn fit_lower_envelope(
     for _ in 0..4 {
         let mut order: Vec<(f64, (f64, f64))> =
             pts.iter().map(|&(x, y)| (y - a - b * x, (x, y))).collect();
-        order.sort_by(|p, q| p.0.total_cmp(&q.0));
+        if keep < order.len() {
+            order.select_nth_unstable_by(keep - 1, |p, q| p.0.total_cmp(&q.0));
+        }
         let low: Vec<(f64, f64)> = order.iter().take(keep).map(|o| o.1).collect();
         match least_squares(&low) {
             Some(l) => (a, b) = l,

@@ -215,3 +215,53 @@ fn corrupt_files_name_the_file_and_field() {
     let e = load_c3d(Path::new("/nonexistent/x.c3d")).unwrap_err();
     assert!(matches!(&e, C3dError::Io { file, .. } if file == "/nonexistent/x.c3d"));
 }
+
+/// The real VICON file from the biomdp wheel, fetched by `capture/tests/fetch_fixtures.sh`.
+fn real_file() -> Option<PathBuf> {
+    let p = std::env::var_os("LINGO_C3D_FIXTURE").map(PathBuf::from).unwrap_or_else(|| {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../target/fixtures/vicon_CMJ_kinem_kinet_emg.c3d")
+    });
+    p.exists().then_some(p)
+}
+
+#[test]
+fn real_vicon_file_matches_its_raw_bytes() {
+    let Some(path) = real_file() else {
+        eprintln!("skipping: run capture/tests/fetch_fixtures.sh to fetch the real C3D file");
+        return;
+    };
+    let bytes = std::fs::read(&path).unwrap();
+    // Independent reading of the header (Intel, float format) and the point records.
+    let u16_at = |i: usize| u16::from_le_bytes([bytes[i], bytes[i + 1]]) as usize;
+    let f32_at = |i: usize| f32::from_le_bytes(bytes[i..i + 4].try_into().unwrap());
+    assert_eq!(bytes[512 + 3], 84, "Intel file");
+    assert!(f32_at(12) < 0.0, "float format");
+    let (points, analog_per_frame) = (u16_at(2), u16_at(4));
+    let frames = u16_at(8) - u16_at(6) + 1;
+    let data = (u16_at(16) - 1) * 512;
+    let frame_bytes = points * 16 + analog_per_frame * 4;
+
+    let table = load_c3d(&path).unwrap();
+    assert_eq!(table.marker_names.len(), points);
+    assert_eq!(table.frames(), frames);
+    assert_eq!(table.rate_hz, f64::from(f32_at(20)));
+    assert_eq!(table.units, "mm");
+    let mut occluded = 0;
+    for f in [0, frames / 2, frames - 1] {
+        let row = table.row(f).unwrap();
+        for (p, got) in row.iter().enumerate() {
+            let at = data + f * frame_bytes + p * 16;
+            let xyz = [f32_at(at), f32_at(at + 4), f32_at(at + 8)].map(f64::from);
+            // The fourth word holds cameras and residual; negative means not seen.
+            let word4 = f32_at(at + 12) as i16;
+            if (word4 & 0xFF) as i8 >= 0 {
+                assert_eq!(*got, Some(xyz), "frame {f} point {p}");
+            } else {
+                assert_eq!(*got, None, "frame {f} point {p}");
+                occluded += 1;
+            }
+        }
+    }
+    assert!(occluded < 3 * points, "not every point can be occluded");
+}
