@@ -6,8 +6,12 @@
 
 pub mod align;
 pub mod clock;
-pub mod source;
 pub mod control;
 pub mod daemon;
 pub mod hub;
+pub mod recorder;
+pub mod repair;
 pub mod session;
+pub mod source;
+pub mod take;
+pub mod validate;

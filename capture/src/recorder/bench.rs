@@ -1,0 +1,239 @@
+//! The recorder benchmark behind `lingo bench capture`: synthetic VICON frames (one subject,
+//! `markers` labeled markers) at `marker_rate_hz` plus headset samples at `headset_hz` and one
+//! console event per second, paced on the host clock by one producer thread, through the real
+//! recorder into a real take directory. Reports frames offered, written and lost, source-to-
+//! durable latency (host receive stamp to `fsync` done), CPU seconds per second and bytes per
+//! second.
+
+use std::path::Path;
+use std::time::Duration;
+
+use lingo_schemas::{
+    ActorInfo, EventKind, HeadsetSample, LabeledMarker, LocationFlags, SCHEMA_VERSION,
+    SessionEvent, SourceInfo, SourceKind, SubjectFrame, TakeManifest, ViconFrame,
+};
+use serde::Serialize;
+
+use super::{LatencySummary, Recorder, RecorderConfig, RecorderError, process_cpu_seconds};
+use crate::clock::HostClock;
+
+/// What one benchmark run measured.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RecorderBenchReport {
+    /// Requested duration, s.
+    pub seconds: f64,
+    /// Measured duration from first offer to the end of `stop`, s.
+    pub elapsed_s: f64,
+    /// VICON rate, Hz.
+    pub marker_rate_hz: f64,
+    /// Labeled markers per frame.
+    pub markers: usize,
+    /// Headset rate, Hz.
+    pub headset_hz: f64,
+    /// The recorder's flush interval, ms.
+    pub flush_interval_ms: f64,
+    /// VICON frames offered to the recorder.
+    pub frames_offered: u64,
+    /// VICON frames durable in the take.
+    pub frames_written: u64,
+    /// Frames offered but not written (must be 0).
+    pub frames_lost: u64,
+    /// Headset samples offered.
+    pub headset_offered: u64,
+    /// Headset samples written.
+    pub headset_written: u64,
+    /// Events written (console events plus recorder events).
+    pub events_written: u64,
+    /// Source-to-durable latency of frames and samples.
+    pub latency: LatencySummary,
+    /// Frames whose offer happened more than one frame period after its due time (the
+    /// producer, not the recorder, fell behind).
+    pub late_offers: u64,
+    /// Process CPU seconds per wall second (producer thread included).
+    pub cpu_s_per_s: f64,
+    /// Writer thread CPU seconds per wall second.
+    pub writer_cpu_s_per_s: Option<f64>,
+    /// Segment bytes written per second.
+    pub bytes_per_s: f64,
+    /// Disk stalls seen.
+    pub disk_stalls: u64,
+}
+
+/// The manifest of a benchmark take.
+pub fn bench_manifest(
+    take_id: &str,
+    marker_rate_hz: f64,
+    headset_hz: f64,
+    clock: &HostClock,
+) -> TakeManifest {
+    TakeManifest {
+        schema_version: SCHEMA_VERSION.to_string(),
+        take_id: take_id.to_string(),
+        scene_id: "bench".into(),
+        actor: ActorInfo { id: "synthetic".into(), height_m: None, notes: None },
+        marker_layout: "synthetic".into(),
+        sources: vec![
+            SourceInfo {
+                name: "vicon".into(),
+                kind: SourceKind::Simulated,
+                frame: "vicon_z_up_mm".into(),
+                units: "mm".into(),
+                nominal_rate_hz: Some(marker_rate_hz),
+            },
+            SourceInfo {
+                name: "headset".into(),
+                kind: SourceKind::Headset,
+                frame: "openxr_stage_y_up_m".into(),
+                units: "m".into(),
+                nominal_rate_hz: Some(headset_hz),
+            },
+        ],
+        calibration: None,
+        planner_seed: 0,
+        start_unix_ns: clock.origin_unix_ns(),
+        stop_unix_ns: None,
+        software_version: format!("lingo {}", env!("CARGO_PKG_VERSION")),
+        segments: Vec::new(),
+    }
+}
+
+/// A synthetic frame: `markers` markers on a slow circle, values changing every frame.
+pub fn synthetic_frame(
+    frame_number: u32,
+    rate_hz: f64,
+    markers: usize,
+    host_ns: i64,
+) -> ViconFrame {
+    let t = f64::from(frame_number) / rate_hz.max(1.0);
+    let marker_list = (0..markers)
+        .map(|k| {
+            let a = t + k as f64 * 0.1;
+            LabeledMarker {
+                name: format!("M{k:03}"),
+                xyz: [1000.0 * a.cos(), 1000.0 * a.sin(), 10.0 * k as f64],
+                occluded: false,
+            }
+        })
+        .collect();
+    ViconFrame {
+        frame_number,
+        hardware_frame_number: Some(frame_number),
+        frame_rate_hz: rate_hz,
+        timecode: None,
+        host_receive_ns: host_ns,
+        est_capture_ns: host_ns,
+        latency_s: 0.0,
+        subjects: vec![SubjectFrame {
+            name: "actor".into(),
+            markers: marker_list,
+            segments: vec![],
+        }],
+        unlabeled_markers: vec![],
+    }
+}
+
+/// Runs the benchmark (see the module docs) into a new take under `dir`.
+pub fn bench_recorder(
+    seconds: f64,
+    marker_rate_hz: f64,
+    markers: usize,
+    headset_hz: f64,
+    dir: &Path,
+    flush_interval: Duration,
+) -> Result<RecorderBenchReport, RecorderError> {
+    if !(seconds > 0.0 && marker_rate_hz > 0.0 && headset_hz >= 0.0) {
+        return Err(RecorderError::Config(
+            "bench: seconds and marker rate must be > 0, headset rate >= 0".into(),
+        ));
+    }
+    let clock = HostClock::new();
+    let take_id = format!("bench-{}", clock.origin_unix_ns());
+    let take_dir = dir.join(&take_id);
+    let cfg = RecorderConfig { flush_interval, ..RecorderConfig::default() };
+    let manifest = bench_manifest(&take_id, marker_rate_hz, headset_hz, &clock);
+    let (recorder, handle) = Recorder::start(&take_dir, manifest, cfg, clock.clone())?;
+
+    // Template frame, cloned per tick with fresh numbers and stamps (the names are fixed).
+    let template = synthetic_frame(0, marker_rate_hz, markers, 0);
+    let total_frames = (seconds * marker_rate_hz).round() as u64;
+    let frame_ns = 1e9 / marker_rate_hz;
+    let headset_ns = if headset_hz > 0.0 { 1e9 / headset_hz } else { f64::INFINITY };
+    let cpu0 = process_cpu_seconds();
+    let t0 = clock.now_ns();
+    let (mut offered, mut headset_offered, mut late, mut next_headset, mut event_id) =
+        (0u64, 0u64, 0u64, 0u64, 0u64);
+    for k in 0..total_frames {
+        let due = t0 + (k as f64 * frame_ns) as i64;
+        let now = clock.now_ns();
+        if now < due {
+            std::thread::sleep(
+                clock.instant_at(due).saturating_duration_since(std::time::Instant::now()),
+            );
+        } else if now - due > frame_ns as i64 {
+            late += 1;
+        }
+        let host = clock.now_ns();
+        let mut frame = template.clone();
+        frame.frame_number = u32::try_from(k).unwrap_or(u32::MAX);
+        frame.hardware_frame_number = Some(frame.frame_number);
+        frame.host_receive_ns = host;
+        frame.est_capture_ns = host;
+        let phase = k as f64 / marker_rate_hz;
+        for (i, m) in frame.subjects.iter_mut().flat_map(|s| s.markers.iter_mut()).enumerate() {
+            m.xyz[0] = 1000.0 * (phase + i as f64 * 0.1).cos();
+        }
+        let _ = handle.record_vicon(frame);
+        offered += 1;
+        let elapsed = (host - t0) as f64;
+        while (next_headset as f64) * headset_ns <= elapsed {
+            let s = host as f32 * 1e-9;
+            let _ = handle.record_headset(HeadsetSample {
+                xr_time_ns: host.max(1),
+                host_receive_ns: host,
+                est_capture_ns: host,
+                position: [s.sin(), 1.6, s.cos()],
+                orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+                flags: LocationFlags::from_bits(0xF),
+                space: "view".into(),
+            });
+            next_headset += 1;
+            headset_offered += 1;
+        }
+        if k % (marker_rate_hz.round().max(1.0) as u64) == 0 {
+            event_id += 1;
+            let _ = handle.record_event(SessionEvent {
+                id: event_id,
+                host_ns: host,
+                origin: "controller".into(),
+                kind: EventKind::Note { text: format!("tick {event_id}") },
+            });
+        }
+    }
+    let summary = recorder.stop(clock.origin_unix_ns() + clock.now_ns())?;
+    let elapsed_s = (clock.now_ns() - t0) as f64 / 1e9;
+    let cpu = match (cpu0, process_cpu_seconds()) {
+        (Some(a), Some(b)) => (b - a) / elapsed_s,
+        _ => f64::NAN,
+    };
+    let stats = summary.stats;
+    Ok(RecorderBenchReport {
+        seconds,
+        elapsed_s,
+        marker_rate_hz,
+        markers,
+        headset_hz,
+        flush_interval_ms: flush_interval.as_secs_f64() * 1e3,
+        frames_offered: offered,
+        frames_written: stats.frames_written,
+        frames_lost: offered.saturating_sub(stats.frames_written),
+        headset_offered,
+        headset_written: stats.headset_written,
+        events_written: stats.events_written,
+        latency: stats.durable_latency,
+        late_offers: late,
+        cpu_s_per_s: cpu,
+        writer_cpu_s_per_s: summary.writer_cpu_s.map(|c| c / elapsed_s),
+        bytes_per_s: stats.bytes_written as f64 / elapsed_s,
+        disk_stalls: stats.disk_stalls,
+    })
+}

@@ -1,0 +1,131 @@
+//! Repair of a take after a crash: each segment whose tail is incomplete (or holds bytes that
+//! are no IPC message) is cut just after its last whole message, so every whole batch is kept.
+//! The cut bytes are moved to a side file `<segment>.cut` (appended, never overwritten), and
+//! the report says exactly what was cut. Repair is idempotent: a repaired take needs none.
+//!
+//! A segment whose schema message is itself incomplete or invalid cannot be read at all; it is
+//! reported as [`TakeError::Unreadable`] and nothing in the take is changed (no guessing).
+
+use std::fs::OpenOptions;
+use std::io::Write;
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::take::{
+    SegmentScan, SegmentTail, Stream, TakeDir, TakeError, decode_batches, read_segment_bytes,
+    scan_segment, sync_dir,
+};
+
+/// What repair did to one segment.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct SegmentRepair {
+    /// The stream.
+    pub stream: Stream,
+    /// The segment file.
+    pub file: String,
+    /// Bytes kept (the file's new length).
+    pub bytes_kept: u64,
+    /// Bytes cut off its tail (0 when the segment was whole).
+    pub bytes_cut: u64,
+    /// Whole record batches kept.
+    pub batches_kept: usize,
+    /// Why the tail was cut (`None` when nothing was cut).
+    pub reason: Option<String>,
+    /// The side file holding the cut bytes, if any were cut.
+    pub cut_file: Option<String>,
+}
+
+/// What repair did to a take.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct RepairReport {
+    /// The take directory.
+    pub dir: String,
+    /// Every segment, cut or not.
+    pub segments: Vec<SegmentRepair>,
+}
+
+impl RepairReport {
+    /// Total bytes cut.
+    pub fn bytes_cut(&self) -> u64 {
+        self.segments.iter().map(|s| s.bytes_cut).sum()
+    }
+
+    /// True when nothing needed cutting.
+    pub fn was_clean(&self) -> bool {
+        self.bytes_cut() == 0
+    }
+}
+
+/// Repairs the take at `dir` (see the module docs). The manifest is not needed (a take killed
+/// before its first manifest write still has its segments repaired).
+pub fn repair_take(dir: &Path) -> Result<RepairReport, TakeError> {
+    let take = TakeDir::new(dir);
+    // First pass: scan everything and refuse before touching anything.
+    let mut planned: Vec<(Stream, std::path::PathBuf, SegmentScan)> = Vec::new();
+    for stream in Stream::ALL {
+        for path in take.segments(stream)? {
+            let bytes = read_segment_bytes(&path)?;
+            let scan = scan_segment(&path.display().to_string(), &bytes);
+            if !scan.has_schema() {
+                let reason = match &scan.tail {
+                    SegmentTail::Truncated { reason, .. } | SegmentTail::Corrupt { reason, .. } => {
+                        reason.clone()
+                    }
+                    _ => "empty file, no schema message".into(),
+                };
+                return Err(TakeError::Unreadable { file: scan.file.clone(), offset: 0, reason });
+            }
+            // Whole messages must decode; a bad batch in the middle is not a crash tail.
+            decode_batches(&scan, &bytes)?;
+            planned.push((stream, path, scan));
+        }
+    }
+    let mut segments = Vec::with_capacity(planned.len());
+    for (stream, path, scan) in planned {
+        let keep = scan.keep_len();
+        let cut = scan.len - keep;
+        let reason = match &scan.tail {
+            SegmentTail::Truncated { offset, reason } => {
+                Some(format!("truncated message at byte {offset}: {reason}"))
+            }
+            SegmentTail::Corrupt { offset, reason } => {
+                Some(format!("invalid bytes at byte {offset}: {reason}"))
+            }
+            SegmentTail::Finished | SegmentTail::Open => None,
+        };
+        let mut cut_file = None;
+        if cut > 0 {
+            let cut_path = path.with_file_name(format!(
+                "{}.cut",
+                path.file_name().and_then(|n| n.to_str()).unwrap_or("segment")
+            ));
+            let bytes = read_segment_bytes(&path)?;
+            let start = usize::try_from(keep).unwrap_or(bytes.len()).min(bytes.len());
+            let mut side = OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&cut_path)
+                .map_err(|e| TakeError::io(&cut_path, e))?;
+            side.write_all(&bytes[start..]).map_err(|e| TakeError::io(&cut_path, e))?;
+            side.sync_all().map_err(|e| TakeError::io(&cut_path, e))?;
+            let file =
+                OpenOptions::new().write(true).open(&path).map_err(|e| TakeError::io(&path, e))?;
+            file.set_len(keep).map_err(|e| TakeError::io(&path, e))?;
+            file.sync_all().map_err(|e| TakeError::io(&path, e))?;
+            tracing::warn!(file = %path.display(), bytes_cut = cut, bytes_kept = keep, "repair cut a segment tail");
+            cut_file = Some(cut_path.display().to_string());
+        }
+        segments.push(SegmentRepair {
+            stream,
+            file: scan.file.clone(),
+            bytes_kept: keep,
+            bytes_cut: cut,
+            batches_kept: scan.batches(),
+            reason,
+            cut_file,
+        });
+    }
+    sync_dir(dir)?;
+    Ok(RepairReport { dir: dir.display().to_string(), segments })
+}

@@ -1,0 +1,592 @@
+//! The take directory (DESIGN.md §3) and its reader.
+//!
+//! ```text
+//! takes/<take-id>/take.json            manifest, written atomically at start and at stop
+//! takes/<take-id>/markers-NNN.arrows   Arrow IPC stream segments, one row per VICON frame
+//! takes/<take-id>/headset-NNN.arrows   one row per headset sample
+//! takes/<take-id>/events-NNN.arrows    one row per session event
+//! ```
+//!
+//! Every segment is a complete Arrow IPC *stream* (one schema message, then record batches,
+//! then, after a clean stop, the end-of-stream marker). A segment whose tail was cut off by a
+//! crash is detected by walking the IPC framing ([`scan_segment`]) and reported as needing
+//! repair ([`TakeError::NeedsRepair`]); `repair` cuts it at the last whole batch.
+
+use std::fs::File;
+use std::io::{Cursor, Write};
+use std::path::{Path, PathBuf};
+
+use arrow_array::RecordBatch;
+use arrow_ipc::reader::StreamReader;
+use lingo_schemas::{
+    HeadsetSample, ManifestError, Record, SchemaError, SessionEvent, TakeManifest, ViconFrame,
+};
+
+/// File name of the manifest inside a take directory.
+pub const MANIFEST_FILE: &str = "take.json";
+/// Extension of segment files.
+pub const SEGMENT_EXT: &str = "arrows";
+/// The IPC continuation marker that starts every encapsulated message.
+const CONTINUATION: [u8; 4] = [0xFF; 4];
+
+/// The three recorded streams of a take.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stream {
+    /// VICON frames (`markers-NNN.arrows`).
+    Markers,
+    /// Headset samples (`headset-NNN.arrows`).
+    Headset,
+    /// Session events (`events-NNN.arrows`).
+    Events,
+}
+
+impl Stream {
+    /// Every stream, in the order they are listed in the manifest.
+    pub const ALL: [Stream; 3] = [Stream::Markers, Stream::Headset, Stream::Events];
+
+    /// The file-name prefix and manifest name of this stream.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stream::Markers => "markers",
+            Stream::Headset => "headset",
+            Stream::Events => "events",
+        }
+    }
+
+    /// The segment file name for segment `index`, e.g. `markers-003.arrows`.
+    pub fn segment_file_name(self, index: u32) -> String {
+        format!("{}-{index:03}.{SEGMENT_EXT}", self.name())
+    }
+
+    /// Parses a segment file name back into its stream and index.
+    pub fn parse_segment_file_name(name: &str) -> Option<(Stream, u32)> {
+        let stem = name.strip_suffix(&format!(".{SEGMENT_EXT}"))?;
+        let (prefix, digits) = stem.rsplit_once('-')?;
+        if digits.len() < 3 || !digits.bytes().all(|b| b.is_ascii_digit()) {
+            return None;
+        }
+        let stream = Stream::ALL.into_iter().find(|s| s.name() == prefix)?;
+        Some((stream, digits.parse().ok()?))
+    }
+}
+
+/// Why a take could not be read or repaired; every variant names the file (and byte offset).
+#[derive(Debug, thiserror::Error)]
+pub enum TakeError {
+    /// An I/O error on a file of the take.
+    #[error("{file}: {source}")]
+    Io {
+        /// The file.
+        file: String,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// The manifest is missing or invalid.
+    #[error(transparent)]
+    Manifest(#[from] ManifestError),
+    /// A segment's tail is cut off (a crash during a write): run `lingo capture repair`.
+    #[error(
+        "{file}: truncated at byte {offset} ({reason}); the take needs repair (`lingo capture repair`)"
+    )]
+    NeedsRepair {
+        /// The segment.
+        file: String,
+        /// Byte offset where the incomplete message starts (the last whole batch ends there).
+        offset: u64,
+        /// What is incomplete.
+        reason: String,
+    },
+    /// A segment holds bytes that are not a valid IPC message at this offset.
+    #[error("{file}: corrupt IPC stream at byte {offset}: {reason}")]
+    Corrupt {
+        /// The segment.
+        file: String,
+        /// Byte offset of the bad message.
+        offset: u64,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A segment's schema message is itself incomplete or invalid: nothing in it can be read.
+    #[error("{file}: unreadable segment, schema message at byte {offset}: {reason}")]
+    Unreadable {
+        /// The segment.
+        file: String,
+        /// Byte offset of the schema message (0).
+        offset: u64,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A batch decoded as Arrow but not as the lingo table it should be.
+    #[error("{file}: batch {batch} at byte {offset}: {source}")]
+    Schema {
+        /// The segment.
+        file: String,
+        /// Batch index in the segment.
+        batch: usize,
+        /// Byte offset of the batch message.
+        offset: u64,
+        /// The decoding error (names row and field).
+        source: Box<SchemaError>,
+    },
+    /// Segment numbering has a hole (e.g. `markers-000` and `markers-002` but no `001`).
+    #[error("{dir}: stream `{stream}` is missing segment {missing}")]
+    MissingSegment {
+        /// The take directory.
+        dir: String,
+        /// The stream.
+        stream: &'static str,
+        /// The missing file name.
+        missing: String,
+    },
+}
+
+impl TakeError {
+    pub(crate) fn io(path: &Path, source: std::io::Error) -> TakeError {
+        TakeError::Io { file: path.display().to_string(), source }
+    }
+}
+
+/// The directory of one take and the paths inside it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TakeDir {
+    root: PathBuf,
+}
+
+impl TakeDir {
+    /// A take directory at `root` (not checked).
+    pub fn new(root: impl Into<PathBuf>) -> TakeDir {
+        TakeDir { root: root.into() }
+    }
+
+    /// `takes_root/<take_id>`.
+    pub fn under(takes_root: &Path, take_id: &str) -> TakeDir {
+        TakeDir::new(takes_root.join(take_id))
+    }
+
+    /// The directory itself.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// Path of `take.json`.
+    pub fn manifest_path(&self) -> PathBuf {
+        self.root.join(MANIFEST_FILE)
+    }
+
+    /// Path of segment `index` of `stream`.
+    pub fn segment_path(&self, stream: Stream, index: u32) -> PathBuf {
+        self.root.join(stream.segment_file_name(index))
+    }
+
+    /// The segment files of `stream` present on disk, in index order; a hole in the numbering
+    /// is an error (a segment was lost).
+    pub fn segments(&self, stream: Stream) -> Result<Vec<PathBuf>, TakeError> {
+        let entries = std::fs::read_dir(&self.root).map_err(|e| TakeError::io(&self.root, e))?;
+        let mut found: Vec<u32> = Vec::new();
+        for entry in entries {
+            let entry = entry.map_err(|e| TakeError::io(&self.root, e))?;
+            let name = entry.file_name();
+            if let Some((s, index)) = name.to_str().and_then(Stream::parse_segment_file_name)
+                && s == stream
+            {
+                found.push(index);
+            }
+        }
+        found.sort_unstable();
+        for (expected, &index) in found.iter().enumerate() {
+            if u32::try_from(expected).ok() != Some(index) {
+                return Err(TakeError::MissingSegment {
+                    dir: self.root.display().to_string(),
+                    stream: stream.name(),
+                    missing: stream.segment_file_name(u32::try_from(expected).unwrap_or(0)),
+                });
+            }
+        }
+        Ok(found.into_iter().map(|i| self.segment_path(stream, i)).collect())
+    }
+}
+
+/// Writes `take.json` atomically: a temporary file in the same directory, fsync, rename over
+/// the old manifest, fsync of the directory. A crash leaves either the old or the new manifest.
+pub fn write_manifest_atomic(dir: &Path, manifest: &TakeManifest) -> Result<(), TakeError> {
+    let final_path = dir.join(MANIFEST_FILE);
+    let tmp_path = dir.join(format!("{MANIFEST_FILE}.tmp"));
+    let text = manifest.to_json_pretty()?;
+    let mut file = File::create(&tmp_path).map_err(|e| TakeError::io(&tmp_path, e))?;
+    file.write_all(text.as_bytes()).map_err(|e| TakeError::io(&tmp_path, e))?;
+    file.write_all(b"\n").map_err(|e| TakeError::io(&tmp_path, e))?;
+    file.sync_all().map_err(|e| TakeError::io(&tmp_path, e))?;
+    drop(file);
+    std::fs::rename(&tmp_path, &final_path).map_err(|e| TakeError::io(&final_path, e))?;
+    sync_dir(dir)
+}
+
+/// Fsyncs a directory so that a rename or a new file in it is durable.
+pub fn sync_dir(dir: &Path) -> Result<(), TakeError> {
+    File::open(dir).and_then(|d| d.sync_all()).map_err(|e| TakeError::io(dir, e))
+}
+
+/// Kind of an IPC message found in a segment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MessageKind {
+    /// The schema message.
+    Schema,
+    /// A record batch.
+    RecordBatch,
+    /// Any other message type (dictionary batch, tensor); lingo writes none.
+    Other,
+}
+
+/// One whole IPC message: where it starts and ends in the file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct MessageSpan {
+    /// What it is.
+    pub kind: MessageKind,
+    /// Byte offset of its continuation marker.
+    pub start: u64,
+    /// Byte offset just past its body.
+    pub end: u64,
+}
+
+/// How a segment's bytes end.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+#[serde(tag = "state", rename_all = "snake_case")]
+pub enum SegmentTail {
+    /// The file ends with the end-of-stream marker (a clean stop).
+    Finished,
+    /// The file ends at a message boundary without the marker (live, or killed between
+    /// writes): nothing is lost.
+    Open,
+    /// The last message is incomplete from `offset` on.
+    Truncated {
+        /// Where the incomplete message starts.
+        offset: u64,
+        /// What is incomplete.
+        reason: String,
+    },
+    /// Bytes from `offset` on are not a valid IPC message.
+    Corrupt {
+        /// Where the bad bytes start.
+        offset: u64,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// The framing of one segment: whole messages and how the file ends.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct SegmentScan {
+    /// The file (for messages).
+    pub file: String,
+    /// File length, bytes.
+    pub len: u64,
+    /// The whole messages, in order (the first is the schema message if the segment is
+    /// readable at all).
+    pub messages: Vec<MessageSpan>,
+    /// How the bytes end.
+    pub tail: SegmentTail,
+}
+
+impl SegmentScan {
+    /// Offset just past the last whole message (where a repair cuts).
+    pub fn valid_end(&self) -> u64 {
+        self.messages.last().map_or(0, |m| m.end)
+    }
+
+    /// Bytes a repair keeps: everything for a finished or open segment, else the whole
+    /// messages before the bad tail.
+    pub fn keep_len(&self) -> u64 {
+        match self.tail {
+            SegmentTail::Finished | SegmentTail::Open => self.len,
+            SegmentTail::Truncated { .. } | SegmentTail::Corrupt { .. } => self.valid_end(),
+        }
+    }
+
+    /// Number of whole record batches.
+    pub fn batches(&self) -> usize {
+        self.messages.iter().filter(|m| m.kind == MessageKind::RecordBatch).count()
+    }
+
+    /// True when the schema message is whole, so the batches can be decoded.
+    pub fn has_schema(&self) -> bool {
+        self.messages.first().is_some_and(|m| m.kind == MessageKind::Schema)
+    }
+}
+
+fn read_u32_le(bytes: &[u8], at: usize) -> Option<u32> {
+    let b: [u8; 4] = bytes.get(at..at.checked_add(4)?)?.try_into().ok()?;
+    Some(u32::from_le_bytes(b))
+}
+
+/// Walks the IPC stream framing of `bytes` (the whole file) message by message: continuation
+/// marker `0xFFFFFFFF`, little-endian metadata length, the `Message` flatbuffer (verified),
+/// then the body whose length the message header states. Never panics on any input.
+pub fn scan_segment(file: &str, bytes: &[u8]) -> SegmentScan {
+    let len = bytes.len();
+    let mut messages = Vec::new();
+    let mut pos = 0usize;
+    let truncated =
+        |pos: usize, reason: String| SegmentTail::Truncated { offset: pos as u64, reason };
+    let corrupt = |pos: usize, reason: String| SegmentTail::Corrupt { offset: pos as u64, reason };
+    let tail = loop {
+        let remaining = len - pos;
+        if remaining == 0 {
+            break SegmentTail::Open;
+        }
+        if remaining < 8 {
+            // A prefix of a continuation marker and length (or of the end-of-stream marker).
+            let prefix_ok = bytes[pos..].iter().take(4).all(|&b| b == 0xFF);
+            break if prefix_ok {
+                truncated(pos, format!("{remaining} of 8 bytes of a message prefix"))
+            } else {
+                corrupt(pos, "expected the continuation marker 0xFFFFFFFF".into())
+            };
+        }
+        if bytes[pos..pos + 4] != CONTINUATION {
+            break corrupt(pos, "expected the continuation marker 0xFFFFFFFF".into());
+        }
+        let meta_len = read_u32_le(bytes, pos + 4).map_or(-1, |v| v as i32);
+        if meta_len == 0 {
+            break if pos + 8 == len {
+                SegmentTail::Finished
+            } else {
+                corrupt(pos + 8, format!("{} bytes after the end-of-stream marker", len - pos - 8))
+            };
+        }
+        if meta_len < 0 {
+            break corrupt(pos, format!("negative metadata length {meta_len}"));
+        }
+        let meta_start = pos + 8;
+        let meta_end = meta_start + meta_len as usize;
+        if meta_end > len {
+            break truncated(
+                pos,
+                format!("metadata of {meta_len} bytes, only {} present", len - meta_start),
+            );
+        }
+        let message = match arrow_ipc::root_as_message(&bytes[meta_start..meta_end]) {
+            Ok(m) => m,
+            Err(e) => break corrupt(pos, format!("invalid message flatbuffer: {e}")),
+        };
+        let body_len = message.bodyLength();
+        let Ok(body) = usize::try_from(body_len) else {
+            break corrupt(pos, format!("negative body length {body_len}"));
+        };
+        let kind = match message.header_type() {
+            arrow_ipc::MessageHeader::Schema => MessageKind::Schema,
+            arrow_ipc::MessageHeader::RecordBatch => MessageKind::RecordBatch,
+            _ => MessageKind::Other,
+        };
+        if messages.is_empty() && kind != MessageKind::Schema {
+            break corrupt(pos, "the first message is not a schema message".into());
+        }
+        if !messages.is_empty() && kind == MessageKind::Schema {
+            break corrupt(pos, "a second schema message".into());
+        }
+        let Some(end) = meta_end.checked_add(body).filter(|&e| e <= len) else {
+            break truncated(
+                pos,
+                format!("message body of {body} bytes, only {} present", len - meta_end),
+            );
+        };
+        messages.push(MessageSpan { kind, start: pos as u64, end: end as u64 });
+        pos = end;
+    };
+    SegmentScan { file: file.to_string(), len: len as u64, messages, tail }
+}
+
+/// Reads a segment file whole.
+pub fn read_segment_bytes(path: &Path) -> Result<Vec<u8>, TakeError> {
+    std::fs::read(path).map_err(|e| TakeError::io(path, e))
+}
+
+/// Checks a scan for a readable segment: a schema message and no bad tail.
+fn check_scan(scan: &SegmentScan) -> Result<(), TakeError> {
+    let file = scan.file.clone();
+    if !scan.has_schema() {
+        let reason = match &scan.tail {
+            SegmentTail::Truncated { reason, .. } | SegmentTail::Corrupt { reason, .. } => {
+                reason.clone()
+            }
+            _ => "no schema message".into(),
+        };
+        return Err(TakeError::Unreadable { file, offset: 0, reason });
+    }
+    match &scan.tail {
+        SegmentTail::Finished | SegmentTail::Open => Ok(()),
+        SegmentTail::Truncated { offset, reason } => {
+            Err(TakeError::NeedsRepair { file, offset: *offset, reason: reason.clone() })
+        }
+        SegmentTail::Corrupt { offset, reason } => {
+            Err(TakeError::Corrupt { file, offset: *offset, reason: reason.clone() })
+        }
+    }
+}
+
+/// Decodes the record batches of the whole messages of a scanned segment, each with the byte
+/// offset of its message. Errors name the file and the offset of the batch that fails.
+pub fn decode_batches(
+    scan: &SegmentScan,
+    bytes: &[u8],
+) -> Result<Vec<(u64, RecordBatch)>, TakeError> {
+    let file = &scan.file;
+    let end = usize::try_from(scan.valid_end()).unwrap_or(usize::MAX).min(bytes.len());
+    let mut reader = StreamReader::try_new(Cursor::new(&bytes[..end]), None).map_err(|e| {
+        TakeError::Unreadable { file: file.clone(), offset: 0, reason: e.to_string() }
+    })?;
+    let offsets: Vec<u64> = scan
+        .messages
+        .iter()
+        .filter(|m| m.kind == MessageKind::RecordBatch)
+        .map(|m| m.start)
+        .collect();
+    let mut out = Vec::with_capacity(offsets.len());
+    for (k, &offset) in offsets.iter().enumerate() {
+        match reader.next() {
+            Some(Ok(batch)) => out.push((offset, batch)),
+            Some(Err(e)) => {
+                return Err(TakeError::Corrupt {
+                    file: file.clone(),
+                    offset,
+                    reason: format!("batch {k} does not decode: {e}"),
+                });
+            }
+            None => {
+                return Err(TakeError::Corrupt {
+                    file: file.clone(),
+                    offset,
+                    reason: format!("batch {k} missing from the decoded stream"),
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// One segment as opened: its path, framing and rows.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SegmentInfo {
+    /// The stream it belongs to.
+    pub stream: Stream,
+    /// File path.
+    pub path: PathBuf,
+    /// Framing.
+    pub scan: SegmentScan,
+    /// Rows in its batches.
+    pub rows: u64,
+}
+
+/// A take opened for reading: the manifest and every segment checked whole.
+#[derive(Debug)]
+pub struct TakeReader {
+    dir: TakeDir,
+    manifest: TakeManifest,
+    segments: Vec<(SegmentInfo, Vec<(u64, RecordBatch)>)>,
+}
+
+impl TakeReader {
+    /// Opens a take: loads `take.json`, scans and decodes every segment. A truncated tail is
+    /// [`TakeError::NeedsRepair`] naming the file and offset; bad bytes are
+    /// [`TakeError::Corrupt`].
+    pub fn open(dir: impl AsRef<Path>) -> Result<TakeReader, TakeError> {
+        let dir = TakeDir::new(dir.as_ref());
+        let manifest = TakeManifest::load(&dir.manifest_path())?;
+        let mut segments = Vec::new();
+        for stream in Stream::ALL {
+            for path in dir.segments(stream)? {
+                let bytes = read_segment_bytes(&path)?;
+                let scan = scan_segment(&path.display().to_string(), &bytes);
+                check_scan(&scan)?;
+                let batches = decode_batches(&scan, &bytes)?;
+                let rows = batches.iter().map(|(_, b)| b.num_rows() as u64).sum();
+                segments.push((SegmentInfo { stream, path, scan, rows }, batches));
+            }
+        }
+        Ok(TakeReader { dir, manifest, segments })
+    }
+
+    /// The take directory.
+    pub fn dir(&self) -> &TakeDir {
+        &self.dir
+    }
+
+    /// The manifest.
+    pub fn manifest(&self) -> &TakeManifest {
+        &self.manifest
+    }
+
+    /// The segments, per stream in index order.
+    pub fn segments(&self) -> impl Iterator<Item = &SegmentInfo> {
+        self.segments.iter().map(|(s, _)| s)
+    }
+
+    /// The raw batches of one stream, in order.
+    pub fn batches(&self, stream: Stream) -> impl Iterator<Item = &RecordBatch> {
+        self.segments
+            .iter()
+            .filter(move |(s, _)| s.stream == stream)
+            .flat_map(|(_, b)| b.iter().map(|(_, batch)| batch))
+    }
+
+    fn rows<T: Record>(&self, stream: Stream) -> Result<Vec<T>, TakeError> {
+        let mut out = Vec::new();
+        for (info, batches) in self.segments.iter().filter(|(s, _)| s.stream == stream) {
+            for (k, (offset, batch)) in batches.iter().enumerate() {
+                let rows = T::from_record_batch(batch).map_err(|source| TakeError::Schema {
+                    file: info.path.display().to_string(),
+                    batch: k,
+                    offset: *offset,
+                    source: Box::new(source),
+                })?;
+                out.extend(rows);
+            }
+        }
+        Ok(out)
+    }
+
+    /// Every VICON frame of the take, in recorded order.
+    pub fn vicon_frames(&self) -> Result<Vec<ViconFrame>, TakeError> {
+        self.rows(Stream::Markers)
+    }
+
+    /// Every headset sample, in recorded order.
+    pub fn headset_samples(&self) -> Result<Vec<HeadsetSample>, TakeError> {
+        self.rows(Stream::Headset)
+    }
+
+    /// Every session event, in recorded order.
+    pub fn events(&self) -> Result<Vec<SessionEvent>, TakeError> {
+        self.rows(Stream::Events)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn segment_names_round_trip() {
+        for s in Stream::ALL {
+            for i in [0, 7, 999, 1234] {
+                assert_eq!(Stream::parse_segment_file_name(&s.segment_file_name(i)), Some((s, i)));
+            }
+        }
+        assert_eq!(Stream::parse_segment_file_name("markers-01.arrows"), None);
+        assert_eq!(Stream::parse_segment_file_name("markers-001.arrows.tmp"), None);
+        assert_eq!(Stream::parse_segment_file_name("other-001.arrows"), None);
+    }
+
+    #[test]
+    fn scan_never_panics_on_short_or_garbage_input() {
+        for n in 0..64usize {
+            let ones = vec![0xFFu8; n];
+            let _ = scan_segment("x", &ones);
+            let seq: Vec<u8> = (0..n as u8).collect();
+            let _ = scan_segment("x", &seq);
+        }
+        assert_eq!(scan_segment("x", &[]).tail, SegmentTail::Open);
+        assert!(!scan_segment("x", &[]).has_schema());
+    }
+}

@@ -1,0 +1,194 @@
+//! `lingo capture validate TAKE`: checks a take against its schemas and reports gaps.
+//!
+//! The take must open ([`TakeReader::open`]: no truncated or corrupt segment). Then each
+//! stream is checked with the schemas' `validate` (finite values, unit quaternions, monotonic
+//! times, unique event ids), VICON frame numbers are checked for holes, and every hole is
+//! matched against the `source_gap` events that explain it (a drop the recorder or the
+//! runner saw and recorded). The report is serde-serialisable for JSON output.
+
+use std::path::Path;
+
+use lingo_schemas::{EventKind, HeadsetSample, Record, SessionEvent, SourceKind, ViconFrame};
+use serde::Serialize;
+
+use crate::take::{Stream, TakeError, TakeReader};
+
+/// A hole in a source's frame numbers.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct FrameGap {
+    /// The source (the take's VICON source name).
+    pub source: String,
+    /// First missing frame number.
+    pub first_missing: u64,
+    /// Last missing frame number.
+    pub last_missing: u64,
+    /// Missing frame count.
+    pub count: u64,
+    /// True when `source_gap` events cover every missing frame of this hole.
+    pub explained: bool,
+}
+
+/// Rows and segments of one stream.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct StreamSummary {
+    /// The stream.
+    pub stream: Stream,
+    /// Segment files.
+    pub segments: usize,
+    /// Rows.
+    pub rows: u64,
+    /// The schema check's error, if any (names table, row and field).
+    pub schema_error: Option<String>,
+}
+
+/// The result of validating a take.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ValidationReport {
+    /// Take id from the manifest.
+    pub take_id: String,
+    /// Whether the manifest records a clean stop.
+    pub stopped_cleanly: bool,
+    /// Per stream.
+    pub streams: Vec<StreamSummary>,
+    /// Holes in VICON frame numbers.
+    pub frame_gaps: Vec<FrameGap>,
+    /// `source_gap` events recorded in the take.
+    pub gap_events: u64,
+    /// First and last VICON frame numbers, if any frames.
+    pub frame_range: Option<(u32, u32)>,
+    /// Events whose host time goes backwards (row index in the events stream).
+    pub events_out_of_order: Vec<usize>,
+    /// Rows in the manifest's segment list that disagree with the files (file, manifest, found).
+    pub manifest_mismatches: Vec<(String, u64, u64)>,
+    /// True when there is no schema error, no frame gap and no ordering problem.
+    pub ok: bool,
+}
+
+fn schema_check<T: Record>(rows: &[T]) -> Option<String> {
+    T::validate(rows).err().map(|e| e.to_string())
+}
+
+/// Holes in consecutive frame numbers (`frames` in recorded order).
+pub fn frame_gaps(source: &str, frames: &[ViconFrame]) -> Vec<FrameGap> {
+    let mut gaps = Vec::new();
+    for pair in frames.windows(2) {
+        let (a, b) = (u64::from(pair[0].frame_number), u64::from(pair[1].frame_number));
+        if b > a + 1 {
+            gaps.push(FrameGap {
+                source: source.to_string(),
+                first_missing: a + 1,
+                last_missing: b - 1,
+                count: b - a - 1,
+                explained: false,
+            });
+        }
+    }
+    gaps
+}
+
+/// True when the intervals (sorted by start) cover every integer of `first..=last`.
+fn covered(first: u64, last: u64, sorted: &[(u64, u64)]) -> bool {
+    let mut need = first;
+    for &(a, b) in sorted {
+        if a <= need && b >= need {
+            match b.checked_add(1) {
+                Some(next) => need = next,
+                None => return true,
+            }
+        }
+        if need > last {
+            return true;
+        }
+    }
+    need > last
+}
+
+/// Validates the take at `dir` (see the module docs).
+pub fn validate_take(dir: &Path) -> Result<ValidationReport, TakeError> {
+    let reader = TakeReader::open(dir)?;
+    let manifest = reader.manifest();
+    let frames: Vec<ViconFrame> = reader.vicon_frames()?;
+    let samples: Vec<HeadsetSample> = reader.headset_samples()?;
+    let events: Vec<SessionEvent> = reader.events()?;
+
+    let count_segments = |s: Stream| reader.segments().filter(|i| i.stream == s).count();
+    let streams = vec![
+        StreamSummary {
+            stream: Stream::Markers,
+            segments: count_segments(Stream::Markers),
+            rows: frames.len() as u64,
+            schema_error: schema_check(&frames),
+        },
+        StreamSummary {
+            stream: Stream::Headset,
+            segments: count_segments(Stream::Headset),
+            rows: samples.len() as u64,
+            schema_error: schema_check(&samples),
+        },
+        StreamSummary {
+            stream: Stream::Events,
+            segments: count_segments(Stream::Events),
+            rows: events.len() as u64,
+            schema_error: schema_check(&events),
+        },
+    ];
+
+    let source = manifest
+        .sources
+        .iter()
+        .find(|s| matches!(s.kind, SourceKind::Vicon | SourceKind::Simulated | SourceKind::Replay))
+        .map_or_else(|| Stream::Markers.name().to_string(), |s| s.name.clone());
+    let mut gaps = frame_gaps(&source, &frames);
+    let recorded: Vec<(u64, u64)> = events
+        .iter()
+        .filter_map(|e| match &e.kind {
+            EventKind::SourceGap { first_missing, last_missing, .. } => {
+                Some((*first_missing, *last_missing))
+            }
+            _ => None,
+        })
+        .collect();
+    let mut sorted = recorded.clone();
+    sorted.sort_unstable();
+    for gap in &mut gaps {
+        gap.explained = covered(gap.first_missing, gap.last_missing, &sorted);
+    }
+    let events_out_of_order: Vec<usize> = events
+        .windows(2)
+        .enumerate()
+        .filter(|(_, w)| w[1].host_ns < w[0].host_ns)
+        .map(|(k, _)| k + 1)
+        .collect();
+
+    let mut manifest_mismatches = Vec::new();
+    for listed in &manifest.segments {
+        for file in &listed.files {
+            if let Some(info) = reader
+                .segments()
+                .find(|i| i.path.file_name().and_then(|n| n.to_str()) == Some(file.file.as_str()))
+                && info.rows != file.rows
+            {
+                manifest_mismatches.push((file.file.clone(), file.rows, info.rows));
+            }
+        }
+    }
+
+    let ok = streams.iter().all(|s| s.schema_error.is_none())
+        && gaps.is_empty()
+        && events_out_of_order.is_empty()
+        && manifest_mismatches.is_empty();
+    Ok(ValidationReport {
+        take_id: manifest.take_id.clone(),
+        stopped_cleanly: manifest.stop_unix_ns.is_some(),
+        streams,
+        frame_range: frames
+            .first()
+            .zip(frames.last())
+            .map(|(a, b)| (a.frame_number, b.frame_number)),
+        frame_gaps: gaps,
+        gap_events: recorded.len() as u64,
+        events_out_of_order,
+        manifest_mismatches,
+        ok,
+    })
+}
