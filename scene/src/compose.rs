@@ -4,6 +4,7 @@
 //! The room interior is centred on the origin: x in `[-sx/2, sx/2]`, z in `[-sz/2, sz/2]`,
 //! floor at y = 0. Walls are `north` (−z), `south` (+z), `west` (−x) and `east` (+x).
 //! An item's heading is degrees about +Y; at 0 its front (Sweet Home 3D's +z) faces +Z.
+//! An item is a catalogue model or a procedural `box` (small props such as a TV remote).
 //!
 //! Anchor rules (all heights relative to the floor, `stand` anchors lie on the floor):
 //! - `sit`: pelvis 0.10 m above the seat (the catalogue's `dropOnTopElevation`, or the
@@ -158,8 +159,12 @@ pub struct ItemLayout {
     pub id: String,
     /// Category in the spec, e.g. `sofa`, `bed`, `cup`.
     pub category: String,
-    /// Catalogue id (`Blend Swap CC-0#sofa2`) or unique name.
+    /// Catalogue id (`Blend Swap CC-0#sofa2`) or unique name; empty for a procedural box.
+    #[serde(default)]
     pub catalog: String,
+    /// A procedural box instead of a catalogue model (small props such as a TV remote).
+    #[serde(default, rename = "box")]
+    pub procedural_box: Option<BoxLayout>,
     /// Position of the model's bottom centre on the floor plan, `[x, z]`, metres.
     pub position: [f32; 2],
     /// Heading, degrees about +Y (0: front faces +Z, 90: +X).
@@ -190,6 +195,21 @@ pub struct ItemLayout {
     /// Distance of the `watch` stand anchor in front of the object, metres.
     #[serde(default)]
     pub watch_distance: Option<f32>,
+}
+
+/// A procedural box item: its size in the model frame and its colour.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxLayout {
+    /// Size `[w, h, d]` (model x, y, z), metres; the bottom centre sits at the item position.
+    pub size: [f32; 3],
+    /// Base colour, linear RGBA.
+    #[serde(default = "default_box_rgba")]
+    pub rgba: [f32; 4],
+}
+
+fn default_box_rgba() -> [f32; 4] {
+    [0.08, 0.08, 0.09, 1.0]
 }
 
 fn default_mobility() -> Mobility {
@@ -338,8 +358,32 @@ pub fn compose(
         if !item.heading_deg.is_finite() || item.position.iter().any(|c| !c.is_finite()) {
             return Err(lerr(field("position"), "expected finite position and heading".into()));
         }
-        let entry = catalog.find(&item.catalog)?;
-        let model = catalog.load_model(entry)?;
+        let (parts, size, drop_on_top) = match (&item.procedural_box, item.catalog.is_empty()) {
+            (Some(b), true) => {
+                let [w, h, d] = b.size;
+                if !b.size.iter().all(|c| c.is_finite() && *c > 0.0) {
+                    return Err(lerr(
+                        field("box.size"),
+                        format!("{:?}, expected three sizes > 0", b.size),
+                    ));
+                }
+                let mesh = TriMesh::cuboid("box", [-w / 2.0, 0.0, -d / 2.0], [w / 2.0, h, d / 2.0]);
+                (vec![(mesh, b.rgba, String::from("box"))], b.size, None)
+            }
+            (None, false) => {
+                let entry = catalog.find(&item.catalog)?;
+                let model = catalog.load_model(entry)?;
+                let parts =
+                    model.parts.into_iter().map(|p| (p.mesh, p.rgba, p.material)).collect();
+                (parts, entry.size_m(), entry.drop_on_top_elevation_cm)
+            }
+            _ => {
+                return Err(lerr(
+                    field("catalog"),
+                    "expected exactly one of a catalogue id and a procedural box".into(),
+                ));
+            }
+        };
         let (on, base_y) = match &item.on {
             Some(other) => {
                 let i = placed.iter().position(|p| &p.id == other).ok_or_else(|| {
@@ -356,24 +400,24 @@ pub fn compose(
         }
         let seat_height = item
             .seat_height
-            .or_else(|| entry.drop_on_top_elevation_cm.filter(|&e| e > 0.0).map(|e| e / 100.0));
+            .or_else(|| drop_on_top.filter(|&e| e > 0.0).map(|e| e / 100.0));
         let h = item.heading_deg.to_radians();
         let m = Matrix4::new_translation(&Vector3::new(item.position[0], base_y, item.position[1]))
             * Matrix4::from_axis_angle(&Vector3::y_axis(), h);
         let mut aabb = Aabb::EMPTY;
         let mut mesh_names = Vec::new();
-        let single = model.parts.len() == 1;
-        for (pi, part) in model.parts.into_iter().enumerate() {
+        let single = parts.len() == 1;
+        for (pi, (part_mesh, rgba, material)) in parts.into_iter().enumerate() {
             let name = if single {
                 item.id.clone()
             } else {
-                format!("{}/{pi}_{}", item.id, sanitize(&part.material))
+                format!("{}/{pi}_{}", item.id, sanitize(&material))
             };
-            let mut mesh = part.mesh.transformed(&m);
+            let mut mesh = part_mesh.transformed(&m);
             mesh.name = name.clone();
             aabb = aabb.union(&mesh.aabb());
             mesh_names.push(name);
-            meshes.push((mesh, part.rgba));
+            meshes.push((mesh, rgba));
         }
         placed.push(Placed {
             id: item.id.clone(),
@@ -381,7 +425,7 @@ pub fn compose(
             mobility: item.mobility,
             heading_deg: item.heading_deg,
             origin: [item.position[0], base_y, item.position[1]],
-            size: entry.size_m(),
+            size,
             seat_height,
             aabb,
             mesh_names,

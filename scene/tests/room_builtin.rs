@@ -100,7 +100,18 @@ fn anchors_and_objects_lie_inside_the_room() {
 fn hand_held_objects_rest_on_the_table_top() {
     let spec = builtin::spec("living_room").unwrap();
     let table = spec.objects.iter().find(|o| o.category == "table").unwrap();
-    let held: Vec<_> = spec.objects.iter().filter(|o| o.mobility == Mobility::HandHeld).collect();
+    // The objects the layout puts on the table (the remote lies on the sofa's armrest).
+    let on_table: Vec<String> = layout()
+        .items
+        .into_iter()
+        .filter(|i| i.on.as_deref() == Some(table.id.as_str()))
+        .map(|i| i.id)
+        .collect();
+    let held: Vec<_> = spec
+        .objects
+        .iter()
+        .filter(|o| o.mobility == Mobility::HandHeld && on_table.contains(&o.id))
+        .collect();
     assert!(held.len() >= 2);
     for o in held {
         assert!(
@@ -242,7 +253,8 @@ fn notice_credits_every_model_the_room_uses() {
     let notice =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../NOTICE")).unwrap();
     assert!(notice.contains("sweethome3d-furniture 1.8-1") && notice.contains("CC0"));
-    for item in layout().items {
+    // Procedural boxes (`box` items) are ours and need no credit.
+    for item in layout().items.into_iter().filter(|i| i.procedural_box.is_none()) {
         let e = cat.find(&item.catalog).unwrap();
         let line = notice
             .lines()
