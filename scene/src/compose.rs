@@ -373,8 +373,7 @@ pub fn compose(
             (None, false) => {
                 let entry = catalog.find(&item.catalog)?;
                 let model = catalog.load_model(entry)?;
-                let parts =
-                    model.parts.into_iter().map(|p| (p.mesh, p.rgba, p.material)).collect();
+                let parts = model.parts.into_iter().map(|p| (p.mesh, p.rgba, p.material)).collect();
                 (parts, entry.size_m(), entry.drop_on_top_elevation_cm)
             }
             _ => {
@@ -398,9 +397,8 @@ pub fn compose(
         {
             return Err(lerr(field("with"), format!("'{w}' is no item id")));
         }
-        let seat_height = item
-            .seat_height
-            .or_else(|| drop_on_top.filter(|&e| e > 0.0).map(|e| e / 100.0));
+        let seat_height =
+            item.seat_height.or_else(|| drop_on_top.filter(|&e| e > 0.0).map(|e| e / 100.0));
         let h = item.heading_deg.to_radians();
         let m = Matrix4::new_translation(&Vector3::new(item.position[0], base_y, item.position[1]))
             * Matrix4::from_axis_angle(&Vector3::y_axis(), h);
