@@ -10,8 +10,11 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, RwLock};
 
+use lingo_schemas::SessionEvent;
 use tokio::sync::broadcast;
 
+use crate::clock::HostClock;
+use crate::recorder::RecorderHandle;
 use crate::source::runner::SourceOutput;
 
 /// Where the hub hands items to be recorded; must never block (a full queue refuses).
@@ -122,6 +125,54 @@ impl Hub {
             recorded: c.recorded.load(Ordering::Relaxed),
             refused: c.refused.load(Ordering::Relaxed),
             unrecorded: c.unrecorded.load(Ordering::Relaxed),
+        }
+    }
+}
+
+/// The recorder as a [`RecordSink`]: frames and samples go to its queues as they are; status
+/// events become [`SessionEvent`]s stamped on the host clock when offered, with ids drawn from
+/// a counter the caller shares with whatever else writes events to the take (ids are unique
+/// within a take) and `origin` set to the source name.
+#[derive(Debug, Clone)]
+pub struct RecorderSink {
+    handle: RecorderHandle,
+    clock: HostClock,
+    ids: Arc<AtomicU64>,
+}
+
+impl RecorderSink {
+    /// Wraps a recorder handle; `ids` hands out event ids (`fetch_add(1)`).
+    pub fn new(handle: RecorderHandle, clock: HostClock, ids: Arc<AtomicU64>) -> RecorderSink {
+        RecorderSink { handle, clock, ids }
+    }
+}
+
+/// The source an event is about, for its `origin` column.
+fn event_source(kind: &lingo_schemas::EventKind) -> String {
+    use lingo_schemas::EventKind as K;
+    match kind {
+        K::SourceUp { source }
+        | K::SourceDown { source, .. }
+        | K::SourceGap { source, .. }
+        | K::LateFrame { source, .. } => source.clone(),
+        _ => "source".into(),
+    }
+}
+
+impl RecordSink for RecorderSink {
+    fn offer(&self, item: SourceOutput) -> bool {
+        match item {
+            SourceOutput::Vicon(f) => self.handle.record_vicon(f).is_ok(),
+            SourceOutput::Headset(s) => self.handle.record_headset(s).is_ok(),
+            SourceOutput::Status(kind) => {
+                let event = SessionEvent {
+                    id: self.ids.fetch_add(1, Ordering::Relaxed),
+                    host_ns: self.clock.now_ns(),
+                    origin: event_source(&kind),
+                    kind,
+                };
+                self.handle.record_event(event).is_ok()
+            }
         }
     }
 }
