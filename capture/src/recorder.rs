@@ -34,7 +34,8 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use arrow_ipc::writer::StreamWriter;
+use arrow_ipc::MetadataVersion;
+use arrow_ipc::writer::{IpcWriteOptions, StreamWriter};
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 use lingo_schemas::{
     EventKind, HeadsetSample, Record, SchemaError, SegmentFile, SessionEvent, SourceKind,
@@ -657,8 +658,10 @@ impl<T: Record> SegmentedStream<T> {
         if self.rows.is_empty() {
             return Ok(None);
         }
-        let batch = T::to_record_batch(&self.rows)
-            .map_err(|source| RecorderError::Schema { stream: self.stream.name(), source: Box::new(source) })?;
+        let batch = T::to_record_batch(&self.rows).map_err(|source| RecorderError::Schema {
+            stream: self.stream.name(),
+            source: Box::new(source),
+        })?;
         let started = Instant::now();
         pause.wait_while_paused();
         let file = self.path.display().to_string();
@@ -724,8 +727,12 @@ fn create_segment<T: Record>(
         .open(&tmp)
         .map_err(|e| io_err(&tmp, e))?;
     let buffered = BufWriter::with_capacity(1 << 20, CountingFile { file, bytes: 0 });
-    let mut writer = StreamWriter::try_new(buffered, &T::schema())
-        .map_err(|source| RecorderError::Arrow { file: tmp.display().to_string(), source })?;
+    // 8-byte buffer alignment (the format's minimum) instead of the default 64: a batch of a
+    // few frames has dozens of nested buffers, and 64-byte padding would double its size.
+    let arrow_err = |source| RecorderError::Arrow { file: tmp.display().to_string(), source };
+    let options = IpcWriteOptions::try_new(8, false, MetadataVersion::V5).map_err(arrow_err)?;
+    let mut writer =
+        StreamWriter::try_new_with_options(buffered, &T::schema(), options).map_err(arrow_err)?;
     writer.get_mut().flush().map_err(|e| io_err(&tmp, e))?;
     writer.get_ref().get_ref().file.sync_data().map_err(|e| io_err(&tmp, e))?;
     std::fs::rename(&tmp, &path).map_err(|e| io_err(&path, e))?;

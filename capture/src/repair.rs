@@ -6,15 +6,15 @@
 //! A segment whose schema message is itself incomplete or invalid cannot be read at all; it is
 //! reported as [`TakeError::Unreadable`] and nothing in the take is changed (no guessing).
 
-use std::fs::OpenOptions;
-use std::io::Write;
+use std::fs::{File, OpenOptions};
+use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 use serde::Serialize;
 
 use crate::take::{
-    SegmentScan, SegmentTail, Stream, TakeDir, TakeError, decode_batches, read_segment_bytes,
-    scan_segment, sync_dir,
+    SegmentScan, SegmentTail, Stream, TakeDir, TakeError, check_scan, for_each_batch,
+    scan_segment_file, sync_dir,
 };
 
 /// What repair did to one segment.
@@ -65,19 +65,13 @@ pub fn repair_take(dir: &Path) -> Result<RepairReport, TakeError> {
     let mut planned: Vec<(Stream, std::path::PathBuf, SegmentScan)> = Vec::new();
     for stream in Stream::ALL {
         for path in take.segments(stream)? {
-            let bytes = read_segment_bytes(&path)?;
-            let scan = scan_segment(&path.display().to_string(), &bytes);
+            let scan = scan_segment_file(&path)?;
             if !scan.has_schema() {
-                let reason = match &scan.tail {
-                    SegmentTail::Truncated { reason, .. } | SegmentTail::Corrupt { reason, .. } => {
-                        reason.clone()
-                    }
-                    _ => "empty file, no schema message".into(),
-                };
-                return Err(TakeError::Unreadable { file: scan.file.clone(), offset: 0, reason });
+                // Reports the schema problem as unreadable; nothing is touched.
+                check_scan(&scan)?;
             }
             // Whole messages must decode; a bad batch in the middle is not a crash tail.
-            decode_batches(&scan, &bytes)?;
+            for_each_batch(&path, &scan, |_, _, _| Ok(()))?;
             planned.push((stream, path, scan));
         }
     }
@@ -100,14 +94,19 @@ pub fn repair_take(dir: &Path) -> Result<RepairReport, TakeError> {
                 "{}.cut",
                 path.file_name().and_then(|n| n.to_str()).unwrap_or("segment")
             ));
-            let bytes = read_segment_bytes(&path)?;
-            let start = usize::try_from(keep).unwrap_or(bytes.len()).min(bytes.len());
+            let mut tail = Vec::new();
+            File::open(&path)
+                .and_then(|mut f| {
+                    f.seek(SeekFrom::Start(keep))?;
+                    f.read_to_end(&mut tail)
+                })
+                .map_err(|e| TakeError::io(&path, e))?;
             let mut side = OpenOptions::new()
                 .create(true)
                 .append(true)
                 .open(&cut_path)
                 .map_err(|e| TakeError::io(&cut_path, e))?;
-            side.write_all(&bytes[start..]).map_err(|e| TakeError::io(&cut_path, e))?;
+            side.write_all(&tail).map_err(|e| TakeError::io(&cut_path, e))?;
             side.sync_all().map_err(|e| TakeError::io(&cut_path, e))?;
             let file =
                 OpenOptions::new().write(true).open(&path).map_err(|e| TakeError::io(&path, e))?;
@@ -126,6 +125,8 @@ pub fn repair_take(dir: &Path) -> Result<RepairReport, TakeError> {
             cut_file,
         });
     }
-    sync_dir(dir)?;
+    if segments.iter().any(|s| s.bytes_cut > 0) {
+        sync_dir(dir)?;
+    }
     Ok(RepairReport { dir: dir.display().to_string(), segments })
 }

@@ -13,7 +13,7 @@
 //! repair ([`TakeError::NeedsRepair`]); `repair` cuts it at the last whole batch.
 
 use std::fs::File;
-use std::io::{Cursor, Write};
+use std::io::{BufReader, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 use arrow_array::RecordBatch;
@@ -248,6 +248,8 @@ pub struct MessageSpan {
     pub start: u64,
     /// Byte offset just past its body.
     pub end: u64,
+    /// Rows, for a record batch (from its header).
+    pub rows: u64,
 }
 
 /// How a segment's bytes end.
@@ -315,39 +317,67 @@ impl SegmentScan {
     }
 }
 
-fn read_u32_le(bytes: &[u8], at: usize) -> Option<u32> {
-    let b: [u8; 4] = bytes.get(at..at.checked_add(4)?)?.try_into().ok()?;
-    Some(u32::from_le_bytes(b))
+/// Walks the IPC stream framing of `bytes` (the whole file in memory); see [`scan_with`].
+pub fn scan_segment(file: &str, bytes: &[u8]) -> SegmentScan {
+    let mut read = |offset: u64, n: usize| -> std::io::Result<Vec<u8>> {
+        let start = usize::try_from(offset).unwrap_or(usize::MAX).min(bytes.len());
+        Ok(bytes[start..start.saturating_add(n).min(bytes.len())].to_vec())
+    };
+    // Reading from memory cannot fail.
+    scan_with(file, bytes.len() as u64, &mut read).unwrap_or_else(|e| SegmentScan {
+        file: file.to_string(),
+        len: bytes.len() as u64,
+        messages: Vec::new(),
+        tail: SegmentTail::Corrupt { offset: 0, reason: e.to_string() },
+    })
 }
 
-/// Walks the IPC stream framing of `bytes` (the whole file) message by message: continuation
-/// marker `0xFFFFFFFF`, little-endian metadata length, the `Message` flatbuffer (verified),
-/// then the body whose length the message header states. Never panics on any input.
-pub fn scan_segment(file: &str, bytes: &[u8]) -> SegmentScan {
-    let len = bytes.len();
+/// Walks the IPC stream framing of a segment file, reading only message prefixes and
+/// metadata (bodies are skipped by their stated length), so a large segment scans quickly.
+pub fn scan_segment_file(path: &Path) -> Result<SegmentScan, TakeError> {
+    let mut file = File::open(path).map_err(|e| TakeError::io(path, e))?;
+    let len = file.metadata().map_err(|e| TakeError::io(path, e))?.len();
+    let mut read = |offset: u64, n: usize| -> std::io::Result<Vec<u8>> {
+        file.seek(SeekFrom::Start(offset))?;
+        let mut buf = Vec::with_capacity(n);
+        (&mut file).take(n as u64).read_to_end(&mut buf)?;
+        Ok(buf)
+    };
+    scan_with(&path.display().to_string(), len, &mut read).map_err(|e| TakeError::io(path, e))
+}
+
+/// Walks the IPC stream framing message by message: continuation marker `0xFFFFFFFF`,
+/// little-endian metadata length, the `Message` flatbuffer (verified), then the body whose
+/// length the message header states. `read(offset, n)` returns up to `n` bytes at `offset`
+/// (fewer only at the end of the file). Never panics on any input.
+pub fn scan_with(
+    file: &str,
+    len: u64,
+    read: &mut dyn FnMut(u64, usize) -> std::io::Result<Vec<u8>>,
+) -> std::io::Result<SegmentScan> {
     let mut messages = Vec::new();
-    let mut pos = 0usize;
-    let truncated =
-        |pos: usize, reason: String| SegmentTail::Truncated { offset: pos as u64, reason };
-    let corrupt = |pos: usize, reason: String| SegmentTail::Corrupt { offset: pos as u64, reason };
+    let mut pos = 0u64;
+    let truncated = |pos: u64, reason: String| SegmentTail::Truncated { offset: pos, reason };
+    let corrupt = |pos: u64, reason: String| SegmentTail::Corrupt { offset: pos, reason };
     let tail = loop {
         let remaining = len - pos;
         if remaining == 0 {
             break SegmentTail::Open;
         }
-        if remaining < 8 {
-            // A prefix of a continuation marker and length (or of the end-of-stream marker).
-            let prefix_ok = bytes[pos..].iter().take(4).all(|&b| b == 0xFF);
+        let prefix = read(pos, 8)?;
+        if prefix.len() < 8 {
+            // A piece of a continuation marker and length (or of the end-of-stream marker).
+            let prefix_ok = prefix.iter().take(4).all(|&b| b == 0xFF);
             break if prefix_ok {
-                truncated(pos, format!("{remaining} of 8 bytes of a message prefix"))
+                truncated(pos, format!("{} of 8 bytes of a message prefix", prefix.len()))
             } else {
                 corrupt(pos, "expected the continuation marker 0xFFFFFFFF".into())
             };
         }
-        if bytes[pos..pos + 4] != CONTINUATION {
+        if prefix[..4] != CONTINUATION {
             break corrupt(pos, "expected the continuation marker 0xFFFFFFFF".into());
         }
-        let meta_len = read_u32_le(bytes, pos + 4).map_or(-1, |v| v as i32);
+        let meta_len = i32::from_le_bytes([prefix[4], prefix[5], prefix[6], prefix[7]]);
         if meta_len == 0 {
             break if pos + 8 == len {
                 SegmentTail::Finished
@@ -355,29 +385,33 @@ pub fn scan_segment(file: &str, bytes: &[u8]) -> SegmentScan {
                 corrupt(pos + 8, format!("{} bytes after the end-of-stream marker", len - pos - 8))
             };
         }
-        if meta_len < 0 {
+        let Ok(meta_len) = u64::try_from(meta_len) else {
             break corrupt(pos, format!("negative metadata length {meta_len}"));
-        }
+        };
         let meta_start = pos + 8;
-        let meta_end = meta_start + meta_len as usize;
+        let meta_end = meta_start + meta_len;
         if meta_end > len {
             break truncated(
                 pos,
                 format!("metadata of {meta_len} bytes, only {} present", len - meta_start),
             );
         }
-        let message = match arrow_ipc::root_as_message(&bytes[meta_start..meta_end]) {
+        let meta = read(meta_start, meta_len as usize)?;
+        let message = match arrow_ipc::root_as_message(&meta) {
             Ok(m) => m,
             Err(e) => break corrupt(pos, format!("invalid message flatbuffer: {e}")),
         };
         let body_len = message.bodyLength();
-        let Ok(body) = usize::try_from(body_len) else {
+        let Ok(body) = u64::try_from(body_len) else {
             break corrupt(pos, format!("negative body length {body_len}"));
         };
-        let kind = match message.header_type() {
-            arrow_ipc::MessageHeader::Schema => MessageKind::Schema,
-            arrow_ipc::MessageHeader::RecordBatch => MessageKind::RecordBatch,
-            _ => MessageKind::Other,
+        let (kind, rows) = match message.header_type() {
+            arrow_ipc::MessageHeader::Schema => (MessageKind::Schema, 0),
+            arrow_ipc::MessageHeader::RecordBatch => (
+                MessageKind::RecordBatch,
+                message.header_as_record_batch().map_or(0, |b| b.length().max(0) as u64),
+            ),
+            _ => (MessageKind::Other, 0),
         };
         if messages.is_empty() && kind != MessageKind::Schema {
             break corrupt(pos, "the first message is not a schema message".into());
@@ -391,10 +425,10 @@ pub fn scan_segment(file: &str, bytes: &[u8]) -> SegmentScan {
                 format!("message body of {body} bytes, only {} present", len - meta_end),
             );
         };
-        messages.push(MessageSpan { kind, start: pos as u64, end: end as u64 });
+        messages.push(MessageSpan { kind, start: pos, end, rows });
         pos = end;
     };
-    SegmentScan { file: file.to_string(), len: len as u64, messages, tail }
+    Ok(SegmentScan { file: file.to_string(), len, messages, tail })
 }
 
 /// Reads a segment file whole.
@@ -403,14 +437,14 @@ pub fn read_segment_bytes(path: &Path) -> Result<Vec<u8>, TakeError> {
 }
 
 /// Checks a scan for a readable segment: a schema message and no bad tail.
-fn check_scan(scan: &SegmentScan) -> Result<(), TakeError> {
+pub fn check_scan(scan: &SegmentScan) -> Result<(), TakeError> {
     let file = scan.file.clone();
     if !scan.has_schema() {
         let reason = match &scan.tail {
             SegmentTail::Truncated { reason, .. } | SegmentTail::Corrupt { reason, .. } => {
                 reason.clone()
             }
-            _ => "no schema message".into(),
+            _ => "empty file, no schema message".into(),
         };
         return Err(TakeError::Unreadable { file, offset: 0, reason });
     }
@@ -425,27 +459,27 @@ fn check_scan(scan: &SegmentScan) -> Result<(), TakeError> {
     }
 }
 
-/// Decodes the record batches of the whole messages of a scanned segment, each with the byte
-/// offset of its message. Errors name the file and the offset of the batch that fails.
-pub fn decode_batches(
+/// Decodes, one by one, the record batches of the whole messages of a scanned segment file
+/// and hands each to `f` with its index and the byte offset of its message. Errors name the
+/// file and the offset of the batch that fails.
+pub fn for_each_batch(
+    path: &Path,
     scan: &SegmentScan,
-    bytes: &[u8],
-) -> Result<Vec<(u64, RecordBatch)>, TakeError> {
+    mut f: impl FnMut(usize, u64, RecordBatch) -> Result<(), TakeError>,
+) -> Result<(), TakeError> {
     let file = &scan.file;
-    let end = usize::try_from(scan.valid_end()).unwrap_or(usize::MAX).min(bytes.len());
-    let mut reader = StreamReader::try_new(Cursor::new(&bytes[..end]), None).map_err(|e| {
-        TakeError::Unreadable { file: file.clone(), offset: 0, reason: e.to_string() }
+    let handle = File::open(path).map_err(|e| TakeError::io(path, e))?;
+    let limited = BufReader::with_capacity(1 << 20, handle.take(scan.valid_end()));
+    let mut reader = StreamReader::try_new(limited, None).map_err(|e| TakeError::Unreadable {
+        file: file.clone(),
+        offset: 0,
+        reason: e.to_string(),
     })?;
-    let offsets: Vec<u64> = scan
-        .messages
-        .iter()
-        .filter(|m| m.kind == MessageKind::RecordBatch)
-        .map(|m| m.start)
-        .collect();
-    let mut out = Vec::with_capacity(offsets.len());
-    for (k, &offset) in offsets.iter().enumerate() {
+    let offsets = scan.messages.iter().filter(|m| m.kind == MessageKind::RecordBatch);
+    for (k, span) in offsets.enumerate() {
+        let offset = span.start;
         match reader.next() {
-            Some(Ok(batch)) => out.push((offset, batch)),
+            Some(Ok(batch)) => f(k, offset, batch)?,
             Some(Err(e)) => {
                 return Err(TakeError::Corrupt {
                     file: file.clone(),
@@ -462,7 +496,7 @@ pub fn decode_batches(
             }
         }
     }
-    Ok(out)
+    Ok(())
 }
 
 /// One segment as opened: its path, framing and rows.
@@ -474,34 +508,52 @@ pub struct SegmentInfo {
     pub path: PathBuf,
     /// Framing.
     pub scan: SegmentScan,
-    /// Rows in its batches.
+    /// Rows in its batches (from the batch headers).
     pub rows: u64,
 }
 
-/// A take opened for reading: the manifest and every segment checked whole.
-#[derive(Debug)]
+impl SegmentInfo {
+    /// Decodes this segment's rows.
+    pub fn read_rows<T: Record>(&self) -> Result<Vec<T>, TakeError> {
+        let mut out = Vec::new();
+        let file = self.path.display().to_string();
+        for_each_batch(&self.path, &self.scan, |k, offset, batch| {
+            let rows = T::from_record_batch(&batch).map_err(|source| TakeError::Schema {
+                file: file.clone(),
+                batch: k,
+                offset,
+                source: Box::new(source),
+            })?;
+            out.extend(rows);
+            Ok(())
+        })?;
+        Ok(out)
+    }
+}
+
+/// A take opened for reading: the manifest and the framing of every segment, checked whole.
+/// Rows are decoded on request (per stream, or per segment for long takes).
+#[derive(Debug, Clone)]
 pub struct TakeReader {
     dir: TakeDir,
     manifest: TakeManifest,
-    segments: Vec<(SegmentInfo, Vec<(u64, RecordBatch)>)>,
+    segments: Vec<SegmentInfo>,
 }
 
 impl TakeReader {
-    /// Opens a take: loads `take.json`, scans and decodes every segment. A truncated tail is
+    /// Opens a take: loads `take.json` and scans every segment's framing. A truncated tail is
     /// [`TakeError::NeedsRepair`] naming the file and offset; bad bytes are
-    /// [`TakeError::Corrupt`].
+    /// [`TakeError::Corrupt`] or, in a schema message, [`TakeError::Unreadable`].
     pub fn open(dir: impl AsRef<Path>) -> Result<TakeReader, TakeError> {
         let dir = TakeDir::new(dir.as_ref());
         let manifest = TakeManifest::load(&dir.manifest_path())?;
         let mut segments = Vec::new();
         for stream in Stream::ALL {
             for path in dir.segments(stream)? {
-                let bytes = read_segment_bytes(&path)?;
-                let scan = scan_segment(&path.display().to_string(), &bytes);
+                let scan = scan_segment_file(&path)?;
                 check_scan(&scan)?;
-                let batches = decode_batches(&scan, &bytes)?;
-                let rows = batches.iter().map(|(_, b)| b.num_rows() as u64).sum();
-                segments.push((SegmentInfo { stream, path, scan, rows }, batches));
+                let rows = scan.messages.iter().map(|m| m.rows).sum();
+                segments.push(SegmentInfo { stream, path, scan, rows });
             }
         }
         Ok(TakeReader { dir, manifest, segments })
@@ -519,29 +571,23 @@ impl TakeReader {
 
     /// The segments, per stream in index order.
     pub fn segments(&self) -> impl Iterator<Item = &SegmentInfo> {
-        self.segments.iter().map(|(s, _)| s)
+        self.segments.iter()
     }
 
-    /// The raw batches of one stream, in order.
-    pub fn batches(&self, stream: Stream) -> impl Iterator<Item = &RecordBatch> {
-        self.segments
-            .iter()
-            .filter(move |(s, _)| s.stream == stream)
-            .flat_map(|(_, b)| b.iter().map(|(_, batch)| batch))
+    /// The segments of one stream, in index order.
+    pub fn stream_segments(&self, stream: Stream) -> impl Iterator<Item = &SegmentInfo> {
+        self.segments.iter().filter(move |s| s.stream == stream)
+    }
+
+    /// Rows of one stream (from the batch headers, without decoding).
+    pub fn row_count(&self, stream: Stream) -> u64 {
+        self.stream_segments(stream).map(|s| s.rows).sum()
     }
 
     fn rows<T: Record>(&self, stream: Stream) -> Result<Vec<T>, TakeError> {
         let mut out = Vec::new();
-        for (info, batches) in self.segments.iter().filter(|(s, _)| s.stream == stream) {
-            for (k, (offset, batch)) in batches.iter().enumerate() {
-                let rows = T::from_record_batch(batch).map_err(|source| TakeError::Schema {
-                    file: info.path.display().to_string(),
-                    batch: k,
-                    offset: *offset,
-                    source: Box::new(source),
-                })?;
-                out.extend(rows);
-            }
+        for info in self.stream_segments(stream) {
+            out.extend(info.read_rows::<T>()?);
         }
         Ok(out)
     }

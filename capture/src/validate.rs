@@ -160,8 +160,12 @@ pub fn validate_take(dir: &Path) -> Result<ValidationReport, TakeError> {
         .map(|(k, _)| k + 1)
         .collect();
 
+    // Only a cleanly stopped take's manifest lists final row counts (the start manifest
+    // lists the first segments with 0 rows).
     let mut manifest_mismatches = Vec::new();
-    for listed in &manifest.segments {
+    let listed_segments =
+        if manifest.stop_unix_ns.is_some() { &manifest.segments[..] } else { &[] };
+    for listed in listed_segments {
         for file in &listed.files {
             if let Some(info) = reader
                 .segments()

@@ -9,7 +9,9 @@ use arrow_ipc::writer::StreamWriter;
 use lingo_capture::clock::HostClock;
 use lingo_capture::recorder::Recorder;
 use lingo_capture::repair::repair_take;
-use lingo_capture::take::{TakeError, TakeReader, write_manifest_atomic};
+use lingo_capture::take::{
+    SegmentTail, TakeError, TakeReader, scan_segment, write_manifest_atomic,
+};
 use lingo_schemas::{Record, ViconFrame};
 use rec_common::*;
 
@@ -48,9 +50,32 @@ fn every_cut_inside_the_last_batch_keeps_exactly_the_whole_batches_before_it() {
     let last_start = ends[ends.len() - 2];
     let last_end = ends[ends.len() - 1];
     let kept_frames: Vec<ViconFrame> = per_batch[..per_batch.len() - 1].concat();
+    // Every offset: the framing scan finds the incomplete batch and keeps exactly the bytes
+    // before it (in memory, fast).
+    for cut_at in last_start + 1..last_end {
+        let scan = scan_segment("m", &bytes[..cut_at]);
+        assert!(
+            matches!(scan.tail, SegmentTail::Truncated { offset, .. } if offset == last_start as u64),
+            "cut at {cut_at}: {:?}",
+            scan.tail
+        );
+        assert_eq!(scan.keep_len(), last_start as u64, "cut at {cut_at}");
+        assert_eq!(scan.batches(), per_batch.len() - 1, "cut at {cut_at}");
+    }
+    // Files on disk (each repair syncs three times, so a spread of offsets rather than all):
+    // the first and last bytes, the 8-byte prefix edges, and every 61st offset between.
+    let mut offsets: Vec<usize> = (last_start + 1..last_end).step_by(61).collect();
+    offsets.extend([
+        last_start + 1,
+        last_start + 4,
+        last_start + 7,
+        last_start + 8,
+        last_start + 9,
+    ]);
+    offsets.extend([last_end - 2, last_end - 1]);
     let work = copy_dir(&dir, &tmp.path().join("work"));
     let seg = work.join("markers-000.arrows");
-    for cut_at in last_start + 1..last_end {
+    for cut_at in offsets {
         std::fs::write(&seg, &bytes[..cut_at]).unwrap();
 
         match TakeReader::open(&work) {

@@ -1,0 +1,38 @@
+//! The recorder benchmark function: a short smoke run checks its accounting; the long runs
+//! (ignored; `cargo test --release -p lingo-capture --test rec_bench -- --ignored --nocapture`)
+//! print JSON lines for the 50 ms default and a 1 ms flush interval.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::time::Duration;
+
+use lingo_capture::recorder::bench::bench_recorder;
+use lingo_capture::take::TakeReader;
+
+#[test]
+fn bench_accounting_matches_the_take_it_wrote() {
+    let tmp = tempfile::tempdir().unwrap();
+    let r = bench_recorder(0.25, 2000.0, 10, 90.0, tmp.path(), Duration::from_millis(5)).unwrap();
+    assert_eq!(r.frames_offered, 500);
+    assert_eq!(r.frames_written + r.frames_lost, r.frames_offered);
+    // The take on disk holds exactly what the report says was written.
+    let take = std::fs::read_dir(tmp.path()).unwrap().next().unwrap().unwrap().path();
+    let reader = TakeReader::open(&take).unwrap();
+    assert_eq!(reader.vicon_frames().unwrap().len() as u64, r.frames_written);
+    assert_eq!(reader.headset_samples().unwrap().len() as u64, r.headset_written);
+    assert_eq!(r.latency.count, r.frames_written + r.headset_written);
+    assert!(r.latency.p50_ms <= r.latency.p99_ms && r.latency.p99_ms <= r.latency.max_ms);
+    assert!(r.bytes_per_s > 0.0);
+}
+
+#[test]
+#[ignore = "benchmark: minutes of wall time; prints JSON lines"]
+fn bench_default_and_short_flush_intervals() {
+    let secs: f64 =
+        std::env::var("REC_BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(10.0);
+    for ms in [50.0, 5.0, 1.0] {
+        let tmp = tempfile::tempdir().unwrap();
+        let flush = Duration::from_secs_f64(ms / 1e3);
+        let r = bench_recorder(secs, 2000.0, 100, 90.0, tmp.path(), flush).unwrap();
+        println!("{}", serde_json::to_string(&r).unwrap());
+    }
+}
