@@ -605,27 +605,62 @@ pub const CATALOGUE: &[MotionType] = &[
         ),
         &["bed", "sofa"],
     ),
-    stat("punch", "punch", Affordance::Punch, H::One, &["punching_bag"], &[
-        "punch the {object} with the {hand} hand",
-    ]),
-    stat("kick", "kick", Affordance::Kick, H::None, &["punching_bag", "ball"], &[
-        "kick the {object}",
-    ]),
-    stat("wash", "wash", Affordance::Wash, H::Both, &["washbasin", "sink"], &[
-        "wash your hands at the {object}",
-    ]),
-    stat("take_shower", "take shower", Affordance::Shower, H::None, &["shower"], &[
-        "take a shower in the {object}",
-    ]),
-    stat("rotate", "rotate", Affordance::Rotate, H::One, &["knob", "wheel", "valve"], &[
-        "rotate the {object} with the {hand} hand",
-    ]),
-    stat("play_static", "play (drums, piano)", Affordance::Play, H::Both, &["piano", "drums"], &[
-        "play the {object}",
-    ]),
-    stat("type", "type", Affordance::Type, H::Both, &["keyboard", "computer"], &[
-        "type on the {object}",
-    ]),
+    stat(
+        "punch",
+        "punch",
+        Affordance::Punch,
+        H::One,
+        &["punching_bag"],
+        &["punch the {object} with the {hand} hand"],
+    ),
+    stat(
+        "kick",
+        "kick",
+        Affordance::Kick,
+        H::None,
+        &["punching_bag", "ball"],
+        &["kick the {object}"],
+    ),
+    stat(
+        "wash",
+        "wash",
+        Affordance::Wash,
+        H::Both,
+        &["washbasin", "sink"],
+        &["wash your hands at the {object}"],
+    ),
+    stat(
+        "take_shower",
+        "take shower",
+        Affordance::Shower,
+        H::None,
+        &["shower"],
+        &["take a shower in the {object}"],
+    ),
+    stat(
+        "rotate",
+        "rotate",
+        Affordance::Rotate,
+        H::One,
+        &["knob", "wheel", "valve"],
+        &["rotate the {object} with the {hand} hand"],
+    ),
+    stat(
+        "play_static",
+        "play (drums, piano)",
+        Affordance::Play,
+        H::Both,
+        &["piano", "drums"],
+        &["play the {object}"],
+    ),
+    stat(
+        "type",
+        "type",
+        Affordance::Type,
+        H::Both,
+        &["keyboard", "computer"],
+        &["type on the {object}"],
+    ),
 ];
 
 /// The catalogue entry with this id.

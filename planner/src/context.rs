@@ -135,7 +135,12 @@ impl PlanContext {
 
     /// Ids of the catalogue entries this scene cannot offer.
     pub fn infeasible_ids(&self) -> Vec<&'static str> {
-        CATALOGUE.iter().enumerate().filter(|(i, _)| !self.is_feasible(*i)).map(|(_, m)| m.id).collect()
+        CATALOGUE
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !self.is_feasible(*i))
+            .map(|(_, m)| m.id)
+            .collect()
     }
 
     /// Stand spots of object `oi`.

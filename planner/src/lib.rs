@@ -5,9 +5,14 @@
 //! with balanced motion-type counts and task decomposition (the planner issue) implements
 //! the same trait.
 
+pub mod catalogue;
+pub mod context;
+pub mod markov;
 pub mod scripted;
+pub mod state;
 
 pub use lingo_schemas::Instruction;
+pub use markov::{MarkovPlanner, PlanConfig, PlanStats, PlanStep};
 pub use scripted::{ScriptedPlanError, ScriptedPlanner};
 
 /// A source of instructions for a capture session, consulted when the controller advances.

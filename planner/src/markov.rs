@@ -4,11 +4,13 @@
 //! Each step lists every option valid now (a motion type with its hand, object and goal),
 //! groups the options by motion type and draws a type with weight
 //!
-//! `w_t = base_t · exp(clamp(gain · (q_t − p_t) / q_t, −30, 30))`,
+//! `w_t = exp(clamp(gain · (q_t·n − c_t) / sqrt(q_t·n + 1), −30, 30))`,
 //!
-//! where `q_t` is the type's share of the target distribution and `p_t` its share of the
-//! steps planned so far. Types below their target are raised and types above it lowered,
-//! in proportion to their relative deficit, so rare types recover as fast as common ones.
+//! where `q_t` is the type's share of the target distribution, `n` the steps planned so far
+//! and `c_t` the type's count among them. The exponent is the type's deficit in counts in
+//! units of its binomial spread: types below their target are raised and types above it
+//! lowered, and a deficit that persists grows with `n`, so the shares converge to the target
+//! wherever the scene and the posture flows allow it (the base weights are all 1).
 //! Types with a target share of zero are drawn only when nothing else is valid. The option
 //! within the type is then drawn uniformly. The draws use a SplitMix64 generator seeded by
 //! the configuration, so a seed always gives the same plan.
@@ -27,8 +29,7 @@ use serde::Serialize;
 
 use crate::Planner;
 use crate::catalogue::{
-    CATALOGUE, HandNeed, MotionCategory, MotionType, Posture, Target, display_name, fill,
-    index_of,
+    CATALOGUE, HandNeed, MotionCategory, MotionType, Posture, Target, display_name, fill, index_of,
 };
 use crate::context::{HAND_REACH_M, LATTICE_M, PlanContext, dist2};
 use crate::state::{ActorState, Location, ObjectPlace, hand_word, other, slot};
@@ -59,7 +60,7 @@ pub enum PlanError {
 }
 
 /// Default gain of the balancing term.
-pub const DEFAULT_GAIN: f64 = 12.0;
+pub const DEFAULT_GAIN: f64 = 1.0;
 
 /// Default target weights, relative, per motion id (normalised over the types feasible in
 /// the scene). They keep the posture flows balanced: `stand_up` = `sit_down` + `kneel_down` +
@@ -349,7 +350,13 @@ impl MarkovPlanner {
         self.counts[opt.motion] += 1;
         self.total += 1;
         self.last = Some(opt.motion);
-        Some(PlanStep { instruction, hand: opt.hand, duration_s, before, after: self.state.clone() })
+        Some(PlanStep {
+            instruction,
+            hand: opt.hand,
+            duration_s,
+            before,
+            after: self.state.clone(),
+        })
     }
 
     /// Plans `n` steps (fewer only if the chain gets stuck, see [`MarkovPlanner::step`]).
@@ -371,7 +378,11 @@ impl MarkovPlanner {
         }
         PlanStats {
             steps: self.total,
-            counts: CATALOGUE.iter().zip(&self.counts).map(|(m, c)| (m.id.to_string(), *c)).collect(),
+            counts: CATALOGUE
+                .iter()
+                .zip(&self.counts)
+                .map(|(m, c)| (m.id.to_string(), *c))
+                .collect(),
             target: CATALOGUE
                 .iter()
                 .zip(&self.target)
@@ -385,9 +396,9 @@ impl MarkovPlanner {
     }
 
     fn weight(&self, t: usize) -> f64 {
-        let q = self.target[t];
-        let p = if self.total == 0 { 0.0 } else { self.counts[t] as f64 / self.total as f64 };
-        (self.gain * (q - p) / q).clamp(-30.0, 30.0).exp()
+        let expected = self.target[t] * self.total as f64;
+        let deficit = expected - self.counts[t] as f64;
+        (self.gain * deficit / (expected + 1.0).sqrt()).clamp(-30.0, 30.0).exp()
     }
 
     fn name(&self, oi: usize) -> String {
@@ -634,8 +645,11 @@ impl MarkovPlanner {
                 next.posture = m.to.unwrap_or(next.posture);
                 next.pos = [a[0], a[2]];
                 next.heading_deg = a[3];
-                next.location =
-                    Location::Seat { object: s.object, anchor: [a[0], a[1], a[2]], from_spot: spot };
+                next.location = Location::Seat {
+                    object: s.object,
+                    anchor: [a[0], a[1], a[2]],
+                    from_spot: spot,
+                };
                 let text = fill(m.templates[0], &name, "", "");
                 out.push(self.opt(mi, None, Some(s.object), Some([a[0], a[1], a[2]]), text, next));
             }

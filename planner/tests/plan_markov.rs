@@ -34,43 +34,52 @@ fn the_catalogue_holds_every_row_of_the_papers_table() {
         ("locomotion", &["walk forward", "walk back", "walk front left", "walk front right"]),
         ("turning", &["turn left", "turn right"]),
         ("standing_up", &["stand up", "get up"]),
-        ("hand_held", &[
-            "take photo",
-            "turn on",
-            "write",
-            "type on",
-            "read",
-            "play (game, guitar)",
-            "drink",
-            "eat",
-            "talk on",
-            "listen to music",
-            "brush teeth",
-            "toss",
-            "swing",
-            "wave",
-        ]),
+        (
+            "hand_held",
+            &[
+                "take photo",
+                "turn on",
+                "write",
+                "type on",
+                "read",
+                "play (game, guitar)",
+                "drink",
+                "eat",
+                "talk on",
+                "listen to music",
+                "brush teeth",
+                "toss",
+                "swing",
+                "wave",
+            ],
+        ),
         ("grasp", &["pick up", "put down"]),
-        ("stationary", &[
-            "stand still",
-            "maintain lie",
-            "maintain sit",
-            "maintain bend",
-            "maintain kneel",
-            "maintain squat",
-        ]),
+        (
+            "stationary",
+            &[
+                "stand still",
+                "maintain lie",
+                "maintain sit",
+                "maintain bend",
+                "maintain kneel",
+                "maintain squat",
+            ],
+        ),
         ("in_place", &["bend forward", "straighten up", "kneel down", "squat down", "crawl"]),
-        ("static", &[
-            "sit down",
-            "lie down",
-            "punch",
-            "kick",
-            "wash",
-            "take shower",
-            "rotate",
-            "play (drums, piano)",
-            "type",
-        ]),
+        (
+            "static",
+            &[
+                "sit down",
+                "lie down",
+                "punch",
+                "kick",
+                "wash",
+                "take shower",
+                "rotate",
+                "play (drums, piano)",
+                "type",
+            ],
+        ),
     ];
     let cat_of = |g: &str| match g {
         "locomotion" => MotionCategory::Locomotion,
@@ -221,10 +230,8 @@ fn every_step_is_valid_and_counts_converge_over_many_seeds() {
                     if matches!(aff, Affordance::Sit | Affordance::Lie) {
                         assert!(hdist(pos, g) <= PELVIS_REACH, "{ctxt}: seat out of reach");
                         assert!(
-                            so.anchors(aff, AnchorKind::Pelvis).any(|a| hdist(
-                                [a.position[0], a.position[2]],
-                                g
-                            ) < 1e-6),
+                            so.anchors(aff, AnchorKind::Pelvis)
+                                .any(|a| hdist([a.position[0], a.position[2]], g) < 1e-6),
                             "{ctxt}: goal is no pelvis anchor"
                         );
                         seat_return = Some(pos);
