@@ -172,6 +172,9 @@ pub struct RecorderStats {
     pub disk_stalls: u64,
     /// Rows that waited in the queues during stalls.
     pub frames_held_back: u64,
+    /// How long the write in progress has been running, ms (0 when none): a live stall
+    /// shows here before its `disk_stall` event can be written.
+    pub write_in_progress_ms: f64,
     /// The writer's error, if it failed (it then drops everything).
     pub failure: Option<String>,
 }
@@ -282,6 +285,8 @@ struct Shared {
     bytes_written: AtomicU64,
     last_durable_host_ns: AtomicI64,
     oldest_pending_host_ns: AtomicI64,
+    /// Host time the current write started, or `i64::MAX` when none is running.
+    write_started_ns: AtomicI64,
     disk_stalls: AtomicU64,
     frames_held_back: AtomicU64,
     gaps_pending: AtomicBool,
@@ -405,6 +410,10 @@ fn stats_of(shared: &Shared, queue_depth: usize, event_queue_depth: usize) -> Re
         durable_latency: lock(&shared.latency).summary(),
         disk_stalls: shared.disk_stalls.load(Ordering::Relaxed),
         frames_held_back: shared.frames_held_back.load(Ordering::Relaxed),
+        write_in_progress_ms: match shared.write_started_ns.load(Ordering::Relaxed) {
+            i64::MAX => 0.0,
+            started => (now - started).max(0) as f64 / 1e6,
+        },
         failure: lock(&shared.failure).clone(),
     }
 }
@@ -476,6 +485,7 @@ impl Recorder {
             bytes_written: AtomicU64::new(0),
             last_durable_host_ns: AtomicI64::new(-1),
             oldest_pending_host_ns: AtomicI64::new(i64::MAX),
+            write_started_ns: AtomicI64::new(i64::MAX),
             disk_stalls: AtomicU64::new(0),
             frames_held_back: AtomicU64::new(0),
             gaps_pending: AtomicBool::new(false),
@@ -546,13 +556,30 @@ impl Recorder {
     /// Drains the queues, writes and syncs the last batches, closes every segment with its
     /// end-of-stream marker and rewrites the manifest atomically with the stop time and the
     /// segment list. Rows offered after this are refused with [`Backpressure::Stopped`].
-    pub fn stop(mut self, stop_unix_ns: i64) -> Result<TakeSummary, RecorderError> {
+    pub fn stop(self, stop_unix_ns: i64) -> Result<TakeSummary, RecorderError> {
+        self.stop_with(stop_unix_ns, |_| {})
+    }
+
+    /// The manifest as written at start.
+    pub fn manifest(&self) -> &TakeManifest {
+        &self.manifest
+    }
+
+    /// Like [`Recorder::stop`], letting `update` amend the final manifest (e.g. a calibration
+    /// done during the take) before it is written; the stop time and segment list are set
+    /// after `update` runs.
+    pub fn stop_with(
+        mut self,
+        stop_unix_ns: i64,
+        update: impl FnOnce(&mut TakeManifest),
+    ) -> Result<TakeSummary, RecorderError> {
         drop(self.stop_tx.take());
         let outcome = match self.thread.take().map(JoinHandle::join) {
             Some(Ok(outcome)) => outcome,
             Some(Err(_)) | None => return Err(RecorderError::WriterPanicked),
         };
         let mut manifest = self.manifest.clone();
+        update(&mut manifest);
         manifest.stop_unix_ns = Some(stop_unix_ns.max(manifest.start_unix_ns));
         manifest.segments = outcome.segments.clone();
         write_manifest_atomic(self.dir.root(), &manifest)?;
@@ -872,6 +899,13 @@ impl Writer {
     }
 
     fn flush_all(&mut self) -> Result<(), RecorderError> {
+        self.shared.write_started_ns.store(self.shared.clock.now_ns(), Ordering::Relaxed);
+        let result = self.flush_all_inner();
+        self.shared.write_started_ns.store(i64::MAX, Ordering::Relaxed);
+        result
+    }
+
+    fn flush_all_inner(&mut self) -> Result<(), RecorderError> {
         let pause = self.shared.pause.clone();
         let mut slowest: Option<(Duration, String)> = None;
         let mut note = |took: Duration, path: &Path| {

@@ -46,6 +46,8 @@ fn a_stalled_writer_drops_counts_and_records_the_gap() {
     assert_eq!(handle.stats().frames_dropped, dropped.len() as u64);
     assert_eq!(handle.stats().queue_depth, 4);
     std::thread::sleep(Duration::from_millis(30)); // longer than the stall threshold
+    // The stall in progress shows in the live counters before its event can be written.
+    assert!(handle.stats().write_in_progress_ms >= 30.0);
     pause.resume();
 
     // After the stall, frames flow again.
@@ -55,6 +57,7 @@ fn a_stalled_writer_drops_counts_and_records_the_gap() {
         accepted.push(n);
     }
     let summary = recorder.stop(clock.origin_unix_ns() + clock.now_ns()).unwrap();
+    assert_eq!(summary.stats.write_in_progress_ms, 0.0);
     assert_eq!(summary.stats.frames_written, accepted.len() as u64);
     assert!(summary.stats.disk_stalls >= 1);
     assert!(summary.stats.frames_held_back >= 4);
