@@ -6,7 +6,9 @@
 //! the same trait.
 
 pub mod catalogue;
+pub mod chat;
 pub mod context;
+pub mod decompose;
 pub mod markov;
 pub mod scripted;
 pub mod state;
