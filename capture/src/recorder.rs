@@ -66,6 +66,10 @@ pub struct RecorderConfig {
     pub event_queue_capacity: usize,
     /// A write plus sync slower than this is a disk stall (alarm event).
     pub stall_threshold: Duration,
+    /// Group commit: also write and sync as soon as the queues are empty, instead of only at
+    /// the interval tick. Lowest source-to-durable latency, at the cost of one sync per few
+    /// rows; `flush_interval` stays the upper bound.
+    pub sync_when_idle: bool,
 }
 
 impl Default for RecorderConfig {
@@ -77,6 +81,7 @@ impl Default for RecorderConfig {
             queue_capacity: 65_536,
             event_queue_capacity: 4_096,
             stall_threshold: Duration::from_millis(500),
+            sync_when_idle: false,
         }
     }
 }
@@ -834,7 +839,15 @@ impl Writer {
                 return self.finish();
             }
             let now = Instant::now();
-            if now >= next_flush {
+            let idle_flush = self.cfg.sync_when_idle
+                && self.frames_rx.is_empty()
+                && self.events_rx.is_empty()
+                && self.has_rows();
+            if idle_flush {
+                self.flush_all()?;
+                self.rotate_due()?;
+                next_flush = now + interval;
+            } else if now >= next_flush {
                 self.flush_all()?;
                 self.rotate_due()?;
                 next_flush += interval;
@@ -843,6 +856,12 @@ impl Writer {
                 }
             }
         }
+    }
+
+    fn has_rows(&self) -> bool {
+        !(self.markers.rows.is_empty()
+            && self.headset.rows.is_empty()
+            && self.events.rows.is_empty())
     }
 
     fn mark_pending(&self, host_ns: i64) {

@@ -5,7 +5,8 @@
 
 use std::time::Duration;
 
-use lingo_capture::recorder::bench::bench_recorder;
+use lingo_capture::recorder::RecorderConfig;
+use lingo_capture::recorder::bench::{bench_recorder, bench_recorder_with};
 use lingo_capture::take::TakeReader;
 
 #[test]
@@ -25,14 +26,28 @@ fn bench_accounting_matches_the_take_it_wrote() {
 }
 
 #[test]
+fn group_commit_writes_everything_too() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = RecorderConfig { sync_when_idle: true, ..RecorderConfig::default() };
+    let r = bench_recorder_with(0.2, 1000.0, 5, 90.0, tmp.path(), cfg).unwrap();
+    assert_eq!(r.frames_offered, 200);
+    assert_eq!(r.frames_written, 200);
+    assert_eq!(r.headset_written, r.headset_offered);
+}
+
+#[test]
 #[ignore = "benchmark: minutes of wall time; prints JSON lines"]
 fn bench_default_and_short_flush_intervals() {
     let secs: f64 =
         std::env::var("REC_BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(10.0);
-    for ms in [50.0, 5.0, 1.0] {
+    for (ms, idle) in [(50.0, false), (5.0, false), (1.0, false), (50.0, true)] {
         let tmp = tempfile::tempdir().unwrap();
-        let flush = Duration::from_secs_f64(ms / 1e3);
-        let r = bench_recorder(secs, 2000.0, 100, 90.0, tmp.path(), flush).unwrap();
+        let cfg = RecorderConfig {
+            flush_interval: Duration::from_secs_f64(ms / 1e3),
+            sync_when_idle: idle,
+            ..RecorderConfig::default()
+        };
+        let r = bench_recorder_with(secs, 2000.0, 100, 90.0, tmp.path(), cfg).unwrap();
         println!("{}", serde_json::to_string(&r).unwrap());
     }
 }

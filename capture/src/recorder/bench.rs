@@ -32,6 +32,8 @@ pub struct RecorderBenchReport {
     pub headset_hz: f64,
     /// The recorder's flush interval, ms.
     pub flush_interval_ms: f64,
+    /// Whether the recorder also synced whenever its queues were empty (group commit).
+    pub sync_when_idle: bool,
     /// VICON frames offered to the recorder.
     pub frames_offered: u64,
     /// VICON frames durable in the take.
@@ -132,7 +134,8 @@ pub fn synthetic_frame(
     }
 }
 
-/// Runs the benchmark (see the module docs) into a new take under `dir`.
+/// Runs the benchmark (see the module docs) into a new take under `dir` with the default
+/// recorder settings and the given flush interval.
 pub fn bench_recorder(
     seconds: f64,
     marker_rate_hz: f64,
@@ -141,6 +144,21 @@ pub fn bench_recorder(
     dir: &Path,
     flush_interval: Duration,
 ) -> Result<RecorderBenchReport, RecorderError> {
+    let cfg = RecorderConfig { flush_interval, ..RecorderConfig::default() };
+    bench_recorder_with(seconds, marker_rate_hz, markers, headset_hz, dir, cfg)
+}
+
+/// [`bench_recorder`] with full recorder settings (e.g. `sync_when_idle`).
+pub fn bench_recorder_with(
+    seconds: f64,
+    marker_rate_hz: f64,
+    markers: usize,
+    headset_hz: f64,
+    dir: &Path,
+    cfg: RecorderConfig,
+) -> Result<RecorderBenchReport, RecorderError> {
+    let flush_interval = cfg.flush_interval;
+    let sync_when_idle = cfg.sync_when_idle;
     if !(seconds > 0.0 && marker_rate_hz > 0.0 && headset_hz >= 0.0) {
         return Err(RecorderError::Config(
             "bench: seconds and marker rate must be > 0, headset rate >= 0".into(),
@@ -149,7 +167,6 @@ pub fn bench_recorder(
     let clock = HostClock::new();
     let take_id = format!("bench-{}", clock.origin_unix_ns());
     let take_dir = dir.join(&take_id);
-    let cfg = RecorderConfig { flush_interval, ..RecorderConfig::default() };
     let manifest = bench_manifest(&take_id, marker_rate_hz, headset_hz, &clock);
     let (recorder, handle) = Recorder::start(&take_dir, manifest, cfg, clock.clone())?;
 
@@ -223,6 +240,7 @@ pub fn bench_recorder(
         markers,
         headset_hz,
         flush_interval_ms: flush_interval.as_secs_f64() * 1e3,
+        sync_when_idle,
         frames_offered: offered,
         frames_written: stats.frames_written,
         frames_lost: offered.saturating_sub(stats.frames_written),
