@@ -1,5 +1,6 @@
 //! Daemon-level acceptance tests of the control server: an in-process daemon on real sockets
 //! and files, scripted WebSocket consoles for all three roles, and the take read back.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap; helpers outside #[test] fns need this
 
 use std::net::SocketAddr;
 use std::path::Path;

@@ -5,6 +5,7 @@
 
 mod bench;
 mod body_cmd;
+mod capture_cmd;
 mod demo;
 mod files;
 mod machine;
@@ -41,9 +42,10 @@ enum Command {
     Scene(scene_cmd::SceneCommand),
     /// Benchmarks: print one JSON line per figure (value, unit, target, machine).
     Bench(bench::BenchArgs),
-    /// [not built yet] Run the capture daemon (VICON + headset + consoles -> takes/).
-    #[command(disable_help_flag = false)]
-    Capture(NotBuilt),
+    /// The capture daemon (sources + recorder + console server) and the tools around takes:
+    /// serve, repair, replay, validate.
+    #[command(subcommand)]
+    Capture(capture_cmd::CaptureCommand),
     /// [not built yet] Serve a VICON DataStream emulator from a take, C3D or CSM file.
     ViconEmu(NotBuilt),
     /// [not built yet] Plan instruction sequences (Markov chain) or decompose an instruction.
@@ -91,7 +93,7 @@ fn main() -> ExitCode {
         Command::Body(cmd) => body_cmd::run(cmd),
         Command::Scene(cmd) => scene_cmd::run(cmd),
         Command::Bench(args) => bench::run(&args),
-        Command::Capture(_) => not_built("capture"),
+        Command::Capture(cmd) => capture_cmd::run(cmd),
         Command::ViconEmu(_) => not_built("vicon-emu"),
         Command::Plan(_) => not_built("plan"),
         Command::Console(_) => not_built("console"),

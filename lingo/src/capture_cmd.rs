@@ -1,0 +1,313 @@
+//! `lingo capture`: run the capture daemon, and the tools around takes (repair, replay,
+//! validate).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use lingo_capture::daemon::{DaemonConfig, DaemonReport, parse_speed, run_daemon};
+use lingo_capture::repair::repair_take;
+use lingo_capture::take::TakeReader;
+use lingo_capture::validate::validate_take;
+
+/// The capture subcommands.
+#[derive(Debug, Subcommand)]
+pub enum CaptureCommand {
+    /// Run the capture daemon: sources -> crash-safe take recorder, plus the WebSocket control
+    /// server for the actor, controller and assistant consoles.
+    ///
+    /// On start it prints `listening ws://ADDR` and `tokens PATH` (one line each). PATH is a
+    /// 0600 JSON file {actor, controller, assistant} with one fresh random token per role;
+    /// consoles send theirs as `Authorization: Bearer TOKEN` (or `?token=TOKEN`). The
+    /// controller starts and stops takes (`start_take{name}` makes takes/<date>-<seq>-<name>/),
+    /// advances instructions and sends locomotion hints; the assistant marks grasp/release;
+    /// the actor receives. Status goes to every console at 10 Hz. Ctrl-C (or SIGTERM) stops
+    /// the running take cleanly and exits.
+    ///
+    /// Example: lingo capture serve --takes takes --markers synthetic:240 --plan plan.json
+    #[command(verbatim_doc_comment)]
+    Serve(ServeArgs),
+    /// Cut the truncated tail of a take's segments after a crash (kill -9, power loss).
+    ///
+    /// Each segment is cut just after its last whole record batch; the cut bytes are kept in a
+    /// `<segment>.cut` side file, and the report says what was cut from which file. Running it
+    /// again on a repaired take cuts nothing.
+    Repair {
+        /// The take directory (takes/<take-id>).
+        take: PathBuf,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Play a recorded take through the same pipeline (sources -> recorder) into a new take.
+    ///
+    /// The new take is named replay-<original take id> and written under --out (default: the
+    /// directory holding TAKE). Consoles may connect while it plays (address and tokens are
+    /// printed as for `serve`). It exits when the replay ends.
+    Replay(ReplayArgs),
+    /// Check a take against its schemas and report frame gaps and event ordering.
+    ///
+    /// Exits non-zero when the take has a schema error, an unexplained frame gap or events out
+    /// of order. A take that needs repair is reported as such (run `lingo capture repair`).
+    Validate {
+        /// The take directory (takes/<take-id>).
+        take: PathBuf,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Flags of `lingo capture serve`; each overrides the config file.
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// Config file, TOML (or JSON if it ends in .json), with the keys of the flags below
+    /// (bind, takes_dir, token_file, markers, headset, scene_id, planner, auto_take,
+    /// [recorder] flush_interval_ms, segment_max_bytes, segment_max_age_s, queue_capacity).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Address of the control server [default: 127.0.0.1:0, a free port; the chosen one is
+    /// printed]. Bind another interface only on a trusted network.
+    #[arg(long, value_name = "ADDR")]
+    pub bind: Option<std::net::SocketAddr>,
+    /// Directory of the takes [default: takes].
+    #[arg(long, value_name = "DIR")]
+    pub takes: Option<PathBuf>,
+    /// Where to write the role tokens (mode 0600) [default: TAKES/tokens.json].
+    #[arg(long, value_name = "FILE")]
+    pub token_file: Option<PathBuf>,
+    /// Marker source: synthetic[:RATE_HZ] | replay:TAKE_DIR | csm:FILE | c3d:FILE
+    /// [default: synthetic:240].
+    #[arg(long, value_name = "SPEC")]
+    pub markers: Option<String>,
+    /// Markers per frame of the synthetic marker source [default: 53].
+    #[arg(long, value_name = "N")]
+    pub synthetic_markers: Option<usize>,
+    /// Headset source: synthetic | replay:TAKE_DIR | none [default: synthetic].
+    #[arg(long, value_name = "SPEC")]
+    pub headset: Option<String>,
+    /// Replay speed of replay sources: 1 (as recorded), a factor N, or max.
+    #[arg(long, value_name = "SPEED")]
+    pub replay_speed: Option<String>,
+    /// Scene id written to each take's manifest.
+    #[arg(long, value_name = "ID")]
+    pub scene: Option<String>,
+    /// Instruction plan: a JSON list of {index, text, motion_type, target_object, goal}.
+    #[arg(long, value_name = "FILE")]
+    pub plan: Option<PathBuf>,
+    /// Start a take of this name at once (before the sources start).
+    #[arg(long, value_name = "NAME")]
+    pub take: Option<String>,
+    /// Recorder flush + fsync interval, ms: bounds what a crash can lose [default: 50].
+    #[arg(long, value_name = "MS")]
+    pub flush_ms: Option<u64>,
+    /// Exit (stopping the take) once every source has ended, e.g. after a file or a replay.
+    #[arg(long)]
+    pub exit_when_sources_end: bool,
+}
+
+/// Flags of `lingo capture replay`.
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The take to replay (takes/<take-id>).
+    pub take: PathBuf,
+    /// Replay speed: 1 (as recorded), a factor N (2 = twice as fast), or max.
+    #[arg(long, default_value = "1", value_name = "1|N|max")]
+    pub speed: String,
+    /// Directory for the new take [default: the directory holding TAKE].
+    #[arg(long, value_name = "TAKES_DIR")]
+    pub out: Option<PathBuf>,
+    /// Address of the control server for live consoles.
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:0")]
+    pub bind: std::net::SocketAddr,
+}
+
+/// Runs a capture subcommand.
+pub fn run(cmd: CaptureCommand) -> anyhow::Result<()> {
+    match cmd {
+        CaptureCommand::Serve(args) => serve(args),
+        CaptureCommand::Repair { take, json } => repair(&take, json),
+        CaptureCommand::Replay(args) => replay(args),
+        CaptureCommand::Validate { take, json } => validate(&take, json),
+    }
+}
+
+fn serve_config(args: ServeArgs) -> anyhow::Result<DaemonConfig> {
+    let mut cfg = match &args.config {
+        Some(path) => DaemonConfig::load(path)?,
+        None => DaemonConfig::default(),
+    };
+    if let Some(v) = args.bind {
+        cfg.bind = v;
+    }
+    if let Some(v) = args.takes {
+        cfg.takes_dir = v;
+    }
+    if let Some(v) = args.token_file {
+        cfg.token_file = Some(v);
+    }
+    if let Some(v) = args.markers {
+        cfg.markers = v;
+    }
+    if let Some(v) = args.synthetic_markers {
+        cfg.synthetic_markers = v;
+    }
+    if let Some(v) = args.headset {
+        cfg.headset = v;
+    }
+    if let Some(v) = args.replay_speed {
+        cfg.replay_speed = v;
+    }
+    if let Some(v) = args.scene {
+        cfg.scene_id = v;
+    }
+    if let Some(v) = args.plan {
+        cfg.planner = Some(v);
+    }
+    if let Some(v) = args.take {
+        cfg.auto_take = Some(v);
+    }
+    if let Some(v) = args.flush_ms {
+        cfg.recorder.flush_interval_ms = v;
+    }
+    cfg.exit_when_sources_end |= args.exit_when_sources_end;
+    Ok(cfg)
+}
+
+/// Resolves on Ctrl-C or SIGTERM.
+async fn shutdown_signal() {
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        () = term => {}
+    }
+}
+
+fn run_config(cfg: DaemonConfig) -> anyhow::Result<DaemonReport> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the tokio runtime")?;
+    let report = rt.block_on(run_daemon(cfg, shutdown_signal()))?;
+    for t in &report.takes {
+        println!("recorded {} {}", t.take_id, t.dir.display());
+    }
+    Ok(report)
+}
+
+fn serve(args: ServeArgs) -> anyhow::Result<()> {
+    run_config(serve_config(args)?).map(|_| ())
+}
+
+fn repair(take: &Path, json: bool) -> anyhow::Result<()> {
+    let report = repair_take(take)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    for s in &report.segments {
+        match &s.reason {
+            Some(reason) => println!(
+                "{}: cut {} bytes after {} whole batches ({} bytes kept): {reason}; cut bytes in {}",
+                s.file,
+                s.bytes_cut,
+                s.batches_kept,
+                s.bytes_kept,
+                s.cut_file.as_deref().unwrap_or("-"),
+            ),
+            None => {
+                println!("{}: whole ({} batches, {} bytes)", s.file, s.batches_kept, s.bytes_kept)
+            }
+        }
+    }
+    if report.was_clean() {
+        println!("{}: nothing to repair", report.dir);
+    } else {
+        println!("{}: cut {} bytes in all", report.dir, report.bytes_cut());
+    }
+    Ok(())
+}
+
+fn validate(take: &Path, json: bool) -> anyhow::Result<()> {
+    let report = validate_take(take)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!("take {} (stopped cleanly: {})", report.take_id, report.stopped_cleanly);
+        for s in &report.streams {
+            println!(
+                "  {:?}: {} rows in {} segments{}",
+                s.stream,
+                s.rows,
+                s.segments,
+                s.schema_error.as_ref().map(|e| format!(", schema error: {e}")).unwrap_or_default()
+            );
+        }
+        if let Some((a, b)) = report.frame_range {
+            println!("  frames {a}..={b}");
+        }
+        for g in &report.frame_gaps {
+            println!(
+                "  gap in {}: frames {}..={} ({} missing, explained by a gap event: {})",
+                g.source, g.first_missing, g.last_missing, g.count, g.explained
+            );
+        }
+        if !report.events_out_of_order.is_empty() {
+            println!("  events out of order at rows {:?}", report.events_out_of_order);
+        }
+        for (file, manifest, found) in &report.manifest_mismatches {
+            println!("  {file}: manifest says {manifest} rows, file holds {found}");
+        }
+        println!("{}", if report.ok { "ok" } else { "NOT ok" });
+    }
+    if !report.ok {
+        anyhow::bail!("take {} failed validation", take.display());
+    }
+    Ok(())
+}
+
+fn replay(args: ReplayArgs) -> anyhow::Result<()> {
+    parse_speed(&args.speed)?;
+    let reader = TakeReader::open(&args.take)?;
+    let original = reader.manifest().take_id.clone();
+    let has_headset = !reader.headset_samples()?.is_empty();
+    let take = args.take.display().to_string();
+    let token_file =
+        std::env::temp_dir().join(format!("lingo-replay-{}.tokens.json", std::process::id()));
+    let out = match args.out {
+        Some(o) => o,
+        None => args
+            .take
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from(".")),
+    };
+    let cfg = DaemonConfig {
+        bind: args.bind,
+        // Beside, not over, the tokens of a daemon serving the same takes directory.
+        token_file: Some(token_file.clone()),
+        takes_dir: out,
+        markers: format!("replay:{take}"),
+        headset: if has_headset { format!("replay:{take}") } else { "none".into() },
+        replay_speed: args.speed,
+        scene_id: reader.manifest().scene_id.clone(),
+        actor_id: reader.manifest().actor.id.clone(),
+        marker_layout: reader.manifest().marker_layout.clone(),
+        auto_take: Some(format!("replay-{original}")),
+        exit_when_sources_end: true,
+        ..DaemonConfig::default()
+    };
+    drop(reader);
+    let result = run_config(cfg);
+    let _ = std::fs::remove_file(&token_file);
+    result.map(|_| ())
+}
