@@ -60,7 +60,8 @@ pub struct RecorderConfig {
     pub segment_max_bytes: u64,
     /// A segment with rows is closed and a new one started once it is this old.
     pub segment_max_age: Duration,
-    /// Capacity of the frame/sample queue between the sources and the writer.
+    /// Capacity of the frame/sample queue between the sources and the writer (default 8192:
+    /// about 4 s of 2 kHz frames, some 50 MB of 100-marker frames, before drops begin).
     pub queue_capacity: usize,
     /// Capacity of the event queue.
     pub event_queue_capacity: usize,
@@ -78,7 +79,7 @@ impl Default for RecorderConfig {
             flush_interval: Duration::from_millis(50),
             segment_max_bytes: 256 << 20,
             segment_max_age: Duration::from_secs(600),
-            queue_capacity: 65_536,
+            queue_capacity: 8_192,
             event_queue_capacity: 4_096,
             stall_threshold: Duration::from_millis(500),
             sync_when_idle: false,
