@@ -9,6 +9,7 @@ mod capture_cmd;
 mod demo;
 mod files;
 mod machine;
+mod plan_cmd;
 mod scene_cmd;
 
 use std::process::ExitCode;
@@ -48,8 +49,9 @@ enum Command {
     Capture(capture_cmd::CaptureCommand),
     /// [not built yet] Serve a VICON DataStream emulator from a take, C3D or CSM file.
     ViconEmu(NotBuilt),
-    /// [not built yet] Plan instruction sequences (Markov chain) or decompose an instruction.
-    Plan(NotBuilt),
+    /// Plan instruction sequences (Markov chain, balanced motion types) or decompose a complex
+    /// instruction into stages.
+    Plan(plan_cmd::PlanArgs),
     /// [not built yet] Start the actor, controller or assistant console.
     Console(NotBuilt),
     /// [not built yet] Turn raw takes into the Parquet store (fit, bind, cut, mirror, augment).
@@ -95,7 +97,7 @@ fn main() -> ExitCode {
         Command::Bench(args) => bench::run(&args),
         Command::Capture(cmd) => capture_cmd::run(cmd),
         Command::ViconEmu(_) => not_built("vicon-emu"),
-        Command::Plan(_) => not_built("plan"),
+        Command::Plan(args) => plan_cmd::run(&args),
         Command::Console(_) => not_built("console"),
         Command::Postprocess(_) => not_built("postprocess"),
         Command::Train(_) => not_built("train"),

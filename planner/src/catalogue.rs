@@ -133,6 +133,8 @@ use Posture as P;
 const STAND: &[Posture] = &[P::Standing];
 const UPRIGHT_OR_SEATED: &[Posture] = &[P::Standing, P::Sitting];
 
+/// One catalogue row: one argument per column of the table.
+#[allow(clippy::too_many_arguments)]
 const fn mt(
     id: &'static str,
     name: &'static str,

@@ -146,6 +146,12 @@ pub fn request_stages(
     spec: &InteractionSpec,
 ) -> Result<Vec<Stage>, ChatError> {
     let url = cfg.endpoint();
+    if !url.starts_with("http://") {
+        return Err(ChatError::Http {
+            url,
+            what: "only plain http:// addresses are supported (this build has no TLS)".into(),
+        });
+    }
     let body = serde_json::json!({
         "model": cfg.model,
         "temperature": 0,

@@ -70,11 +70,14 @@ fn drink_from_the_cup_walks_to_the_table_and_grasps_it() {
     let s = scene();
     let stages = decompose("drink from the cup on the table with the right hand", s).unwrap();
     use StageCategory::*;
-    assert_eq!(summary(&stages), vec![
-        (1, "walk to the table".into(), Locomotion),
-        (2, "pick up cup with right hand".into(), Grasp),
-        (3, "drink from cup with right hand".into(), Interaction),
-    ]);
+    assert_eq!(
+        summary(&stages),
+        vec![
+            (1, "walk to the table".into(), Locomotion),
+            (2, "pick up cup with right hand".into(), Grasp),
+            (3, "drink from cup with right hand".into(), Interaction),
+        ]
+    );
     assert_eq!(stages[1].object.as_deref(), Some("cup_0"));
     assert_eq!(stages[1].hand, Some(Hand::Right));
     // The walk's goal is within arm's reach of the cup.
@@ -165,12 +168,15 @@ fn a_valid_reply_is_used_as_is() {
     assert_eq!(d.source, Source::Chat { model: "stub-model".into() });
     assert_eq!(d.fallback_reason, None);
     use StageCategory::*;
-    assert_eq!(summary(&d.stages), vec![
-        (1, "walk to the sofa".into(), Locomotion),
-        (2, "sit down on the sofa".into(), Locomotion),
-        (3, "pick up remote with right hand".into(), Grasp),
-        (4, "watch TV".into(), Interaction),
-    ]);
+    assert_eq!(
+        summary(&d.stages),
+        vec![
+            (1, "walk to the sofa".into(), Locomotion),
+            (2, "sit down on the sofa".into(), Locomotion),
+            (3, "pick up remote with right hand".into(), Grasp),
+            (4, "watch TV".into(), Interaction),
+        ]
+    );
     assert_eq!(d.stages[2].hand, Some(Hand::Right));
     assert_eq!(d.stages[2].object.as_deref(), Some("remote_0"));
     // The request went to the chat-completions path with the key and the paper's prompt.
@@ -185,7 +191,11 @@ fn a_valid_reply_is_used_as_is() {
 fn invalid_replies_fall_back_to_the_rules_and_say_why() {
     let s = scene();
     let cases: Vec<(u16, String, &str)> = vec![
-        (200, completion("[{\"step\": \"walk to the sofa\", \"step_id\": 1,"), "content is not JSON"),
+        (
+            200,
+            completion("[{\"step\": \"walk to the sofa\", \"step_id\": 1,"),
+            "content is not JSON",
+        ),
         (200, "this is not json".into(), "body is not JSON"),
         (200, r#"{"choices": []}"#.into(), "no choices[0].message.content"),
         (
@@ -211,7 +221,9 @@ fn invalid_replies_fall_back_to_the_rules_and_say_why() {
         ),
         (
             200,
-            completion(r#"[{"step": "walk to the sofa", "step_id": 1, "category": "locomotion", "hand": "left"}]"#),
+            completion(
+                r#"[{"step": "walk to the sofa", "step_id": 1, "category": "locomotion", "hand": "left"}]"#,
+            ),
             "expected category, step, step_id",
         ),
         (500, r#"{"error": "boom"}"#.into(), "500"),
@@ -251,6 +263,9 @@ fn an_unreachable_or_silent_endpoint_falls_back_too() {
     let reason = d.fallback_reason.unwrap();
     assert!(reason.contains("timeout"), "{reason}");
     h.join().unwrap();
+    // An https address is refused before any connection (no TLS in this build).
+    let d = decompose_with("watch TV", s, Some(&cfg("https://127.0.0.1:9"))).unwrap();
+    assert!(d.fallback_reason.unwrap().contains("only plain http://"));
     // Without an endpoint the rules answer and no reason is given.
     let d = decompose_with("watch TV", s, None).unwrap();
     assert_eq!((d.source, d.fallback_reason), (Source::Rules, None));

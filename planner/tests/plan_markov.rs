@@ -247,10 +247,10 @@ fn every_step_is_valid_and_counts_converge_over_many_seeds() {
                 assert!(reach.reachable(&c, g), "{ctxt}: goal {g:?} unreachable");
                 pos = [g[0] as f32, g[2] as f32];
             }
-            if m.id == "stand_up" || m.id == "get_up" {
-                if let Some(r) = seat_return.take() {
-                    pos = r;
-                }
+            if (m.id == "stand_up" || m.id == "get_up")
+                && let Some(r) = seat_return.take()
+            {
+                pos = r;
             }
             posture = m.to.unwrap_or(posture);
             // The planner's own state agrees with the one tracked here; no hand holds two
