@@ -43,6 +43,9 @@ pub struct RepairReport {
     pub dir: String,
     /// Every segment, cut or not.
     pub segments: Vec<SegmentRepair>,
+    /// Leftover `*.tmp` files (a crash while a segment or the manifest was being created);
+    /// reported, never read or deleted.
+    pub stray_temp_files: Vec<String>,
 }
 
 impl RepairReport {
@@ -128,5 +131,13 @@ pub fn repair_take(dir: &Path) -> Result<RepairReport, TakeError> {
     if segments.iter().any(|s| s.bytes_cut > 0) {
         sync_dir(dir)?;
     }
-    Ok(RepairReport { dir: dir.display().to_string(), segments })
+    let mut stray_temp_files = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(|e| TakeError::io(dir, e))? {
+        let entry = entry.map_err(|e| TakeError::io(dir, e))?;
+        if entry.file_name().to_str().is_some_and(|n| n.ends_with(".tmp")) {
+            stray_temp_files.push(entry.path().display().to_string());
+        }
+    }
+    stray_temp_files.sort();
+    Ok(RepairReport { dir: dir.display().to_string(), segments, stray_temp_files })
 }

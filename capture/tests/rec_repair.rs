@@ -189,7 +189,12 @@ fn a_recorded_take_cut_in_its_end_marker_is_repaired() {
     // Drop 3 of the 8 bytes of the end-of-stream marker.
     std::fs::write(&seg, &bytes[..bytes.len() - 3]).unwrap();
     assert!(matches!(TakeReader::open(&dir), Err(TakeError::NeedsRepair { .. })));
+    // A crash while creating the next segment leaves its temp file: reported, not touched.
+    std::fs::write(dir.join("markers-001.arrows.tmp"), b"\xff\xff").unwrap();
     let report = repair_take(&dir).unwrap();
     assert_eq!(report.bytes_cut(), 5, "{report:#?}");
+    assert_eq!(report.stray_temp_files.len(), 1);
+    assert!(report.stray_temp_files[0].ends_with("markers-001.arrows.tmp"));
+    assert!(dir.join("markers-001.arrows.tmp").exists());
     assert_eq!(TakeReader::open(&dir).unwrap().vicon_frames().unwrap(), frames);
 }
