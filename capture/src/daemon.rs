@@ -26,10 +26,13 @@ use tokio::sync::{broadcast, watch};
 
 use crate::clock::HostClock;
 use crate::control::{ServerShared, Tokens};
+use crate::hub::Hub;
 use crate::recorder::RecorderConfig;
 use crate::session::{FinishedTake, Session, SessionConfig, TakeRoute};
 use crate::source::replay::ReplaySpeed;
-use crate::source::runner::{RunnerConfig, SourceOutput, spawn_headset_source, spawn_marker_source};
+use crate::source::runner::{
+    RunnerConfig, SourceOutput, spawn_headset_source, spawn_marker_source,
+};
 use crate::source::{HeadsetSource, MarkerSource};
 
 /// Period of the status broadcast (10 Hz).
@@ -38,6 +41,9 @@ pub const STATUS_PERIOD: Duration = Duration::from_millis(100);
 /// Capacity of the broadcast channel to the consoles; a console that lags further loses the
 /// oldest messages, never stalls the daemon.
 pub const BROADCAST_CAPACITY: usize = 1024;
+
+/// Items each live consumer of the hub buffers before losing the oldest.
+pub const LIVE_CAPACITY: usize = 4096;
 
 /// Why the daemon could not start or run.
 #[derive(Debug, thiserror::Error)]
@@ -111,7 +117,8 @@ const HEADSET_FORMS: &str = "synthetic | replay:TAKE_DIR | none";
 impl FromStr for MarkerSpec {
     type Err = DaemonError;
     fn from_str(spec: &str) -> Result<Self, DaemonError> {
-        let bad = || DaemonError::BadSpec { what: "markers", spec: spec.into(), expected: MARKER_FORMS };
+        let bad =
+            || DaemonError::BadSpec { what: "markers", spec: spec.into(), expected: MARKER_FORMS };
         let (kind, arg) = match spec.split_once(':') {
             Some((k, a)) => (k, Some(a)),
             None => (spec, None),
@@ -419,11 +426,11 @@ fn open_headset_source(
     };
     Ok(match spec {
         HeadsetSpec::None => None,
-        HeadsetSpec::Synthetic => Some(Box::new(
-            crate::source::synthetic::SyntheticHeadsetSource::new(
+        HeadsetSpec::Synthetic => {
+            Some(Box::new(crate::source::synthetic::SyntheticHeadsetSource::new(
                 crate::source::synthetic::SyntheticHeadsetConfig::default(),
-            ),
-        )),
+            )))
+        }
         HeadsetSpec::Replay(take) => {
             let speed = parse_speed(&cfg.replay_speed)?;
             Some(Box::new(
@@ -437,26 +444,18 @@ fn open_headset_source(
 fn sink_for(
     counters: Arc<SourceCounters>,
     route: TakeRoute,
-    broadcast: broadcast::Sender<ServerMessage>,
 ) -> impl FnMut(SourceOutput) + Send + 'static {
     let mut headset_index = 0u64;
-    move |out| match out {
-        SourceOutput::Vicon(frame) => {
-            counters.on_item(u64::from(frame.frame_number));
-            route.record_vicon(frame);
-        }
-        SourceOutput::Headset(sample) => {
-            counters.on_item(headset_index);
-            headset_index += 1;
-            route.record_headset(sample);
-        }
-        SourceOutput::Status(kind) => {
-            counters.on_status(&kind);
-            let origin = counters.name.clone();
-            if let Some(event) = route.record_event(&origin, kind) {
-                let _ = broadcast.send(ServerMessage::Event { event });
+    move |out| {
+        match &out {
+            SourceOutput::Vicon(frame) => counters.on_item(u64::from(frame.frame_number)),
+            SourceOutput::Headset(_) => {
+                counters.on_item(headset_index);
+                headset_index += 1;
             }
+            SourceOutput::Status(kind) => counters.on_status(kind),
         }
+        route.publish(out);
     }
 }
 
@@ -488,7 +487,7 @@ impl Daemon {
             infos.push(h.info());
         }
         let (broadcast, _) = broadcast::channel(BROADCAST_CAPACITY);
-        let route = TakeRoute::new(clock.clone());
+        let route = TakeRoute::new(clock.clone(), Hub::new(LIVE_CAPACITY), broadcast.clone());
         let session_cfg = SessionConfig {
             takes_dir: cfg.takes_dir.clone(),
             scene_id: cfg.scene_id.clone(),
@@ -519,7 +518,7 @@ impl Daemon {
         let thread = spawn_marker_source(
             markers,
             clock.clone(),
-            sink_for(counters.clone(), route.clone(), broadcast.clone()),
+            sink_for(counters.clone(), route.clone()),
             runner_cfg.clone(),
             stop_sources.clone(),
         );
@@ -529,7 +528,7 @@ impl Daemon {
             let thread = spawn_headset_source(
                 h,
                 clock.clone(),
-                sink_for(counters.clone(), route.clone(), broadcast.clone()),
+                sink_for(counters.clone(), route.clone()),
                 runner_cfg,
                 stop_sources.clone(),
             );
@@ -581,6 +580,12 @@ impl Daemon {
         self.session.clone()
     }
 
+    /// A live consumer of every source item (frames, samples, status) from now on; one that
+    /// falls behind loses the oldest items and never stalls a source.
+    pub fn subscribe_live(&self) -> broadcast::Receiver<Arc<SourceOutput>> {
+        lock(&self.session).route().hub().subscribe()
+    }
+
     /// The status report now (sources with their rates over `rates`).
     fn status(&self, rates: &[f64]) -> ServerMessage {
         let session = lock(&self.session);
@@ -603,7 +608,10 @@ impl Daemon {
 
     /// Broadcasts status at 10 Hz until `shutdown` resolves (or every source ended, when so
     /// configured); then stops the take, the sources and the server.
-    pub async fn run(self, shutdown: impl Future<Output = ()>) -> Result<DaemonReport, DaemonError> {
+    pub async fn run(
+        self,
+        shutdown: impl Future<Output = ()>,
+    ) -> Result<DaemonReport, DaemonError> {
         tokio::pin!(shutdown);
         let mut ticker = tokio::time::interval(STATUS_PERIOD);
         ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
@@ -695,12 +703,18 @@ mod tests {
 
     #[test]
     fn specs_parse_and_bad_ones_name_the_forms() {
-        assert_eq!("synthetic".parse::<MarkerSpec>().unwrap(), MarkerSpec::Synthetic { rate_hz: 240.0 });
+        assert_eq!(
+            "synthetic".parse::<MarkerSpec>().unwrap(),
+            MarkerSpec::Synthetic { rate_hz: 240.0 }
+        );
         assert_eq!(
             "synthetic:2000".parse::<MarkerSpec>().unwrap(),
             MarkerSpec::Synthetic { rate_hz: 2000.0 }
         );
-        assert_eq!("csm:/a/b.csm".parse::<MarkerSpec>().unwrap(), MarkerSpec::Csm("/a/b.csm".into()));
+        assert_eq!(
+            "csm:/a/b.csm".parse::<MarkerSpec>().unwrap(),
+            MarkerSpec::Csm("/a/b.csm".into())
+        );
         assert_eq!("replay:t".parse::<MarkerSpec>().unwrap(), MarkerSpec::Replay("t".into()));
         let err = "synthetic:-3".parse::<MarkerSpec>().unwrap_err().to_string();
         assert!(err.contains("synthetic[:RATE_HZ]"), "{err}");
@@ -719,7 +733,11 @@ mod tests {
         assert!(d.bind.ip().is_loopback());
         let dir = tempfile::tempdir().unwrap();
         let toml_path = dir.path().join("c.toml");
-        std::fs::write(&toml_path, "markers = \"synthetic:100\"\n[recorder]\nflush_interval_ms = 20\n").unwrap();
+        std::fs::write(
+            &toml_path,
+            "markers = \"synthetic:100\"\n[recorder]\nflush_interval_ms = 20\n",
+        )
+        .unwrap();
         let c = DaemonConfig::load(&toml_path).unwrap();
         assert_eq!(c.markers, "synthetic:100");
         assert_eq!(c.recorder.flush_interval_ms, 20);

@@ -15,13 +15,15 @@ use std::sync::{Arc, Mutex};
 use lingo_planner::Planner;
 use lingo_schemas::control::{RecorderStatus, TakeStatus};
 use lingo_schemas::{
-    ActorInfo, ClientBody, ClientMessage, ErrorCode, EventKind, HeadsetSample, Instruction, Role,
-    SCHEMA_VERSION, ServerMessage, SessionEvent, SourceInfo, SourceKind, TakeManifest, ViconFrame,
+    ActorInfo, ClientBody, ClientMessage, ErrorCode, EventKind, Instruction, Role, SCHEMA_VERSION,
+    ServerMessage, SessionEvent, SourceInfo, SourceKind, TakeManifest,
 };
 use tokio::sync::broadcast;
 
 use crate::clock::HostClock;
+use crate::hub::{Hub, RecordSink};
 use crate::recorder::{Recorder, RecorderConfig, RecorderHandle};
+use crate::source::runner::SourceOutput;
 
 /// Origin of events the daemon itself writes (instruction shown, take start/stop).
 pub const DAEMON_ORIGIN: &str = "daemon";
@@ -75,19 +77,79 @@ pub struct SessionConfig {
     pub recorder: RecorderConfig,
 }
 
-/// The way from source threads to the running take's recorder: a shared, swappable
-/// recorder handle plus the event id counter. Cheap to clone; never blocks on the disk.
+/// The way from source threads to the running take's recorder and to live consumers: the
+/// daemon's [`Hub`] (fan-out, never blocking a source), with a [`TakeSink`] attached to it
+/// while a take runs, plus the event id counter shared by every writer of events. Cheap to
+/// clone.
 #[derive(Clone)]
 pub struct TakeRoute {
+    hub: Hub,
     handle: Arc<Mutex<Option<RecorderHandle>>>,
     ids: Arc<AtomicU64>,
     clock: HostClock,
+    broadcast: broadcast::Sender<ServerMessage>,
+}
+
+/// The recorder of a running take as the hub's [`RecordSink`]: frames and samples go to its
+/// queues as they are; source status items become events (origin = the source's name, a fresh
+/// id, stamped now) that are recorded and shown to the consoles.
+pub struct TakeSink {
+    handle: RecorderHandle,
+    ids: Arc<AtomicU64>,
+    clock: HostClock,
+    broadcast: broadcast::Sender<ServerMessage>,
+}
+
+/// The source a status event is about (its `origin`).
+fn status_origin(kind: &EventKind) -> String {
+    match kind {
+        EventKind::SourceUp { source }
+        | EventKind::SourceDown { source, .. }
+        | EventKind::SourceGap { source, .. }
+        | EventKind::LateFrame { source, .. } => source.clone(),
+        _ => "source".into(),
+    }
+}
+
+impl RecordSink for TakeSink {
+    fn offer(&self, item: SourceOutput) -> bool {
+        match item {
+            SourceOutput::Vicon(f) => self.handle.record_vicon(f).is_ok(),
+            SourceOutput::Headset(s) => self.handle.record_headset(s).is_ok(),
+            SourceOutput::Status(kind) => {
+                let event = SessionEvent {
+                    id: self.ids.fetch_add(1, Ordering::Relaxed),
+                    host_ns: self.clock.now_ns(),
+                    origin: status_origin(&kind),
+                    kind,
+                };
+                let ok = self.handle.record_event(event.clone()).is_ok();
+                let _ = self.broadcast.send(ServerMessage::Event { event });
+                ok
+            }
+        }
+    }
 }
 
 impl TakeRoute {
-    /// A route with no take attached.
-    pub fn new(clock: HostClock) -> TakeRoute {
-        TakeRoute { handle: Arc::new(Mutex::new(None)), ids: Arc::new(AtomicU64::new(1)), clock }
+    /// A route over `hub` with no take attached; recorded events are also sent on `broadcast`.
+    pub fn new(
+        clock: HostClock,
+        hub: Hub,
+        broadcast: broadcast::Sender<ServerMessage>,
+    ) -> TakeRoute {
+        TakeRoute {
+            hub,
+            handle: Arc::new(Mutex::new(None)),
+            ids: Arc::new(AtomicU64::new(1)),
+            clock,
+            broadcast,
+        }
+    }
+
+    /// The hub the sources publish to.
+    pub fn hub(&self) -> &Hub {
+        &self.hub
     }
 
     fn current(&self) -> Option<RecorderHandle> {
@@ -96,6 +158,17 @@ impl TakeRoute {
     }
 
     fn set(&self, handle: Option<RecorderHandle>) {
+        match &handle {
+            Some(h) => self.hub.set_recorder(Arc::new(TakeSink {
+                handle: h.clone(),
+                ids: self.ids.clone(),
+                clock: self.clock.clone(),
+                broadcast: self.broadcast.clone(),
+            })),
+            None => {
+                self.hub.clear_recorder();
+            }
+        }
         *self.handle.lock().unwrap_or_else(|p| p.into_inner()) = handle;
     }
 
@@ -109,18 +182,9 @@ impl TakeRoute {
         self.ids.fetch_add(1, Ordering::Relaxed)
     }
 
-    /// Hands a frame to the running take, if any; a full queue is counted by the recorder.
-    pub fn record_vicon(&self, frame: ViconFrame) {
-        if let Some(h) = self.current() {
-            let _ = h.record_vicon(frame);
-        }
-    }
-
-    /// Hands a headset sample to the running take, if any.
-    pub fn record_headset(&self, sample: HeadsetSample) {
-        if let Some(h) = self.current() {
-            let _ = h.record_headset(sample);
-        }
+    /// Publishes a source item: to the running take, if any, and to live consumers.
+    pub fn publish(&self, item: SourceOutput) {
+        self.hub.publish(item);
     }
 
     /// Records an event stamped now with a fresh id, if a take runs; returns it.
@@ -331,7 +395,8 @@ impl Session {
         );
         self.record(start);
         if let Some(instr) = self.current.clone() {
-            let shown = self.event(started_host_ns, DAEMON_ORIGIN, EventKind::InstructionShown(instr));
+            let shown =
+                self.event(started_host_ns, DAEMON_ORIGIN, EventKind::InstructionShown(instr));
             self.record(shown);
         }
         Ok(take_id)
@@ -391,7 +456,8 @@ impl Session {
                 take_id: prev.take_id.clone(),
             };
         }
-        let error = |code, message: String| ServerMessage::Error { id: Some(msg.id), code, message };
+        let error =
+            |code, message: String| ServerMessage::Error { id: Some(msg.id), code, message };
         if !role.may_send(&msg.body) {
             return error(
                 ErrorCode::Forbidden,
@@ -409,7 +475,10 @@ impl Session {
             ClientBody::Ping => Answered { event_id: None, take_id: None },
             ClientBody::StartTake { name } => {
                 if name.trim().is_empty() {
-                    return error(ErrorCode::BadRequest, "start_take needs a non-empty name".into());
+                    return error(
+                        ErrorCode::BadRequest,
+                        "start_take needs a non-empty name".into(),
+                    );
                 }
                 match self.start_take(&name, origin) {
                     Ok(id) => Answered { event_id: None, take_id: Some(id) },
@@ -420,7 +489,9 @@ impl Session {
                 Ok(done) => Answered { event_id: None, take_id: Some(done.take_id) },
                 Err(e) => return error(ErrorCode::BadRequest, e.to_string()),
             },
-            ClientBody::Advance => Answered { event_id: self.advance(host_ns, origin), take_id: None },
+            ClientBody::Advance => {
+                Answered { event_id: self.advance(host_ns, origin), take_id: None }
+            }
             ClientBody::LocomotionHint { direction } => {
                 self.record_client(host_ns, origin, EventKind::LocomotionHint { direction })
             }
@@ -430,11 +501,9 @@ impl Session {
             ClientBody::Release { hand, object_id } => {
                 self.record_client(host_ns, origin, EventKind::Release { hand, object_id })
             }
-            ClientBody::Correction { of, action } => self.record_client(
-                host_ns,
-                origin,
-                EventKind::Correction { corrects: of, action },
-            ),
+            ClientBody::Correction { of, action } => {
+                self.record_client(host_ns, origin, EventKind::Correction { corrects: of, action })
+            }
         };
         let reply = ServerMessage::Ack {
             id: msg.id,

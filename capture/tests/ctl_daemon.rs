@@ -379,3 +379,28 @@ async fn ctl_duplicate_resend_after_reconnect_is_recorded_once() {
     assert_eq!(grasps.len(), 2, "{grasps:?}");
     assert_eq!(grasps.iter().filter(|e| Some(e.id) == first_id).count(), 1);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ctl_live_consumers_see_frames_with_or_without_a_take() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = DaemonConfig {
+        takes_dir: dir.path().to_path_buf(),
+        headset: "none".into(),
+        ..DaemonConfig::default()
+    };
+    let daemon = Daemon::start(cfg).await.unwrap();
+    let mut live = daemon.subscribe_live();
+    let mut numbers = Vec::new();
+    while numbers.len() < 20 {
+        let item = tokio::time::timeout(WAIT, live.recv()).await.unwrap().unwrap();
+        if let lingo_capture::source::runner::SourceOutput::Vicon(f) = item.as_ref() {
+            numbers.push(f.frame_number);
+        }
+    }
+    for w in numbers.windows(2) {
+        assert_eq!(w[1], w[0] + 1);
+    }
+    let report = daemon.run(async {}).await.unwrap();
+    assert!(report.takes.is_empty(), "no take was started");
+    assert!(report.sources[0].received >= 20);
+}
