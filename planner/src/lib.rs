@@ -1,9 +1,11 @@
 //! Instruction planning for capture sessions.
 //!
 //! The capture daemon asks a [`Planner`] for the instruction that the actor's headset shows
-//! next. Today the instructions come from a file ([`scripted`]); the Markov-chain planner
-//! with balanced motion-type counts and task decomposition (the planner issue) implements
-//! the same trait.
+//! next: from a file ([`scripted`]) or from the Markov-chain planner ([`markov`]), which
+//! draws motion types of the paper's table ([`catalogue`]) whose preconditions hold in the
+//! actor's state ([`state`]) in a scene prepared by [`context`], balanced towards a target
+//! distribution. [`decompose`] splits a complex instruction into locomotion, grasp and
+//! interaction stages by rules, and [`chat`] optionally asks a chat endpoint instead.
 
 pub mod catalogue;
 pub mod chat;
