@@ -107,15 +107,15 @@ async fn connection(
         }
     };
     let config = WebSocketConfig::default().max_message_size(Some(MAX_WS_MESSAGE_BYTES));
-    let ws =
-        match tokio_tungstenite::accept_hdr_async_with_config(stream, callback, Some(config)).await
-        {
-            Ok(ws) => ws,
-            Err(e) => {
-                tracing::debug!(%peer, "handshake failed: {e}");
-                return;
-            }
-        };
+    let ws = match tokio_tungstenite::accept_hdr_async_with_config(stream, callback, Some(config))
+        .await
+    {
+        Ok(ws) => ws,
+        Err(e) => {
+            tracing::debug!(%peer, "handshake failed: {e}");
+            return;
+        }
+    };
     let Some(role) = role else { return };
     tracing::info!(%peer, role = role.as_str(), "console connected");
     shared.clients.fetch_add(1, Ordering::Relaxed);
@@ -186,10 +186,7 @@ fn answer(shared: &ServerShared, role: Role, text: &str) -> ServerMessage {
         return ProtocolError {
             id: None,
             code: ErrorCode::TooLarge,
-            message: format!(
-                "message of {} bytes, at most {MAX_CLIENT_MESSAGE_BYTES}",
-                text.len()
-            ),
+            message: format!("message of {} bytes, at most {MAX_CLIENT_MESSAGE_BYTES}", text.len()),
         }
         .to_reply();
     }
