@@ -1,5 +1,6 @@
 //! `lingo capture serve` with an automatic take, stopped by SIGTERM, then `validate`, and
-//! `replay --speed max` of that take into a new take that holds the same frames and samples.
+//! `replay --speed max` of that take into a new take that holds the same frames and samples;
+//! a truncated segment makes replay fail with the file and byte offset.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
 use std::io::{BufRead, BufReader};
@@ -81,4 +82,15 @@ fn capture_serve_sigterm_validate_and_replay_round_trip() {
     let xr =
         |s: &[lingo_schemas::HeadsetSample]| s.iter().map(|x| x.xr_time_ns).collect::<Vec<_>>();
     assert_eq!(xr(&replayed.headset_samples().unwrap()), xr(&samples));
+
+    // A truncated segment: replay refuses, naming the file and the byte offset.
+    let len = std::fs::metadata(&markers).unwrap().len();
+    let file = std::fs::OpenOptions::new().write(true).open(&markers).unwrap();
+    file.set_len(len - 100).unwrap();
+    drop(file);
+    let out =
+        lingo().args(["capture", "replay", "--speed", "max"]).arg(&take_dir).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("markers-000.arrows") && err.contains("at byte"), "{err}");
 }
