@@ -226,6 +226,9 @@ pub struct DaemonConfig {
     pub markers: String,
     /// Markers per frame of the synthetic source.
     pub synthetic_markers: usize,
+    /// Length of the synthetic streams, s (`None`: endless); with `exit_when_sources_end` and
+    /// `auto_take` this records a take of exactly `rate × seconds` frames (demo, tests).
+    pub synthetic_seconds: Option<f64>,
     /// Headset source: `synthetic`, `replay:TAKE` or `none`.
     pub headset: String,
     /// Replay speed: `1` (real time), any factor `N`, or `max` (as fast as possible).
@@ -256,6 +259,7 @@ impl Default for DaemonConfig {
             token_file: None,
             markers: "synthetic:240".into(),
             synthetic_markers: 53,
+            synthetic_seconds: None,
             headset: "synthetic".into(),
             replay_speed: "1".into(),
             scene_id: "synthetic".into(),
@@ -380,6 +384,11 @@ pub struct Daemon {
     exit_when_sources_end: bool,
 }
 
+/// Frames of a synthetic stream lasting `seconds` at `rate_hz` (rounded to the nearest).
+fn synthetic_count(seconds: Option<f64>, rate_hz: f64) -> Option<u64> {
+    seconds.filter(|s| s.is_finite() && *s >= 0.0).map(|s| (s * rate_hz).round() as u64)
+}
+
 fn open_marker_source(
     cfg: &DaemonConfig,
     spec: &MarkerSpec,
@@ -395,6 +404,7 @@ fn open_marker_source(
                 crate::source::synthetic::SyntheticConfig {
                     rate_hz: *rate_hz,
                     markers: cfg.synthetic_markers,
+                    frames: synthetic_count(cfg.synthetic_seconds, *rate_hz),
                     ..crate::source::synthetic::SyntheticConfig::default()
                 },
             ))
@@ -427,9 +437,13 @@ fn open_headset_source(
     Ok(match spec {
         HeadsetSpec::None => None,
         HeadsetSpec::Synthetic => {
-            Some(Box::new(crate::source::synthetic::SyntheticHeadsetSource::new(
-                crate::source::synthetic::SyntheticHeadsetConfig::default(),
-            )))
+            Some(Box::new(crate::source::synthetic::SyntheticHeadsetSource::new({
+                let d = crate::source::synthetic::SyntheticHeadsetConfig::default();
+                crate::source::synthetic::SyntheticHeadsetConfig {
+                    samples: synthetic_count(cfg.synthetic_seconds, d.rate_hz),
+                    ..d
+                }
+            })))
         }
         HeadsetSpec::Replay(take) => {
             let speed = parse_speed(&cfg.replay_speed)?;

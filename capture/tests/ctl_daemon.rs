@@ -404,3 +404,30 @@ async fn ctl_live_consumers_see_frames_with_or_without_a_take() {
     assert!(report.takes.is_empty(), "no take was started");
     assert!(report.sources[0].received >= 20);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ctl_finite_synthetic_take_holds_rate_times_seconds() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = DaemonConfig {
+        takes_dir: dir.path().to_path_buf(),
+        markers: "synthetic:200".into(),
+        synthetic_seconds: Some(0.5),
+        auto_take: Some("finite".into()),
+        exit_when_sources_end: true,
+        ..DaemonConfig::default()
+    };
+    let daemon = Daemon::start(cfg).await.unwrap();
+    let report = daemon.run(std::future::pending()).await.unwrap();
+    assert_eq!(report.takes.len(), 1);
+    let reader = TakeReader::open(&report.takes[0].dir).unwrap();
+    // 200 Hz x 0.5 s and 90 Hz x 0.5 s, every one recorded (the take starts before the sources).
+    assert_eq!(reader.vicon_frames().unwrap().len(), 100);
+    assert_eq!(reader.headset_samples().unwrap().len(), 45);
+    check_streams(&reader);
+    let events = reader.events().unwrap();
+    let ups: Vec<_> = events.iter().filter(|e| e.kind.name() == "source_up").collect();
+    assert_eq!(ups.len(), 2, "both sources came up inside the take");
+    for e in ups {
+        assert_ne!(e.origin, "daemon", "a source event carries the source's name");
+    }
+}

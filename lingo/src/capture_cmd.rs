@@ -83,6 +83,10 @@ pub struct ServeArgs {
     /// Markers per frame of the synthetic marker source [default: 53].
     #[arg(long, value_name = "N")]
     pub synthetic_markers: Option<usize>,
+    /// Length of the synthetic sources, s [default: endless]; with --take and
+    /// --exit-when-sources-end this records a take of exactly RATE x SECONDS frames.
+    #[arg(long, value_name = "SECONDS")]
+    pub synthetic_seconds: Option<f64>,
     /// Headset source: synthetic | replay:TAKE_DIR | none [default: synthetic].
     #[arg(long, value_name = "SPEC")]
     pub headset: Option<String>,
@@ -151,6 +155,9 @@ fn serve_config(args: ServeArgs) -> anyhow::Result<DaemonConfig> {
     }
     if let Some(v) = args.synthetic_markers {
         cfg.synthetic_markers = v;
+    }
+    if let Some(v) = args.synthetic_seconds {
+        cfg.synthetic_seconds = Some(v);
     }
     if let Some(v) = args.headset {
         cfg.headset = v;
