@@ -12,11 +12,25 @@ use serde::Serialize;
 use crate::machine::Machine;
 
 /// Arguments of `lingo bench`.
+///
+/// Benchmarks: `scene.precompute_grid`, `scene.dual_voxels`, `body.skin_full_mesh`,
+/// `body.skin_full_mesh_dense_correctives`, and `capture.*` (100 markers at 2,000 Hz plus a
+/// 90 Hz headset through the real recorder into a scratch take, at the default 50 ms flush
+/// interval and at 1 ms).
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
-    /// Run only the benchmarks whose name contains this text.
-    #[arg(long)]
+    /// Run only the benchmarks whose name contains this text (e.g. `capture`, `scene`, `body`).
+    pub filter: Option<String>,
+    /// Same as the positional filter.
+    #[arg(long, conflicts_with = "filter")]
     pub only: Option<String>,
+    /// Seconds of recording for each capture configuration.
+    #[arg(long, default_value_t = 60.0)]
+    pub capture_seconds: f64,
+    /// Directory for the capture benchmark's scratch takes (a temporary directory by default;
+    /// put it on the disk you will record to).
+    #[arg(long)]
+    pub capture_dir: Option<std::path::PathBuf>,
     /// Seconds to spend measuring each benchmark (after one warm-up call).
     #[arg(long, default_value_t = 2.0)]
     pub seconds: f64,
@@ -98,7 +112,8 @@ fn report(
 pub fn run(args: &BenchArgs) -> Result<()> {
     let machine = Machine::detect();
     let budget = Duration::from_secs_f64(args.seconds.max(0.05));
-    let wanted = |name: &str| args.only.as_deref().is_none_or(|o| name.contains(o));
+    let filter = args.filter.as_deref().or(args.only.as_deref());
+    let wanted = |name: &str| filter.is_none_or(|o| name.contains(o));
 
     if wanted("scene.precompute_grid") || wanted("scene.dual_voxels") {
         let scene = lingo_scene::builtin::load(lingo_scene::builtin::DEFAULT)?;
@@ -177,6 +192,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         });
         report(&machine, "body.skin_full_mesh_dense_correctives", &s, None, extra);
     }
+    if wanted("capture") {
+        bench_capture(&machine, args)?;
+    }
     Ok(())
 }
 
@@ -190,4 +208,60 @@ fn scene_pelvis(scene: &lingo_scene::Scene) -> [f32; 3] {
         .find(|a| a.kind == lingo_scene::AnchorKind::Stand)
         .map(|a| a.position)
         .unwrap_or_else(|| scene.spec.bounds.center())
+}
+
+/// The capture benchmark: one JSON line per figure and flush interval.
+fn bench_capture(machine: &Machine, args: &BenchArgs) -> Result<()> {
+    let scratch = match &args.capture_dir {
+        Some(d) => {
+            std::fs::create_dir_all(d)?;
+            tempfile::tempdir_in(d)?
+        }
+        None => tempfile::tempdir()?,
+    };
+    let seconds = args.capture_seconds.max(1.0);
+    for flush_ms in [50u64, 1] {
+        let dir = scratch.path().join(format!("flush-{flush_ms}ms"));
+        std::fs::create_dir_all(&dir)?;
+        let r = lingo_capture::recorder::bench::bench_recorder(
+            seconds,
+            2000.0,
+            100,
+            90.0,
+            &dir,
+            Duration::from_millis(flush_ms),
+        )?;
+        let config = serde_json::json!({
+            "flush_interval_ms": r.flush_interval_ms,
+            "marker_rate_hz": r.marker_rate_hz,
+            "markers": r.markers,
+            "headset_hz": r.headset_hz,
+            "seconds": r.elapsed_s,
+            "frames_offered": r.frames_offered,
+            "frames_written": r.frames_written,
+        });
+        let line = |bench: &str, value: f64, unit: &str, target: Option<f64>, met: Option<bool>| {
+            let fig = Figure {
+                bench,
+                value,
+                unit,
+                stat: "run",
+                target,
+                met,
+                samples: r.latency.count as usize,
+                detail: Some(config.clone()),
+                machine,
+            };
+            println!("{}", serde_json::to_string(&fig).unwrap_or_default());
+        };
+        let tag = format!("flush_{flush_ms}ms");
+        let lost = r.frames_lost as f64;
+        line(&format!("capture.{tag}.frames_lost"), lost, "frames", Some(0.0), Some(lost == 0.0));
+        line(&format!("capture.{tag}.durable_latency_p50"), r.latency.p50_ms, "ms", None, None);
+        let p99 = r.latency.p99_ms;
+        line(&format!("capture.{tag}.durable_latency_p99"), p99, "ms", Some(2.0), Some(p99 < 2.0));
+        line(&format!("capture.{tag}.cpu"), r.cpu_s_per_s, "cpu_s/s", None, None);
+        line(&format!("capture.{tag}.bytes_per_s"), r.bytes_per_s, "B/s", None, None);
+    }
+    Ok(())
 }

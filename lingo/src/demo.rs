@@ -1,9 +1,9 @@
 //! `lingo demo`: every step that exists so far, on built-in defaults, with its outputs listed.
 //!
-//! Today that is the body (summary, SMPL-X-layout export, a seated pose placed in the room) and
+//! Today that is the body (summary, SMPL-X-layout export, a seated pose placed in the room),
 //! the scene (summary, occupancy precompute, dual voxel grids for a walk and for sitting, a walk
-//! planned with A*). Later stages (capture, post-processing, training, synthesis) join as they
-//! are built.
+//! planned with A*), a Markov-chain plan, and a short synthetic capture take that is then
+//! validated. Later stages (post-processing, training, synthesis) join as they are built.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -121,12 +121,49 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     write_seated_body(model, seat, scene.spec.floor_y, seat_heading, &body_glb)?;
     written.push((body_glb, "the built-in body seated on the sofa, in room coordinates"));
 
+    // 5. A plan of instructions for the room (Markov chain, balanced motion types).
+    let ctx = std::sync::Arc::new(
+        lingo_planner::context::PlanContext::new(&scene).context("preparing the planner")?,
+    );
+    let mut planner =
+        lingo_planner::MarkovPlanner::new(ctx, &lingo_planner::PlanConfig::with_seed(7))
+            .context("starting the planner")?;
+    let steps = planner.plan(12);
+    let instructions: Vec<lingo_schemas::Instruction> =
+        steps.iter().map(|s| s.instruction.clone()).collect();
+    println!("\n[plan] {} instructions (seed 7), first three:", instructions.len());
+    for i in instructions.iter().take(3) {
+        println!("  {}. {}", i.index + 1, i.text);
+    }
+    let plan_json = out.join("plan.json");
+    std::fs::write(&plan_json, serde_json::to_string_pretty(&instructions)?)
+        .with_context(|| format!("writing {}", plan_json.display()))?;
+    written.push((plan_json.clone(), "the planned instructions (JSON, a scripted plan)"));
+
+    // 6. Capture: the daemon records a short synthetic take through the real recorder and
+    // control server, with the plan loaded; then the take is validated.
+    let takes = out.join("takes");
+    let take = record_demo_take(&takes, &plan_json, &scene.id)?;
+    let report = lingo_capture::validate::validate_take(&take)
+        .with_context(|| format!("validating {}", take.display()))?;
+    let rows: Vec<String> =
+        report.streams.iter().map(|s| format!("{} {:?} rows", s.rows, s.stream)).collect();
+    println!(
+        "\n[capture] recorded {} ({}); validation: {}",
+        report.take_id,
+        rows.join(", "),
+        if report.ok { "ok" } else { "FAILED" }
+    );
+    anyhow::ensure!(report.ok, "the demo take did not validate: {report:?}");
+    written.push((take, "a synthetic 2 s take (Arrow IPC segments + take.json)"));
+
     println!("\nOutputs in {}:", out.display());
     for (path, what) in &written {
         println!("  {:<40} {what}", display_rel(path, out));
     }
     println!(
-        "\nNot built yet (later work): capture, planner, consoles, post-processing, training, synthesis."
+        "\nNot built yet (later work): VICON/OpenXR bridges, simulated actor, consoles, \
+         post-processing, training, synthesis."
     );
     Ok(())
 }
@@ -239,4 +276,34 @@ fn write_seated_body(
     );
     lingo_scene::glb::write_glb(out, &[(body, [0.85, 0.55, 0.4, 1.0])])
         .with_context(|| format!("writing {}", out.display()))
+}
+
+/// Runs the capture daemon on synthetic sources (240 Hz markers, 90 Hz headset) for two
+/// seconds with one automatic take, and returns the take's directory.
+fn record_demo_take(takes: &Path, plan: &Path, scene_id: &str) -> Result<PathBuf> {
+    let cfg = lingo_capture::daemon::DaemonConfig {
+        takes_dir: takes.to_path_buf(),
+        markers: "synthetic:240".into(),
+        synthetic_seconds: Some(2.0),
+        headset: "synthetic".into(),
+        scene_id: scene_id.to_string(),
+        planner: Some(plan.to_path_buf()),
+        auto_take: Some("demo".into()),
+        exit_when_sources_end: true,
+        ..Default::default()
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    let report = runtime.block_on(async {
+        let daemon = lingo_capture::daemon::Daemon::start(cfg).await?;
+        daemon.run(std::future::pending::<()>()).await
+    })?;
+    report
+        .takes
+        .last()
+        .map(|t| t.dir.clone())
+        .context("the capture daemon finished without recording a take")
 }

@@ -198,8 +198,14 @@ fn demo_runs_and_every_listed_output_exists() {
         .filter_map(|l| l.split_whitespace().next())
         .collect();
     assert!(listed.len() >= 8, "{text}");
+    assert!(text.contains("validation: ok"), "{text}");
     for f in listed {
         let p = dir.path().join(f);
-        assert!(p.is_file() && std::fs::metadata(&p).unwrap().len() > 0, "{f} missing");
+        if p.is_dir() {
+            // The recorded take: a manifest and segments.
+            assert!(p.join("take.json").is_file(), "{f} has no take.json");
+        } else {
+            assert!(p.is_file() && std::fs::metadata(&p).unwrap().len() > 0, "{f} missing");
+        }
     }
 }
