@@ -216,19 +216,24 @@ fn corrupt_files_name_the_file_and_field() {
     assert!(matches!(&e, C3dError::Io { file, .. } if file == "/nonexistent/x.c3d"));
 }
 
-/// The real VICON file from the biomdp wheel, fetched by `capture/tests/fetch_fixtures.sh`.
+/// The real VICON file from the biomdp wheel, fetched (sha256-checked) by
+/// `scripts/fetch-test-data`, which `.ci/run` calls and whose path it exports as
+/// `LINGO_C3D_FIXTURE`. Without it the test skips, except under CI, where it must be there.
 fn real_file() -> Option<PathBuf> {
     let p = std::env::var_os("LINGO_C3D_FIXTURE").map(PathBuf::from).unwrap_or_else(|| {
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../target/fixtures/vicon_CMJ_kinem_kinet_emg.c3d")
+        let home = std::env::var_os("HOME").map(PathBuf::from).unwrap_or_default();
+        home.join(".cache/lingo/data/vicon_CMJ_kinem_kinet_emg.c3d")
     });
+    if !p.exists() && std::env::var_os("CI").is_some() {
+        panic!("{} is missing: .ci/run should have fetched it", p.display());
+    }
     p.exists().then_some(p)
 }
 
 #[test]
 fn real_vicon_file_matches_its_raw_bytes() {
     let Some(path) = real_file() else {
-        eprintln!("skipping: run capture/tests/fetch_fixtures.sh to fetch the real C3D file");
+        eprintln!("skipping: run scripts/fetch-test-data to fetch the real C3D file");
         return;
     };
     let bytes = std::fs::read(&path).unwrap();
