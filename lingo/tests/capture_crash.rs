@@ -1,7 +1,8 @@
 //! Acceptance 2 (crash): `lingo capture serve` runs as a child process, records a take with the
 //! synthetic 240 Hz marker source, and is killed with SIGKILL. After `lingo capture repair` the
-//! take opens, its frames are consecutive, and the frames lost are bounded by the recorder's
-//! flush interval plus one status period.
+//! take opens, its frames are consecutive, and the frames lost (the source's last frame as the
+//! last status reported it, minus the last frame recorded) are at most one flush interval's
+//! worth, plus a few frames of slack for the status's transit.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap; helpers outside #[test] fns need this
 
 use std::io::{BufRead, BufReader};
@@ -19,12 +20,15 @@ use tokio_tungstenite::tungstenite::http::HeaderValue;
 
 const RATE_HZ: f64 = 240.0;
 const FLUSH_MS: u64 = 50;
-const STATUS_PERIOD_MS: u64 = 100;
 
-/// Frames the kill may lose: those of one flush interval (not yet written when killed) plus
-/// one status period (the status read last may be that old), rounded up.
+/// Slack for what the test cannot see: the status it read last was made a few ms before the
+/// kill (its transit), and the final fsync may still be running. 3 frames = 12.5 ms at 240 Hz.
+const SLACK_FRAMES: u64 = 3;
+
+/// Frames the kill may lose: one flush interval's worth (written at most every `FLUSH_MS`,
+/// so the frames since the last fsync), plus [`SLACK_FRAMES`].
 fn loss_bound() -> u64 {
-    (RATE_HZ * (FLUSH_MS + STATUS_PERIOD_MS) as f64 / 1000.0).ceil() as u64
+    (RATE_HZ * FLUSH_MS as f64 / 1000.0).ceil() as u64 + SLACK_FRAMES
 }
 
 struct KillOnDrop(std::process::Child);
@@ -129,10 +133,11 @@ async fn capture_crash_sigkill_then_repair_loses_at_most_the_flush_window() {
     }
     let recorded_last = u64::from(frames[frames.len() - 1].frame_number);
     let lost = reported_last.saturating_sub(recorded_last);
+    eprintln!("crash test: source at {reported_last}, take ends at {recorded_last}, lost {lost}");
     assert!(
         lost <= loss_bound(),
         "lost {lost} frames (source reported {reported_last}, take ends at {recorded_last}); \
-         bound {} = {RATE_HZ} Hz x ({FLUSH_MS} ms flush + {STATUS_PERIOD_MS} ms status)",
+         bound {} = {RATE_HZ} Hz x {FLUSH_MS} ms flush + {SLACK_FRAMES} frames of slack",
         loss_bound()
     );
     // A second repair finds nothing to cut.
