@@ -600,6 +600,12 @@ impl Daemon {
         lock(&self.session).route().hub().subscribe()
     }
 
+    /// VICON frames paired with the headset pose at each frame's capture time (slerp), for
+    /// live views; waits at most 25 ms for the headset sample after a frame.
+    pub fn subscribe_aligned(&self) -> broadcast::Receiver<Arc<crate::live::LiveFrame>> {
+        crate::live::spawn_live_aligner(self.subscribe_live(), 25_000_000, 1024)
+    }
+
     /// The status report now (sources with their rates over `rates`).
     fn status(&self, rates: &[f64]) -> ServerMessage {
         let session = lock(&self.session);

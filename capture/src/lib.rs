@@ -9,6 +9,7 @@ pub mod clock;
 pub mod control;
 pub mod daemon;
 pub mod hub;
+pub mod live;
 pub mod recorder;
 pub mod repair;
 pub mod session;
