@@ -71,8 +71,8 @@ fn frames_get_the_interpolated_head_pose_in_order_and_none_is_lost() {
         let pose = f.headset.as_ref().expect("every frame lies inside the headset samples");
         assert_eq!(pose.host_ns, f.frame.est_capture_ns);
         let (p, q) = head_at(f.frame.est_capture_ns as f64 * 1e-9);
-        for k in 0..3 {
-            assert!((pose.position[k] - p[k]).abs() < 1e-5, "frame {}", f.frame.frame_number);
+        for (got, want) in pose.position.iter().zip(p) {
+            assert!((got - want).abs() < 1e-5, "frame {}", f.frame.frame_number);
         }
         let dot: f64 = (0..4).map(|k| pose.orientation_xyzw[k] * q[k]).sum();
         assert!(dot.abs() > 1.0 - 1e-6, "frame {}: {:?} vs {q:?}", f.frame.frame_number, pose);
