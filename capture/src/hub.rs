@@ -147,16 +147,22 @@ impl RecorderSink {
     }
 }
 
-/// The source an event is about, for its `origin` column.
-fn event_source(kind: &lingo_schemas::EventKind) -> String {
+/// A source status item as a session event: a fresh id from `ids`, stamped now on `clock`,
+/// with the source's name as its origin (shared by every sink that records status items).
+pub fn status_event(
+    kind: lingo_schemas::EventKind,
+    ids: &AtomicU64,
+    clock: &HostClock,
+) -> SessionEvent {
     use lingo_schemas::EventKind as K;
-    match kind {
+    let origin = match &kind {
         K::SourceUp { source }
         | K::SourceDown { source, .. }
         | K::SourceGap { source, .. }
         | K::LateFrame { source, .. } => source.clone(),
         _ => "source".into(),
-    }
+    };
+    SessionEvent { id: ids.fetch_add(1, Ordering::Relaxed), host_ns: clock.now_ns(), origin, kind }
 }
 
 impl RecordSink for RecorderSink {
@@ -165,13 +171,7 @@ impl RecordSink for RecorderSink {
             SourceOutput::Vicon(f) => self.handle.record_vicon(f).is_ok(),
             SourceOutput::Headset(s) => self.handle.record_headset(s).is_ok(),
             SourceOutput::Status(kind) => {
-                let event = SessionEvent {
-                    id: self.ids.fetch_add(1, Ordering::Relaxed),
-                    host_ns: self.clock.now_ns(),
-                    origin: event_source(&kind),
-                    kind,
-                };
-                self.handle.record_event(event).is_ok()
+                self.handle.record_event(status_event(kind, &self.ids, &self.clock)).is_ok()
             }
         }
     }

@@ -100,29 +100,13 @@ pub struct TakeSink {
     broadcast: broadcast::Sender<ServerMessage>,
 }
 
-/// The source a status event is about (its `origin`).
-fn status_origin(kind: &EventKind) -> String {
-    match kind {
-        EventKind::SourceUp { source }
-        | EventKind::SourceDown { source, .. }
-        | EventKind::SourceGap { source, .. }
-        | EventKind::LateFrame { source, .. } => source.clone(),
-        _ => "source".into(),
-    }
-}
-
 impl RecordSink for TakeSink {
     fn offer(&self, item: SourceOutput) -> bool {
         match item {
             SourceOutput::Vicon(f) => self.handle.record_vicon(f).is_ok(),
             SourceOutput::Headset(s) => self.handle.record_headset(s).is_ok(),
             SourceOutput::Status(kind) => {
-                let event = SessionEvent {
-                    id: self.ids.fetch_add(1, Ordering::Relaxed),
-                    host_ns: self.clock.now_ns(),
-                    origin: status_origin(&kind),
-                    kind,
-                };
+                let event = crate::hub::status_event(kind, &self.ids, &self.clock);
                 let ok = self.handle.record_event(event.clone()).is_ok();
                 let _ = self.broadcast.send(ServerMessage::Event { event });
                 ok
