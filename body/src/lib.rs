@@ -24,6 +24,8 @@
 //! assert_eq!(mirrored[3 * 19 + 1], -0.8); // now the right elbow
 //! ```
 
+pub mod bvh;
+pub mod clip;
 pub mod default_body;
 pub mod error;
 mod isosurface;
@@ -34,6 +36,7 @@ pub mod mesh;
 pub mod mirror;
 pub mod model;
 mod npz;
+pub mod retarget;
 pub mod skinning;
 
 pub use default_body::BUILTIN_BETAS;

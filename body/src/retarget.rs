@@ -1,0 +1,230 @@
+//! Retargeting CMU BVH motion to the SMPL-X body by bone directions.
+//!
+//! Per frame: forward kinematics of the BVH gives world joint positions; the root orientation
+//! is the rotation that carries the body's rest hip/spine frame onto the BVH's; then the
+//! SMPL-X tree is walked from the pelvis and each mapped joint gets the minimal (swing-only)
+//! local rotation that points its bone where the matching BVH bone points. Unmapped joints
+//! (fingers, jaw, eyes) stay at rest. The root translation puts the hip midpoint where the
+//! BVH's is, scaled by the ratio of the body's leg length to the BVH's.
+
+use nalgebra::{Matrix3, Rotation3, Unit, UnitQuaternion, Vector3};
+
+use crate::bvh::{Bvh, BvhError, BvhPose};
+use crate::clip::MotionClip;
+use crate::joints::{NUM_JOINTS, POSE_LEN};
+use crate::model::BodyModel;
+
+/// The far end of a BVH bone: another joint, or the End Site below a joint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BvhEnd {
+    /// The named joint's position.
+    Joint(&'static str),
+    /// The End Site of the named joint.
+    EndSite(&'static str),
+}
+
+/// One bone correspondence: SMPL-X `joint` is rotated so that its rest bone
+/// `rest_from -> rest_to` (SMPL-X joint indices) points along BVH bone `bvh_from -> bvh_to`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BoneMatch {
+    /// SMPL-X joint whose local rotation is set.
+    pub joint: usize,
+    /// Start of the rest bone that represents the joint's direction.
+    pub rest_from: usize,
+    /// End of that rest bone.
+    pub rest_to: usize,
+    /// BVH joint at the bone's start.
+    pub bvh_from: &'static str,
+    /// BVH bone end.
+    pub bvh_to: BvhEnd,
+}
+
+const fn bone(
+    joint: usize,
+    rest_from: usize,
+    rest_to: usize,
+    bvh_from: &'static str,
+    bvh_to: BvhEnd,
+) -> BoneMatch {
+    BoneMatch { joint, rest_from, rest_to, bvh_from, bvh_to }
+}
+
+/// The CMU (cgspeed) to SMPL-X bone map, in SMPL-X tree order (parents first). Head and feet
+/// have no child bone in SMPL-X, so their parent's rest bone stands in for their axis. The
+/// pelvis is not listed: its orientation comes from the frame of LeftUpLeg - RightUpLeg
+/// (lateral) and Spine1 - hip midpoint (up).
+pub const CMU_BONES: [BoneMatch; 21] = {
+    use BvhEnd::{EndSite as E, Joint as J};
+    [
+        bone(1, 1, 4, "LeftUpLeg", J("LeftLeg")),
+        bone(2, 2, 5, "RightUpLeg", J("RightLeg")),
+        bone(3, 3, 6, "LowerBack", J("Spine")),
+        bone(4, 4, 7, "LeftLeg", J("LeftFoot")),
+        bone(5, 5, 8, "RightLeg", J("RightFoot")),
+        bone(6, 6, 9, "Spine", J("Spine1")),
+        bone(7, 7, 10, "LeftFoot", J("LeftToeBase")),
+        bone(8, 8, 11, "RightFoot", J("RightToeBase")),
+        bone(9, 9, 12, "Spine1", J("Neck1")),
+        bone(10, 7, 10, "LeftToeBase", E("LeftToeBase")),
+        bone(11, 8, 11, "RightToeBase", E("RightToeBase")),
+        bone(12, 12, 15, "Neck1", J("Head")),
+        bone(13, 13, 16, "LeftShoulder", J("LeftArm")),
+        bone(14, 14, 17, "RightShoulder", J("RightArm")),
+        bone(15, 12, 15, "Head", E("Head")),
+        bone(16, 16, 18, "LeftArm", J("LeftForeArm")),
+        bone(17, 17, 19, "RightArm", J("RightForeArm")),
+        bone(18, 18, 20, "LeftForeArm", J("LeftHand")),
+        bone(19, 19, 21, "RightForeArm", J("RightHand")),
+        bone(20, 20, 28, "LeftHand", J("LFingers")),
+        bone(21, 21, 43, "RightHand", J("RFingers")),
+    ]
+};
+
+/// Retargets a CMU BVH clip to `model` at zero betas; see [`retarget_bvh_shaped`].
+pub fn retarget_bvh(bvh: &Bvh, model: &BodyModel) -> Result<MotionClip, BvhError> {
+    retarget_bvh_shaped(bvh, model, &[])
+}
+
+/// Retargets a CMU BVH clip to `model` with shape `betas`: one SMPL-X pose and `trans` per
+/// BVH frame, at the BVH's frame rate. Fails (naming the joint) if the file lacks a joint
+/// of [`CMU_BONES`], has no frames, or has a zero-length bone.
+pub fn retarget_bvh_shaped(
+    bvh: &Bvh,
+    model: &BodyModel,
+    betas: &[f64],
+) -> Result<MotionClip, BvhError> {
+    let file = bvh.name.clone();
+    let fail = |reason: String| BvhError::Retarget { file: file.clone(), reason };
+    if bvh.frames.is_empty() {
+        return Err(fail("the MOTION block has no frames".into()));
+    }
+    let rest = model
+        .shaped_joints(betas)
+        .map_err(|e| BvhError::Body { file: file.clone(), source: Box::new(e) })?;
+    let rv = |i: usize| Vector3::from(rest[i]);
+    let parents = model.parents();
+
+    // resolve names once
+    let find = |n: &str| bvh.joint_index(n).ok_or_else(|| fail(format!("no joint named {n}")));
+    let mut bones = Vec::with_capacity(CMU_BONES.len());
+    for b in &CMU_BONES {
+        let from = find(b.bvh_from)?;
+        let to = match b.bvh_to {
+            BvhEnd::Joint(n) => End::Joint(find(n)?),
+            BvhEnd::EndSite(n) => {
+                let i = find(n)?;
+                if bvh.joints[i].end_site.is_none() {
+                    return Err(fail(format!("joint {n} has no End Site")));
+                }
+                End::Site(i)
+            }
+        };
+        let d0 = rv(b.rest_to) - rv(b.rest_from);
+        let d0 = Unit::try_new(d0, 1e-9).ok_or_else(|| {
+            fail(format!("body rest bone {}->{} has zero length", b.rest_from, b.rest_to))
+        })?;
+        bones.push((b.joint, d0, from, to));
+    }
+    let (lhip, rhip, chest) = (find("LeftUpLeg")?, find("RightUpLeg")?, find("Spine1")?);
+
+    // leg-length scale from the BVH's rest offsets and the body's rest joints
+    let off = |n: &str| find(n).map(|i| Vector3::from(bvh.joints[i].offset).norm());
+    let bvh_leg = 0.5 * (off("LeftLeg")? + off("LeftFoot")? + off("RightLeg")? + off("RightFoot")?);
+    let body_leg = 0.5
+        * ((rv(4) - rv(1)).norm()
+            + (rv(7) - rv(4)).norm()
+            + (rv(5) - rv(2)).norm()
+            + (rv(8) - rv(5)).norm());
+    if bvh_leg <= 1e-9 {
+        return Err(fail(
+            "the legs (LeftLeg, LeftFoot, RightLeg, RightFoot) have zero length".into(),
+        ));
+    }
+    let scale = body_leg / bvh_leg;
+    let rest_mid = 0.5 * (rv(1) + rv(2));
+    let rest_frame = frame(rv(1) - rv(2), rv(9) - rest_mid)
+        .ok_or_else(|| fail("body rest hips/spine frame is degenerate".into()))?;
+
+    let mut poses = Vec::with_capacity(bvh.frames.len());
+    let mut trans = Vec::with_capacity(bvh.frames.len());
+    for f in 0..bvh.frames.len() {
+        // `f` is in range, so FK succeeds
+        let Some(p) = bvh.pose(f) else { break };
+        let pv = |i: usize| Vector3::from(p.positions[i]);
+        let mid = 0.5 * (pv(lhip) + pv(rhip));
+        let root = frame(pv(lhip) - pv(rhip), pv(chest) - mid)
+            .map(|fb| fb * rest_frame.transpose())
+            .ok_or_else(|| fail(format!("frame {f}: hips/spine frame is degenerate")))?;
+        let mut world = [Matrix3::identity(); NUM_JOINTS];
+        let mut local = [Matrix3::identity(); NUM_JOINTS];
+        local[0] = root;
+        world[0] = root;
+        let mut next = 0;
+        for j in 1..NUM_JOINTS {
+            // parents precede children in the SMPL-X tree, so world[parent] is final
+            let gp = parents[j].map_or(Matrix3::identity(), |pi| world[pi]);
+            let mut r = Matrix3::identity();
+            while next < bones.len() && bones[next].0 < j {
+                next += 1;
+            }
+            if let Some(&(_, d0, from, to)) = bones.get(next).filter(|b| b.0 == j) {
+                let t = end_pos(&p, to) - pv(from);
+                if let Some(t) = Unit::try_new(gp.transpose() * t, 1e-12) {
+                    r = swing(&d0, &t);
+                }
+            }
+            local[j] = r;
+            world[j] = gp * r;
+        }
+        let mut pose = vec![0.0; POSE_LEN];
+        for j in 0..NUM_JOINTS {
+            let q =
+                UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(local[j]));
+            let v = q.scaled_axis();
+            pose[3 * j..3 * j + 3].copy_from_slice(&[v.x, v.y, v.z]);
+        }
+        let t = mid * scale - rv(0) - root * (rest_mid - rv(0));
+        poses.push(pose);
+        trans.push([t.x, t.y, t.z]);
+    }
+    Ok(MotionClip { name: clip_name(&bvh.name), fps: bvh.fps(), poses, trans })
+}
+
+#[derive(Clone, Copy)]
+enum End {
+    Joint(usize),
+    Site(usize),
+}
+
+fn end_pos(p: &BvhPose, e: End) -> Vector3<f64> {
+    match e {
+        End::Joint(i) => Vector3::from(p.positions[i]),
+        // checked at resolution time that this joint has an End Site
+        End::Site(i) => Vector3::from(p.end_sites[i].unwrap_or(p.positions[i])),
+    }
+}
+
+/// Orthonormal frame (columns x, y, z) with x along `lateral` and y along `up` made orthogonal.
+fn frame(lateral: Vector3<f64>, up: Vector3<f64>) -> Option<Matrix3<f64>> {
+    let x = lateral.try_normalize(1e-12)?;
+    let y = (up - x * up.dot(&x)).try_normalize(1e-12)?;
+    let z = x.cross(&y);
+    Some(Matrix3::from_columns(&[x, y, z]))
+}
+
+/// The minimal rotation taking unit `a` to unit `b` (a half turn about a perpendicular axis
+/// when they are opposite).
+fn swing(a: &Unit<Vector3<f64>>, b: &Unit<Vector3<f64>>) -> Matrix3<f64> {
+    if let Some(r) = Rotation3::rotation_between(a.as_ref(), b.as_ref()) {
+        return r.into_inner();
+    }
+    let helper = if a.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let axis = Unit::new_normalize(a.cross(&helper));
+    Rotation3::from_axis_angle(&axis, std::f64::consts::PI).into_inner()
+}
+
+fn clip_name(name: &str) -> String {
+    std::path::Path::new(name)
+        .file_stem()
+        .map_or_else(|| name.to_string(), |s| s.to_string_lossy().into_owned())
+}
