@@ -93,3 +93,127 @@ pub fn slerp_pose(a: &[f64], b: &[f64], w: f64) -> Vec<f64> {
     }
     out
 }
+
+/// A clip with its travel removed (see [`MotionClip::in_place`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct InPlaceClip {
+    /// Frames facing +Z with the pelvis over the origin; only sway about the smoothed path,
+    /// the height, and the body's own rotation about its heading remain.
+    pub clip: MotionClip,
+    /// Heading removed from each frame, radians about +Y (0 = facing +Z, the rest facing).
+    pub headings: Vec<f64>,
+    /// Horizontal speed of the smoothed path at each frame, m/s.
+    pub speeds: Vec<f64>,
+}
+
+impl InPlaceClip {
+    /// Mean of [`InPlaceClip::speeds`] (0 for an empty clip): the speed at which the clip
+    /// should be moved along a path so that the feet do not slide.
+    pub fn mean_speed(&self) -> f64 {
+        if self.speeds.is_empty() {
+            return 0.0;
+        }
+        self.speeds.iter().sum::<f64>() / self.speeds.len() as f64
+    }
+}
+
+/// Yaw (about +Y) of the direction `(x, z)`, 0 along +Z.
+fn yaw_of(x: f64, z: f64) -> f64 {
+    x.atan2(z)
+}
+
+impl MotionClip {
+    /// Removes the travel from the clip so that a controller can move it along its own path:
+    /// the path is the root translation smoothed over `±window_s`; each frame's heading is the
+    /// path's direction (or the pelvis's forward axis where the path moves slower than
+    /// 0.1 m/s); the root is turned by minus that heading, and the horizontal translation
+    /// becomes the offset from the smoothed path in the heading frame.
+    pub fn in_place(&self, window_s: f64) -> InPlaceClip {
+        let n = self.len();
+        let w = ((window_s.max(0.0) * self.fps).round() as usize).max(1);
+        let mut out = self.clone();
+        out.name = format!("{} in place", self.name);
+        let mut headings = Vec::with_capacity(n);
+        let mut speeds = Vec::with_capacity(n);
+        for f in 0..n {
+            let (a, b) = (f.saturating_sub(w), (f + w).min(n - 1));
+            let span = if b > a && self.fps > 0.0 { (b - a) as f64 / self.fps } else { 0.0 };
+            let (ta, tb) = (self.trans[a], self.trans[b]);
+            let (dx, dz) = (tb[0] - ta[0], tb[2] - ta[2]);
+            let speed = if span > 0.0 { dx.hypot(dz) / span } else { 0.0 };
+            let p = &self.poses[f];
+            let get = |k: usize| p.get(k).copied().unwrap_or(0.0);
+            let root = UnitQuaternion::from_scaled_axis(Vector3::new(get(0), get(1), get(2)));
+            let heading = if speed >= 0.1 {
+                yaw_of(dx, dz)
+            } else {
+                let fwd = root * Vector3::z();
+                if fwd.x.hypot(fwd.z) > 1e-6 { yaw_of(fwd.x, fwd.z) } else { 0.0 }
+            };
+            let unturn = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -heading);
+            let r = (unturn * root).scaled_axis();
+            if let Some(row) = out.poses.get_mut(f) {
+                row.resize(POSE_LEN.max(row.len()), 0.0);
+                row[0..3].copy_from_slice(&[r.x, r.y, r.z]);
+            }
+            let cnt = (b - a + 1) as f64;
+            let (cx, cz) = (a..=b).fold((0.0, 0.0), |(x, z), i| {
+                (x + self.trans[i][0] / cnt, z + self.trans[i][2] / cnt)
+            });
+            let t = self.trans[f];
+            let local = unturn * Vector3::new(t[0] - cx, 0.0, t[2] - cz);
+            out.trans[f] = [local.x, t[1], local.z];
+            headings.push(heading);
+            speeds.push(speed);
+        }
+        InPlaceClip { clip: out, headings, speeds }
+    }
+
+    /// The loop inside `[start_s, end_s]` whose length lies in `[min_len_s, max_len_s]` and
+    /// whose first and last frames are closest (sum over the body joints 0..22 of the
+    /// rotation angle between them, radians). Returns `(loop start s, loop end s, cost)`, or
+    /// `None` when no such pair of frames exists. Meant for in-place clips (e.g. a walk cycle).
+    pub fn best_loop(
+        &self,
+        start_s: f64,
+        end_s: f64,
+        min_len_s: f64,
+        max_len_s: f64,
+    ) -> Option<(f64, f64, f64)> {
+        let n = self.len();
+        if n == 0 || self.fps <= 0.0 {
+            return None;
+        }
+        let frame = |t: f64| ((t.max(0.0) * self.fps).round() as usize).min(n - 1);
+        let (s, e) = (frame(start_s), frame(end_s));
+        let (lo, hi) = (
+            (min_len_s * self.fps).ceil().max(1.0) as usize,
+            (max_len_s * self.fps).floor() as usize,
+        );
+        let quats: Vec<Vec<UnitQuaternion<f64>>> = self.poses[s..=e.max(s)]
+            .iter()
+            .map(|p| {
+                (0..22)
+                    .map(|j| {
+                        let g = |k: usize| p.get(3 * j + k).copied().unwrap_or(0.0);
+                        UnitQuaternion::from_scaled_axis(Vector3::new(g(0), g(1), g(2)))
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut best: Option<(usize, usize, f64)> = None;
+        for a in 0..quats.len() {
+            for len in lo..=hi {
+                let b = a + len;
+                if b >= quats.len() {
+                    break;
+                }
+                let cost: f64 = quats[a].iter().zip(&quats[b]).map(|(x, y)| x.angle_to(y)).sum();
+                if best.is_none_or(|(_, _, c)| cost < c) {
+                    best = Some((a, b, cost));
+                }
+            }
+        }
+        best.map(|(a, b, c)| ((s + a) as f64 / self.fps, (s + b) as f64 / self.fps, c))
+    }
+}

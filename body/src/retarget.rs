@@ -228,3 +228,75 @@ fn clip_name(name: &str) -> String {
         .file_stem()
         .map_or_else(|| name.to_string(), |s| s.to_string_lossy().into_owned())
 }
+
+/// The CMU clip and time span (seconds) that holds steady walking: the first two seconds of
+/// subject 01, trial 03.
+pub const CMU_WALK: (&str, f64, f64) = ("01_03.bvh", 0.0, 2.0);
+
+/// A looping in-place walk for a body, and how fast to move it so that the feet do not slide.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WalkCycle {
+    /// One gait cycle (first and last frames nearly equal), facing +Z, pelvis over the
+    /// origin, lowest vertex over the cycle on y = 0. Sample it at `t mod duration_s()`.
+    pub clip: MotionClip,
+    /// Mean forward speed of the source motion over the cycle, m/s.
+    pub speed_m_s: f64,
+    /// Loop-closure cost: summed joint angle between the cycle's first and last frames, rad.
+    pub loop_cost: f64,
+}
+
+impl MotionClip {
+    /// Shifts the clip vertically so that its lowest skinned vertex over all frames touches
+    /// y = 0; returns the shift applied (metres). Skins every `stride`-th frame (at least 1).
+    pub fn ground(
+        &mut self,
+        model: &BodyModel,
+        betas: &[f64],
+        stride: usize,
+    ) -> Result<f64, BvhError> {
+        let mut ws = model.workspace();
+        let mut lowest = f64::INFINITY;
+        for f in (0..self.len()).step_by(stride.max(1)) {
+            let params = crate::BodyParams { betas, pose: &self.poses[f], trans: self.trans[f] };
+            model
+                .skin_into(&params, &mut ws)
+                .map_err(|e| BvhError::Body { file: self.name.clone(), source: Box::new(e) })?;
+            lowest = ws.vertices().iter().map(|v| v[1]).fold(lowest, f64::min);
+        }
+        if !lowest.is_finite() {
+            return Ok(0.0);
+        }
+        for t in &mut self.trans {
+            t[1] -= lowest;
+        }
+        Ok(-lowest)
+    }
+}
+
+/// Builds the walk cycle for `model` with `betas` from the CMU clip [`CMU_WALK`] found in
+/// `dir` (normally [`crate::bvh::CMU_BVH_DIR`]): retarget, remove the travel
+/// ([`MotionClip::in_place`], ±0.25 s window), pick the best-closing loop of 0.8-1.4 s, ground it.
+pub fn cmu_walk_cycle(
+    dir: impl AsRef<std::path::Path>,
+    model: &BodyModel,
+    betas: &[f64],
+) -> Result<WalkCycle, BvhError> {
+    let (file, start, end) = CMU_WALK;
+    let bvh = Bvh::load(dir.as_ref().join(file))?;
+    let clip = retarget_bvh_shaped(&bvh, model, betas)?;
+    let span = clip.subclip(start, end + 0.5);
+    let moved = span.in_place(0.25);
+    let (a, b, loop_cost) =
+        moved.clip.best_loop(0.25, end - start, 0.8, 1.4).ok_or_else(|| BvhError::Retarget {
+            file: bvh.name.clone(),
+            reason: format!("no walk loop in {start}-{end} s"),
+        })?;
+    let mut cycle = moved.clip.subclip(a, b);
+    cycle.name = format!("{} walk cycle", clip.name);
+    let (fa, fb) = ((a * clip.fps).round() as usize, (b * clip.fps).round() as usize);
+    let speeds = &moved.speeds[fa.min(moved.speeds.len())..(fb + 1).min(moved.speeds.len())];
+    let speed_m_s =
+        if speeds.is_empty() { 0.0 } else { speeds.iter().sum::<f64>() / speeds.len() as f64 };
+    cycle.ground(model, betas, 4)?;
+    Ok(WalkCycle { clip: cycle, speed_m_s, loop_cost })
+}

@@ -75,3 +75,70 @@ fn subclip_keeps_the_frames_in_range_and_empty_clips_are_safe() {
     assert_eq!(e.sample(1.0), (vec![0.0; POSE_LEN], [0.0; 3]));
     assert!(e.subclip(0.0, 1.0).is_empty());
 }
+
+fn yrot(a: f64) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_axis_angle(&Vector3::y_axis(), a)
+}
+
+fn straight_walk(heading: f64, speed: f64) -> MotionClip {
+    let fps = 30.0;
+    let tilt = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.1);
+    let root = (yrot(heading) * tilt).scaled_axis();
+    let n = 60;
+    MotionClip {
+        name: "line".into(),
+        fps,
+        poses: (0..n).map(|_| pose_with(0, [root.x, root.y, root.z])).collect(),
+        trans: (0..n)
+            .map(|f| {
+                let s = speed * f as f64 / fps;
+                [2.0 + s * heading.sin(), 0.9, -1.0 + s * heading.cos()]
+            })
+            .collect(),
+    }
+}
+
+#[test]
+fn in_place_removes_travel_and_heading() {
+    let c = straight_walk(0.7, 1.2);
+    let ip = c.in_place(0.2);
+    assert_eq!(ip.clip.len(), c.len());
+    let tilt = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.1);
+    for f in 0..c.len() {
+        assert!((ip.headings[f] - 0.7).abs() < 1e-9, "frame {f}: {}", ip.headings[f]);
+        assert!((ip.speeds[f] - 1.2).abs() < 1e-9, "frame {f}: {}", ip.speeds[f]);
+        let r = &ip.clip.poses[f][0..3];
+        let q = UnitQuaternion::from_scaled_axis(Vector3::new(r[0], r[1], r[2]));
+        assert!(q.angle_to(&tilt) < 1e-9, "frame {f}");
+        assert_eq!(ip.clip.trans[f][1], 0.9);
+    }
+    // away from the ends the smoothing window is symmetric, so the pelvis is on the path
+    for f in 6..c.len() - 6 {
+        let t = ip.clip.trans[f];
+        assert!(t[0].abs() < 1e-9 && t[2].abs() < 1e-9, "frame {f}: {t:?}");
+    }
+    assert!((ip.mean_speed() - 1.2).abs() < 1e-9);
+
+    // standing still: the heading comes from the pelvis's forward axis
+    let still = straight_walk(-1.0, 0.0).in_place(0.2);
+    assert!(still.headings.iter().all(|h| (h + 1.0).abs() < 1e-9), "{:?}", still.headings[0]);
+    assert_eq!(still.mean_speed(), 0.0);
+}
+
+#[test]
+fn best_loop_finds_the_period() {
+    let fps = 30.0;
+    let poses = (0..90)
+        .map(|f| {
+            let ph = 2.0 * std::f64::consts::PI * f as f64 / fps; // period 1 s
+            let mut p = pose_with(4, [0.5 + 0.5 * ph.sin(), 0.0, 0.0]);
+            p[3] = 0.3 * ph.cos(); // the left hip, x
+            p
+        })
+        .collect();
+    let c = MotionClip { name: "osc".into(), fps, poses, trans: vec![[0.0; 3]; 90] };
+    let (a, b, cost) = c.best_loop(0.0, 3.0, 0.7, 1.4).unwrap();
+    assert!((b - a - 1.0).abs() < 1e-9, "{a}..{b}");
+    assert!(cost < 1e-9, "{cost}");
+    assert!(c.best_loop(0.0, 0.5, 0.7, 1.4).is_none());
+}

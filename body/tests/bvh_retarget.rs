@@ -182,3 +182,49 @@ fn a_missing_joint_is_named() {
     let msg = retarget_bvh(&empty, BodyModel::builtin()).unwrap_err().to_string();
     assert!(msg.contains("no frames"), "{msg}");
 }
+
+#[test]
+fn walk_cycle_loops_alternates_the_feet_and_stands_on_the_floor() {
+    if load("01_03.bvh").is_none() {
+        return;
+    }
+    let model = BodyModel::builtin();
+    let w = lingo_body::retarget::cmu_walk_cycle(CMU_BVH_DIR, model, &[]).unwrap();
+    let c = &w.clip;
+    let dur = c.duration_s();
+    assert!((0.8..=1.4).contains(&dur), "cycle {dur} s");
+    assert!((0.5..1.5).contains(&w.speed_m_s), "speed {}", w.speed_m_s);
+    let mut ws = model.workspace();
+    let mut lowest = f64::INFINITY;
+    let (mut ahead, mut behind) = (0.0f64, 0.0f64);
+    let mut joints = Vec::new();
+    for f in 0..c.len() {
+        let params = BodyParams { betas: &[], pose: &c.poses[f], trans: c.trans[f] };
+        model.skin_into(&params, &mut ws).unwrap();
+        lowest = ws.vertices().iter().map(|v| v[1]).fold(lowest, f64::min);
+        let j = ws.joints();
+        let d = j[7][2] - j[8][2]; // left ankle ahead (+Z) of the right one
+        ahead = ahead.max(d);
+        behind = behind.min(d);
+        // facing +Z: the hip axis points along +X (left)
+        let lat = Vector3::from(j[1]) - Vector3::from(j[2]);
+        assert!(angle_deg(Vector3::new(lat.x, 0.0, lat.z), Vector3::x()) < 30.0, "frame {f}");
+        joints.push(j.to_vec());
+    }
+    assert!(lowest <= 1e-9 && lowest > -0.02, "lowest vertex {lowest}");
+    assert!(ahead > 0.15 && behind < -0.15, "feet {ahead} / {behind}");
+    // the loop closes: first and last frames are much closer than mid-cycle frames
+    let dist = |a: &[[f64; 3]], b: &[[f64; 3]]| {
+        a.iter()
+            .zip(b)
+            .map(|(p, q)| (Vector3::from(*p) - Vector3::from(*q)).norm())
+            .fold(0.0, f64::max)
+    };
+    let close = dist(&joints[0], &joints[c.len() - 1]);
+    let mid = dist(&joints[0], &joints[c.len() / 2]);
+    assert!(close < 0.3 * mid, "loop gap {close} m vs half-cycle {mid} m");
+    eprintln!(
+        "walk cycle {dur:.3} s at {:.2} m/s, loop cost {:.3}, gap {close:.3} m",
+        w.speed_m_s, w.loop_cost
+    );
+}
