@@ -217,3 +217,49 @@ impl MotionClip {
         best.map(|(a, b, c)| ((s + a) as f64 / self.fps, (s + b) as f64 / self.fps, c))
     }
 }
+
+impl MotionClip {
+    /// Heading (yaw about +Y, 0 = facing +Z) of frame `f`'s pelvis: its forward axis projected
+    /// on the floor; 0 when the frame is missing or the pelvis faces straight up or down.
+    pub fn heading(&self, f: usize) -> f64 {
+        let Some(p) = self.poses.get(f) else { return 0.0 };
+        let get = |k: usize| p.get(k).copied().unwrap_or(0.0);
+        let fwd =
+            UnitQuaternion::from_scaled_axis(Vector3::new(get(0), get(1), get(2))) * Vector3::z();
+        if fwd.x.hypot(fwd.z) > 1e-6 { yaw_of(fwd.x, fwd.z) } else { 0.0 }
+    }
+
+    /// The clip moved rigidly so that frame 0 faces +Z with its pelvis over the origin;
+    /// turns and travel inside the clip are kept. `rest_pelvis` is the body's rest pelvis
+    /// joint (the pelvis sits at `rest_pelvis + trans`).
+    pub fn canonical(&self, rest_pelvis: [f64; 3]) -> MotionClip {
+        let mut out = self.clone();
+        out.name = format!("{} canonical", self.name);
+        let Some(t0) = self.trans.first() else { return out };
+        let u = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -self.heading(0));
+        let j0 = Vector3::from(rest_pelvis);
+        let c = Vector3::new(j0.x + t0[0], 0.0, j0.z + t0[2]);
+        for (row, t) in out.poses.iter_mut().zip(out.trans.iter_mut()) {
+            row.resize(POSE_LEN.max(row.len()), 0.0);
+            let r = (u * UnitQuaternion::from_scaled_axis(Vector3::new(row[0], row[1], row[2])))
+                .scaled_axis();
+            row[0..3].copy_from_slice(&[r.x, r.y, r.z]);
+            let p = u * (j0 + Vector3::from(*t) - c) - j0;
+            *t = [p.x, p.y, p.z];
+        }
+        out
+    }
+
+    /// The left/right mirror image of the clip (x negated, left and right joints swapped), e.g.
+    /// a left turn from a right one. Assumes a body symmetric about x = 0.
+    pub fn mirrored(&self) -> crate::Result<MotionClip> {
+        let poses =
+            self.poses.iter().map(|p| crate::mirror_pose(p)).collect::<crate::Result<Vec<_>>>()?;
+        Ok(MotionClip {
+            name: format!("{} mirrored", self.name),
+            fps: self.fps,
+            poses,
+            trans: self.trans.iter().map(|t| crate::mirror_trans(*t)).collect(),
+        })
+    }
+}

@@ -300,3 +300,52 @@ pub fn cmu_walk_cycle(
     cycle.ground(model, betas, 4)?;
     Ok(WalkCycle { clip: cycle, speed_m_s, loop_cost })
 }
+
+/// CMU clip and span (seconds) of standing still: subject 01, trial 01, before the first jump.
+pub const CMU_STAND: (&str, f64, f64) = ("01_01.bvh", 0.0, 1.2);
+/// CMU clip and span (seconds) of a half turn to the left on the spot (01_01; heading
+/// increases: +Z turns towards +X, the body's left).
+pub const CMU_TURN_LEFT: (&str, f64, f64) = ("01_01.bvh", 16.2, 18.0);
+
+/// The simulated actor's motion library, retargeted from the CMU clips to one body.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionLibrary {
+    /// Looping in-place walk ([`cmu_walk_cycle`]).
+    pub walk: WalkCycle,
+    /// Standing still (canonical: starts facing +Z over the origin; grounded).
+    pub stand: MotionClip,
+    /// Half turn to the left (heading increases by about pi), canonical and grounded.
+    pub turn_left: MotionClip,
+    /// The mirror image of `turn_left`: a half turn to the right.
+    pub turn_right: MotionClip,
+}
+
+impl MotionLibrary {
+    /// Loads and retargets the library from the CMU BVH files in `dir` (normally
+    /// [`crate::bvh::CMU_BVH_DIR`], Debian's `assimp-testmodels`).
+    pub fn load_cmu(
+        dir: impl AsRef<std::path::Path>,
+        model: &BodyModel,
+        betas: &[f64],
+    ) -> Result<Self, BvhError> {
+        let dir = dir.as_ref();
+        let walk = cmu_walk_cycle(dir, model, betas)?;
+        let rest = model
+            .shaped_joints(betas)
+            .map_err(|e| BvhError::Body { file: dir.display().to_string(), source: Box::new(e) })?;
+        let cut = |(file, a, b): (&str, f64, f64), name: &str| -> Result<MotionClip, BvhError> {
+            let full = retarget_bvh_shaped(&Bvh::load(dir.join(file))?, model, betas)?;
+            let mut c = full.subclip(a, b).canonical(rest[0]);
+            c.name = format!("{} {name}", full.name);
+            c.ground(model, betas, 4)?;
+            Ok(c)
+        };
+        let stand = cut(CMU_STAND, "stand")?;
+        let turn_left = cut(CMU_TURN_LEFT, "turn left")?;
+        let mut turn_right = turn_left
+            .mirrored()
+            .map_err(|e| BvhError::Body { file: turn_left.name.clone(), source: Box::new(e) })?;
+        turn_right.name = turn_left.name.replace("turn left", "turn right");
+        Ok(Self { walk, stand, turn_right, turn_left })
+    }
+}

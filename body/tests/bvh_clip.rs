@@ -142,3 +142,53 @@ fn best_loop_finds_the_period() {
     assert!(cost < 1e-9, "{cost}");
     assert!(c.best_loop(0.0, 0.5, 0.7, 1.4).is_none());
 }
+
+fn unwrap_diff(a: f64, b: f64) -> f64 {
+    let mut d = b - a;
+    while d > std::f64::consts::PI {
+        d -= 2.0 * std::f64::consts::PI;
+    }
+    while d < -std::f64::consts::PI {
+        d += 2.0 * std::f64::consts::PI;
+    }
+    d
+}
+
+#[test]
+fn canonical_moves_the_clip_rigidly_to_face_z_at_the_origin() {
+    let rest_pelvis = [0.01, 0.95, -0.02];
+    let mut c = straight_walk(1.0, 0.8);
+    // add a turn: heading grows by 0.02 rad a frame
+    for (f, p) in c.poses.iter_mut().enumerate() {
+        let r = (yrot(1.0 + 0.02 * f as f64)).scaled_axis();
+        p[0..3].copy_from_slice(&[r.x, r.y, r.z]);
+    }
+    let k = c.canonical(rest_pelvis);
+    assert!(k.heading(0).abs() < 1e-9);
+    let pelvis = |m: &MotionClip, f: usize| Vector3::from(rest_pelvis) + Vector3::from(m.trans[f]);
+    let p0 = pelvis(&k, 0);
+    assert!(p0.x.abs() < 1e-9 && p0.z.abs() < 1e-9 && (p0.y - pelvis(&c, 0).y).abs() < 1e-9);
+    for f in 1..c.len() {
+        let d_old = (pelvis(&c, f) - pelvis(&c, 0)).norm();
+        let d_new = (pelvis(&k, f) - pelvis(&k, 0)).norm();
+        assert!((d_old - d_new).abs() < 1e-9, "frame {f}");
+        let turn = unwrap_diff(c.heading(0), c.heading(f));
+        assert!((unwrap_diff(k.heading(0), k.heading(f)) - turn).abs() < 1e-9, "frame {f}");
+    }
+    // the walk heads along the new +Z now (it walked along its heading before)
+    let last = pelvis(&k, c.len() - 1);
+    assert!(last.x.abs() < 1e-9 && last.z > 1.0, "{last:?}");
+}
+
+#[test]
+fn mirrored_negates_turns_and_is_an_involution() {
+    let mut c = straight_walk(0.6, 0.5);
+    c.poses[5][3 * 16 + 2] = 0.4; // raise something on the left
+    let m = c.mirrored().unwrap();
+    for f in 0..c.len() {
+        assert!((m.heading(f) + c.heading(f)).abs() < 1e-9);
+        assert_eq!(m.trans[f][0], -c.trans[f][0]);
+    }
+    assert_eq!(m.poses[5][3 * 17 + 2], -0.4);
+    assert_eq!(m.mirrored().unwrap().poses, c.poses);
+}

@@ -228,3 +228,44 @@ fn walk_cycle_loops_alternates_the_feet_and_stands_on_the_floor() {
         w.speed_m_s, w.loop_cost
     );
 }
+
+#[test]
+fn library_stands_still_and_turns_both_ways() {
+    if load("01_01.bvh").is_none() {
+        return;
+    }
+    let model = BodyModel::builtin();
+    let lib = lingo_body::retarget::MotionLibrary::load_cmu(CMU_BVH_DIR, model, &[]).unwrap();
+    let rest = model.rest_joints();
+    let pelvis = |c: &lingo_body::clip::MotionClip, f: usize| {
+        Vector3::from(rest[0]) + Vector3::from(c.trans[f])
+    };
+    for c in [&lib.stand, &lib.turn_right, &lib.turn_left] {
+        let p0 = pelvis(c, 0);
+        assert!(p0.x.abs() < 1e-9 && p0.z.abs() < 1e-9, "{}: {p0:?}", c.name);
+        assert!(c.heading(0).abs() < 1e-9, "{}", c.name);
+        let far = (0..c.len()).map(|f| (pelvis(c, f) - p0).xz().norm()).fold(0.0, f64::max);
+        assert!(far < 0.5, "{} wanders {far} m", c.name);
+    }
+    assert!(lib.stand.duration_s() > 1.0);
+    // accumulated heading change, frame to frame
+    let turn = |c: &lingo_body::clip::MotionClip| {
+        (1..c.len())
+            .map(|f| {
+                let mut d = c.heading(f) - c.heading(f - 1);
+                d -= (d / std::f64::consts::TAU).round() * std::f64::consts::TAU;
+                d
+            })
+            .sum::<f64>()
+    };
+    let (r, l, s) = (turn(&lib.turn_right), turn(&lib.turn_left), turn(&lib.stand));
+    eprintln!(
+        "turns: right {:.1} deg, left {:.1} deg, stand {:.1} deg",
+        r.to_degrees(),
+        l.to_degrees(),
+        s.to_degrees()
+    );
+    assert!((r.to_degrees() + 180.0).abs() < 40.0, "right turn {}", r.to_degrees());
+    assert!((l.to_degrees() - 180.0).abs() < 40.0, "left turn {}", l.to_degrees());
+    assert!(s.to_degrees().abs() < 15.0, "standing turns {}", s.to_degrees());
+}
