@@ -263,3 +263,37 @@ impl MotionClip {
         })
     }
 }
+
+impl MotionClip {
+    /// Makes the clip loop seamlessly: the mismatch between the last and the first frame
+    /// (per joint rotation, and translation) is spread linearly over the clip, so frame 0 is
+    /// unchanged and the last frame becomes equal to the first.
+    pub fn close_loop(&mut self) {
+        let n = self.len();
+        if n < 2 {
+            return;
+        }
+        let quat = |p: &[f64], j: usize| {
+            let g = |k: usize| p.get(3 * j + k).copied().unwrap_or(0.0);
+            UnitQuaternion::from_scaled_axis(Vector3::new(g(0), g(1), g(2)))
+        };
+        let deltas: Vec<UnitQuaternion<f64>> = (0..NUM_JOINTS)
+            .map(|j| quat(&self.poses[0], j) * quat(&self.poses[n - 1], j).inverse())
+            .collect();
+        let (t0, tn) = (self.trans[0], self.trans[n - 1]);
+        for f in 1..n {
+            let s = f as f64 / (n - 1) as f64;
+            let row = &mut self.poses[f];
+            row.resize(POSE_LEN.max(row.len()), 0.0);
+            for (j, d) in deltas.iter().enumerate() {
+                // `powf` scales the rotation angle: the fraction `s` of the correction
+                let q = d.powf(s) * quat(row, j);
+                let v = q.scaled_axis();
+                row[3 * j..3 * j + 3].copy_from_slice(&[v.x, v.y, v.z]);
+            }
+            for k in 0..3 {
+                self.trans[f][k] += s * (t0[k] - tn[k]);
+            }
+        }
+    }
+}

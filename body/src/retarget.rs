@@ -236,12 +236,13 @@ pub const CMU_WALK: (&str, f64, f64) = ("01_03.bvh", 0.0, 2.0);
 /// A looping in-place walk for a body, and how fast to move it so that the feet do not slide.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WalkCycle {
-    /// One gait cycle (first and last frames nearly equal), facing +Z, pelvis over the
+    /// One gait cycle (last frame equal to the first: [`MotionClip::close_loop`]), facing +Z, pelvis over the
     /// origin, lowest vertex over the cycle on y = 0. Sample it at `t mod duration_s()`.
     pub clip: MotionClip,
     /// Mean forward speed of the source motion over the cycle, m/s.
     pub speed_m_s: f64,
-    /// Loop-closure cost: summed joint angle between the cycle's first and last frames, rad.
+    /// Loop-closure cost before closing: summed joint angle between the chosen first and last
+    /// frames, radians (what [`MotionClip::close_loop`] spread over the cycle).
     pub loop_cost: f64,
 }
 
@@ -275,7 +276,8 @@ impl MotionClip {
 
 /// Builds the walk cycle for `model` with `betas` from the CMU clip [`CMU_WALK`] found in
 /// `dir` (normally [`crate::bvh::CMU_BVH_DIR`]): retarget, remove the travel
-/// ([`MotionClip::in_place`], ±0.25 s window), pick the best-closing loop of 0.8-1.4 s, ground it.
+/// ([`MotionClip::in_place`], ±0.25 s window), pick the best-closing loop of 0.8-1.4 s, close
+/// it exactly, ground it.
 pub fn cmu_walk_cycle(
     dir: impl AsRef<std::path::Path>,
     model: &BodyModel,
@@ -297,6 +299,7 @@ pub fn cmu_walk_cycle(
     let speeds = &moved.speeds[fa.min(moved.speeds.len())..(fb + 1).min(moved.speeds.len())];
     let speed_m_s =
         if speeds.is_empty() { 0.0 } else { speeds.iter().sum::<f64>() / speeds.len() as f64 };
+    cycle.close_loop();
     cycle.ground(model, betas, 4)?;
     Ok(WalkCycle { clip: cycle, speed_m_s, loop_cost })
 }

@@ -192,3 +192,32 @@ fn mirrored_negates_turns_and_is_an_involution() {
     assert_eq!(m.poses[5][3 * 17 + 2], -0.4);
     assert_eq!(m.mirrored().unwrap().poses, c.poses);
 }
+
+#[test]
+fn close_loop_makes_the_last_frame_the_first_and_spreads_the_change() {
+    let fps = 10.0;
+    let n = 11;
+    let poses: Vec<Vec<f64>> = (0..n)
+        .map(|f| {
+            let mut p = pose_with(18, [0.0, 0.1 * f as f64, 0.0]); // elbow 0 .. 1 rad
+            p[0] = 0.05 * f as f64;
+            p
+        })
+        .collect();
+    let trans: Vec<[f64; 3]> = (0..n).map(|f| [0.0, 0.9 + 0.01 * f as f64, 0.0]).collect();
+    let mut c = MotionClip { name: "open".into(), fps, poses: poses.clone(), trans };
+    c.close_loop();
+    let q = |p: &[f64], j: usize| {
+        UnitQuaternion::from_scaled_axis(Vector3::new(p[3 * j], p[3 * j + 1], p[3 * j + 2]))
+    };
+    assert_eq!(c.poses[0], poses[0]);
+    for j in [0, 18] {
+        assert!(q(&c.poses[n - 1], j).angle_to(&q(&c.poses[0], j)) < 1e-9, "joint {j}");
+    }
+    assert!((c.trans[n - 1][1] - c.trans[0][1]).abs() < 1e-12);
+    // the elbow went 0 -> 1 rad in equal steps; closed, it must go 0 -> ... -> 0: each step
+    // adds 0.1 and removes 1/10 of the 1 rad mismatch, so it stays at 0 throughout
+    for p in &c.poses {
+        assert!(q(p, 18).angle() < 1e-9, "{:?}", &p[54..57]);
+    }
+}

@@ -213,7 +213,7 @@ fn walk_cycle_loops_alternates_the_feet_and_stands_on_the_floor() {
     }
     assert!(lowest <= 1e-9 && lowest > -0.02, "lowest vertex {lowest}");
     assert!(ahead > 0.15 && behind < -0.15, "feet {ahead} / {behind}");
-    // the loop closes: first and last frames are much closer than mid-cycle frames
+    // the loop is closed: the last frame is the first, and the cycle does move
     let dist = |a: &[[f64; 3]], b: &[[f64; 3]]| {
         a.iter()
             .zip(b)
@@ -222,7 +222,7 @@ fn walk_cycle_loops_alternates_the_feet_and_stands_on_the_floor() {
     };
     let close = dist(&joints[0], &joints[c.len() - 1]);
     let mid = dist(&joints[0], &joints[c.len() / 2]);
-    assert!(close < 0.3 * mid, "loop gap {close} m vs half-cycle {mid} m");
+    assert!(close < 1e-9 && mid > 0.1, "loop gap {close} m vs half-cycle {mid} m");
     eprintln!(
         "walk cycle {dur:.3} s at {:.2} m/s, loop cost {:.3}, gap {close:.3} m",
         w.speed_m_s, w.loop_cost
