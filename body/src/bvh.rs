@@ -240,8 +240,14 @@ impl Bvh {
             }
             frames.push(values);
         }
-        if tk.peek().is_some() {
+        // Some exporters write more frames than `Frames:` declares (Boxing_Toes.bvh has one
+        // extra); whole extra frames are ignored, anything else after the data is an error.
+        let rest = tk.items.len() - tk.pos;
+        if rest > 0 && (channels == 0 || rest % channels != 0) {
             return Err(tk.err(format!("end of file after {n} frames of {channels} channels")));
+        }
+        while tk.peek().is_some() {
+            tk.number("a value of a frame beyond the declared count")?;
         }
         Ok(Self { name: name.to_string(), joints, frame_time, frames })
     }

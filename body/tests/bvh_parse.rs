@@ -74,9 +74,13 @@ fn errors_name_file_line_and_field() {
     assert!(expected.contains("channel 5 of frame 1"), "{msg}");
     assert!(msg.contains("end of file"), "{msg}");
 
-    // trailing junk after the frames
+    // trailing junk after the frames: a partial frame, or a whole frame with a bad value
     let (line, _, msg) = syntax(&(good.clone() + "7\n"));
     assert_eq!(line, good.lines().count() + 1, "{msg}");
+    let (line, _, msg) = syntax(&(good.clone() + "1 2 3 4 5 x\n"));
+    assert_eq!(line, good.lines().count() + 1, "{msg}");
+    // a whole extra frame is tolerated and not kept
+    assert_eq!(Bvh::parse(&(good.clone() + "1 2 3 4 5 6\n"), "x").unwrap().frames.len(), 2);
 
     let (_, expected, _) = syntax(&good.replace("Xrotation\n", "Wrotation\n"));
     assert!(expected.contains("channel name"), "{expected}");
@@ -136,4 +140,34 @@ fn cmu_clip_parses_with_counts_from_its_text() {
     let last: Vec<f64> = last.split_whitespace().map(|v| v.parse().unwrap()).collect();
     assert_eq!(b.frames[n - 1], last);
     assert!((b.fps() - 120.0).abs() < 0.01);
+}
+
+#[test]
+fn every_truncation_and_corruption_is_an_error_not_a_panic() {
+    let good = tiny("Zrotation Xrotation");
+    let tokens: Vec<&str> = good.split_whitespace().collect();
+    for cut in 0..tokens.len() {
+        let text = tokens[..cut].join(" ");
+        assert!(Bvh::parse(&text, "cut.bvh").is_err(), "accepted a file cut after {cut} tokens");
+    }
+    for i in 0..tokens.len() {
+        if i > 0 && ["ROOT", "JOINT"].contains(&tokens[i - 1]) {
+            continue; // joint names are free text
+        }
+        let mut t = tokens.clone();
+        t[i] = "@";
+        // every token is load-bearing, so replacing any one with garbage must fail cleanly
+        assert!(Bvh::parse(&t.join(" "), "junk.bvh").is_err(), "accepted junk at token {i}");
+    }
+}
+
+#[test]
+fn a_non_cmu_skeleton_parses_but_does_not_retarget() {
+    let Some(text) = cmu_text("Boxing_Toes.bvh") else { return };
+    // this file holds one whole frame more than its `Frames:` line declares
+    let b = Bvh::parse(&text, "Boxing_Toes.bvh").unwrap();
+    assert_eq!(b.frames.len(), 3069);
+    assert!(b.joint_index("Ab").is_some());
+    let e = lingo_body::retarget::retarget_bvh(&b, lingo_body::BodyModel::builtin()).unwrap_err();
+    assert!(e.to_string().contains("Boxing_Toes.bvh: cannot retarget: no joint named"), "{e}");
 }
