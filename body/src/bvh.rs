@@ -243,7 +243,7 @@ impl Bvh {
         // Some exporters write more frames than `Frames:` declares (Boxing_Toes.bvh has one
         // extra); whole extra frames are ignored, anything else after the data is an error.
         let rest = tk.items.len() - tk.pos;
-        if rest > 0 && (channels == 0 || rest % channels != 0) {
+        if rest > 0 && (channels == 0 || !rest.is_multiple_of(channels)) {
             return Err(tk.err(format!("end of file after {n} frames of {channels} channels")));
         }
         while tk.peek().is_some() {
