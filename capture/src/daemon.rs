@@ -109,10 +109,17 @@ pub enum MarkerSpec {
     Csm(PathBuf),
     /// A C3D file.
     C3d(PathBuf),
+    /// The simulated actor in a scene (built-in name or path; `None`: the configured
+    /// `scene_id`, or `living_room`).
+    Sim {
+        /// The scene.
+        scene: Option<String>,
+    },
 }
 
-const MARKER_FORMS: &str = "synthetic[:RATE_HZ] | replay:TAKE_DIR | csm:FILE | c3d:FILE";
-const HEADSET_FORMS: &str = "synthetic | replay:TAKE_DIR | none";
+const MARKER_FORMS: &str =
+    "synthetic[:RATE_HZ] | replay:TAKE_DIR | csm:FILE | c3d:FILE | sim[:SCENE]";
+const HEADSET_FORMS: &str = "synthetic | replay:TAKE_DIR | sim | none";
 
 impl FromStr for MarkerSpec {
     type Err = DaemonError;
@@ -132,6 +139,8 @@ impl FromStr for MarkerSpec {
             ("replay", Some(p)) if !p.is_empty() => Ok(MarkerSpec::Replay(p.into())),
             ("csm", Some(p)) if !p.is_empty() => Ok(MarkerSpec::Csm(p.into())),
             ("c3d", Some(p)) if !p.is_empty() => Ok(MarkerSpec::C3d(p.into())),
+            ("sim", None) => Ok(MarkerSpec::Sim { scene: None }),
+            ("sim", Some(s)) if !s.is_empty() => Ok(MarkerSpec::Sim { scene: Some(s.into()) }),
             _ => Err(bad()),
         }
     }
@@ -144,6 +153,8 @@ pub enum HeadsetSpec {
     Synthetic,
     /// Replay of a recorded take's headset stream.
     Replay(PathBuf),
+    /// The simulated actor's head (the scene of the `sim` marker source).
+    Sim,
     /// No headset.
     None,
 }
@@ -154,6 +165,7 @@ impl FromStr for HeadsetSpec {
         match spec.split_once(':') {
             None if spec == "synthetic" => Ok(HeadsetSpec::Synthetic),
             None if spec == "none" => Ok(HeadsetSpec::None),
+            None if spec == "sim" => Ok(HeadsetSpec::Sim),
             Some(("replay", p)) if !p.is_empty() => Ok(HeadsetSpec::Replay(p.into())),
             _ => Err(DaemonError::BadSpec {
                 what: "headset",
@@ -249,6 +261,9 @@ pub struct DaemonConfig {
     pub exit_when_sources_end: bool,
     /// First reconnect wait of the source runners, ms.
     pub reconnect_initial_ms: u64,
+    /// Seed of the simulated actor's plan and noise (`sim` sources); its length is
+    /// `synthetic_seconds` (default 600 s) and `replay_speed = "max"` runs it unpaced.
+    pub sim_seed: u64,
 }
 
 impl Default for DaemonConfig {
@@ -270,6 +285,7 @@ impl Default for DaemonConfig {
             auto_take: None,
             exit_when_sources_end: false,
             reconnect_initial_ms: 100,
+            sim_seed: 0,
         }
     }
 }
@@ -389,9 +405,44 @@ fn synthetic_count(seconds: Option<f64>, rate_hz: f64) -> Option<u64> {
     seconds.filter(|s| s.is_finite() && *s >= 0.0).map(|s| (s * rate_hz).round() as u64)
 }
 
+/// Builds the simulated actor when a `sim` source asks for it.
+fn open_sim_actor(
+    cfg: &DaemonConfig,
+    markers: &MarkerSpec,
+    headset: &HeadsetSpec,
+) -> Result<Option<Arc<crate::sim::SimActor>>, DaemonError> {
+    let scene = match (markers, headset) {
+        (MarkerSpec::Sim { scene: Some(s) }, _) => s.clone(),
+        (MarkerSpec::Sim { scene: None }, _) | (_, HeadsetSpec::Sim) => {
+            if cfg.scene_id == DaemonConfig::default().scene_id {
+                "living_room".to_string()
+            } else {
+                cfg.scene_id.clone()
+            }
+        }
+        _ => return Ok(None),
+    };
+    let fail = |message: String| DaemonError::Source {
+        what: "markers",
+        spec: cfg.markers.clone(),
+        message,
+    };
+    let loaded = lingo_scene::builtin::resolve(&scene).map_err(|e| fail(e.to_string()))?;
+    let pace = !cfg.replay_speed.trim().eq_ignore_ascii_case("max");
+    let sim_cfg = crate::sim::SimConfig {
+        seed: cfg.sim_seed,
+        duration_s: cfg.synthetic_seconds.filter(|s| s.is_finite() && *s >= 0.0).unwrap_or(600.0),
+        pace,
+        ..crate::sim::SimConfig::default()
+    };
+    let actor = crate::sim::SimActor::new(&loaded, sim_cfg).map_err(|e| fail(e.to_string()))?;
+    Ok(Some(Arc::new(actor)))
+}
+
 fn open_marker_source(
     cfg: &DaemonConfig,
     spec: &MarkerSpec,
+    sim: Option<&Arc<crate::sim::SimActor>>,
 ) -> Result<Box<dyn MarkerSource>, DaemonError> {
     let fail = |message: String| DaemonError::Source {
         what: "markers",
@@ -422,12 +473,17 @@ fn open_marker_source(
                     .map_err(|e| fail(e.to_string()))?,
             )
         }
+        MarkerSpec::Sim { .. } => {
+            let actor = sim.ok_or_else(|| fail("no simulated actor".into()))?;
+            Box::new(crate::sim::SimMarkerSource::new(actor.clone()))
+        }
     })
 }
 
 fn open_headset_source(
     cfg: &DaemonConfig,
     spec: &HeadsetSpec,
+    sim: Option<&Arc<crate::sim::SimActor>>,
 ) -> Result<Option<Box<dyn HeadsetSource>>, DaemonError> {
     let fail = |message: String| DaemonError::Source {
         what: "headset",
@@ -451,6 +507,10 @@ fn open_headset_source(
                 crate::source::replay::ReplayHeadsetSource::open(take, speed)
                     .map_err(|e| fail(e.to_string()))?,
             ))
+        }
+        HeadsetSpec::Sim => {
+            let actor = sim.ok_or_else(|| fail("no simulated actor".into()))?;
+            Some(Box::new(crate::sim::SimHeadsetSource::new(actor.clone())))
         }
     })
 }
@@ -479,11 +539,14 @@ impl Daemon {
     pub async fn start(cfg: DaemonConfig) -> Result<Daemon, DaemonError> {
         let marker_spec: MarkerSpec = cfg.markers.parse()?;
         let headset_spec: HeadsetSpec = cfg.headset.parse()?;
-        let markers = open_marker_source(&cfg, &marker_spec)?;
-        let headset = open_headset_source(&cfg, &headset_spec)?;
-        let planner: Box<dyn Planner> = match &cfg.planner {
-            Some(path) => Box::new(ScriptedPlanner::from_json_file(path)?),
-            None => Box::new(ScriptedPlanner::new(Vec::new())),
+        let sim = open_sim_actor(&cfg, &marker_spec, &headset_spec)?;
+        let markers = open_marker_source(&cfg, &marker_spec, sim.as_ref())?;
+        let headset = open_headset_source(&cfg, &headset_spec, sim.as_ref())?;
+        let planner: Box<dyn Planner> = match (&cfg.planner, &sim) {
+            (Some(path), _) => Box::new(ScriptedPlanner::from_json_file(path)?),
+            // The simulated actor performs its own plan: advances hand out its instructions.
+            (None, Some(actor)) => Box::new(crate::sim::SimPlanner::new(actor)),
+            (None, None) => Box::new(ScriptedPlanner::new(Vec::new())),
         };
 
         let clock = HostClock::new();
@@ -504,11 +567,11 @@ impl Daemon {
         let route = TakeRoute::new(clock.clone(), Hub::new(LIVE_CAPACITY), broadcast.clone());
         let session_cfg = SessionConfig {
             takes_dir: cfg.takes_dir.clone(),
-            scene_id: cfg.scene_id.clone(),
+            scene_id: sim.as_ref().map_or_else(|| cfg.scene_id.clone(), |a| a.scene_id().into()),
             actor_id: cfg.actor_id.clone(),
             marker_layout: cfg.marker_layout.clone(),
             sources: infos,
-            planner_seed: 0,
+            planner_seed: if sim.is_some() { cfg.sim_seed } else { 0 },
             recorder: cfg.recorder.to_recorder_config(),
         };
         let session = Arc::new(Mutex::new(Session::new(
@@ -739,6 +802,12 @@ mod tests {
         let err = "synthetic:-3".parse::<MarkerSpec>().unwrap_err().to_string();
         assert!(err.contains("synthetic[:RATE_HZ]"), "{err}");
         assert!("vicon:x".parse::<MarkerSpec>().is_err());
+        assert_eq!("sim".parse::<MarkerSpec>().unwrap(), MarkerSpec::Sim { scene: None });
+        assert_eq!(
+            "sim:bedroom".parse::<MarkerSpec>().unwrap(),
+            MarkerSpec::Sim { scene: Some("bedroom".into()) }
+        );
+        assert_eq!("sim".parse::<HeadsetSpec>().unwrap(), HeadsetSpec::Sim);
         assert_eq!("none".parse::<HeadsetSpec>().unwrap(), HeadsetSpec::None);
         assert_eq!("replay:t".parse::<HeadsetSpec>().unwrap(), HeadsetSpec::Replay("t".into()));
         assert!("openxr".parse::<HeadsetSpec>().is_err());

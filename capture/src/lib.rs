@@ -13,6 +13,7 @@ pub mod live;
 pub mod recorder;
 pub mod repair;
 pub mod session;
+pub mod sim;
 pub mod source;
 pub mod take;
 pub mod validate;

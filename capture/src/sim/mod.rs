@@ -1,0 +1,724 @@
+//! The simulated actor: performs a seeded Markov plan in a scene, as a person in the VICON
+//! volume would, so that the daemon records sessions without hardware.
+//!
+//! The actor plans its steps up front ([`lingo_planner::MarkovPlanner`], seeded) and lays them
+//! on a timeline. [`SimActor::pose_at`] gives the AMASS pose (165) and root translation at any
+//! time:
+//! * **locomotion** follows the A* path (`lingo_scene::path::find_path`) on the planner's
+//!   walkable map at a fixed walking speed, heading along the path; the gait is a
+//!   **procedural stand-in** (hips, knees and shoulders swinging with the stride phase), to be
+//!   replaced by retargeted clips;
+//! * **turning** blends the heading; **posture changes** blend analytic poses (sit: hips −90°
+//!   about x, knees +90°; lie: root turned onto the back; kneel, squat, bend) per joint by
+//!   quaternion slerp, with the pelvis moving to the seat's pelvis anchor, raised by the depth
+//!   the seated pose would sink into the furniture;
+//! * **reaching** turns the shoulder so that the (straight) arm points at the hand target,
+//!   blended in and out over the step.
+//!
+//! The streams ([`source`]) pose the mesh, place the markers of the layout, convert to VICON
+//! (Z up, mm) and add noise, occlusions, label swaps and dropouts; the headset stream is the
+//! head joint with a fixed offset. Everything depends only on the seed.
+
+pub mod source;
+
+use std::sync::Arc;
+
+use lingo_body::{BodyModel, BodyParams, BoundMarkers, MarkerLayout, POSE_LEN, SkinWorkspace};
+use lingo_planner::catalogue::Posture;
+use lingo_planner::context::PlanContext;
+use lingo_planner::state::Location;
+use lingo_planner::{Instruction, MarkovPlanner, PlanConfig, PlanStep};
+use lingo_scene::Scene;
+use lingo_scene::path::{PathOptions, find_path};
+use lingo_scene::query::SceneQuery;
+use lingo_schemas::Hand;
+use nalgebra::{UnitQuaternion, Vector3};
+
+pub use source::{SimHeadsetSource, SimMarkerSource, SimPlanner};
+
+/// Joint indices of the SMPL-X tree used here.
+mod joint {
+    pub const PELVIS: usize = 0;
+    pub const L_HIP: usize = 1;
+    pub const R_HIP: usize = 2;
+    pub const SPINE1: usize = 3;
+    pub const L_KNEE: usize = 4;
+    pub const R_KNEE: usize = 5;
+    pub const SPINE2: usize = 6;
+    pub const L_COLLAR: usize = 13;
+    pub const R_COLLAR: usize = 14;
+    pub const HEAD: usize = 15;
+    pub const L_SHOULDER: usize = 16;
+    pub const R_SHOULDER: usize = 17;
+    pub const L_WRIST: usize = 20;
+    pub const R_WRIST: usize = 21;
+}
+
+/// Why the simulated actor could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The scene could not be prepared for planning or queries.
+    #[error("simulated actor: scene '{scene}': {message}")]
+    Scene {
+        /// Scene id.
+        scene: String,
+        /// What failed.
+        message: String,
+    },
+    /// The body model or marker layout failed (boxed: the body error is large).
+    #[error("simulated actor: body: {0}")]
+    Body(Box<lingo_body::BodyError>),
+}
+
+impl From<lingo_body::BodyError> for SimError {
+    fn from(e: lingo_body::BodyError) -> SimError {
+        SimError::Body(Box::new(e))
+    }
+}
+
+/// Settings of the simulated actor and its streams.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimConfig {
+    /// Seed of the plan and of the noise.
+    pub seed: u64,
+    /// Length of the performance, s (the plan is extended until it covers it).
+    pub duration_s: f64,
+    /// Marker frame rate, Hz.
+    pub marker_rate_hz: f64,
+    /// Headset sample rate, Hz.
+    pub headset_rate_hz: f64,
+    /// Gaussian noise on every marker coordinate, mm (σ).
+    pub noise_mm: f64,
+    /// Probability that a marker is occluded in a frame.
+    pub occlusion_prob: f64,
+    /// Probability per frame that two markers swap labels.
+    pub swap_prob: f64,
+    /// Probability that a whole frame is dropped (a frame-number gap).
+    pub dropout_prob: f64,
+    /// Headset position relative to the head joint, in the head's frame, m.
+    pub headset_offset: [f64; 3],
+    /// Pace the streams on the host clock (false: as fast as pulled).
+    pub pace: bool,
+    /// Walking speed, m/s.
+    pub walk_speed_mps: f64,
+    /// VICON subject name.
+    pub subject: String,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            seed: 0,
+            duration_s: 60.0,
+            marker_rate_hz: 120.0,
+            headset_rate_hz: 90.0,
+            noise_mm: 0.5,
+            occlusion_prob: 0.01,
+            swap_prob: 0.001,
+            dropout_prob: 0.0,
+            headset_offset: [0.0, 0.08, 0.10],
+            pace: true,
+            walk_speed_mps: 1.0,
+            subject: "actor".into(),
+        }
+    }
+}
+
+/// One step of the plan placed on the timeline.
+#[derive(Debug, Clone)]
+struct Performed {
+    start: f64,
+    end: f64,
+    step: PlanStep,
+    /// Walk polyline (x, z) with cumulative lengths; empty when not walking.
+    path: Vec<[f64; 2]>,
+    cum: Vec<f64>,
+    /// Time spent walking, s (from `start`).
+    walk_s: f64,
+    /// Pelvis raise of the before / after posture (furniture clearance), m.
+    lift: [f64; 2],
+    /// Horizontal shift (x, z) of the root at the start / end of the step that keeps the
+    /// body out of nearby furniture and walls (see [`SimActor::clear_furniture`]), m.
+    shift: [[f64; 2]; 2],
+}
+
+/// The simulated actor: a seeded plan laid on a timeline, posable at any time.
+pub struct SimActor {
+    cfg: SimConfig,
+    scene_id: String,
+    model: &'static BodyModel,
+    layout: BoundMarkers,
+    marker_names: Vec<String>,
+    steps: Vec<Performed>,
+    object_ids: Vec<String>,
+    /// Leg vertices (every third below the rest pelvis) that rest on the floor.
+    floor_vertices: Vec<u32>,
+    query: SceneQuery,
+}
+
+impl std::fmt::Debug for SimActor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimActor")
+            .field("scene", &self.scene_id)
+            .field("steps", &self.steps.len())
+            .finish()
+    }
+}
+
+fn smooth(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+fn wrap_angle(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let mut a = a % t;
+    if a > std::f64::consts::PI {
+        a -= t;
+    } else if a < -std::f64::consts::PI {
+        a += t;
+    }
+    a
+}
+
+fn lerp_angle(a: f64, b: f64, w: f64) -> f64 {
+    a + wrap_angle(b - a) * w
+}
+
+fn set(pose: &mut [f64], j: usize, aa: [f64; 3]) {
+    pose[3 * j..3 * j + 3].copy_from_slice(&aa);
+}
+
+/// The analytic pose of a posture (root orientation excluded), AMASS layout.
+fn posture_pose(p: Posture) -> Vec<f64> {
+    use joint::*;
+    let mut pose = vec![0.0; POSE_LEN];
+    let h = std::f64::consts::FRAC_PI_2;
+    // Arms down at the sides (the model rests in a T pose).
+    set(&mut pose, L_SHOULDER, [0.0, 0.0, -1.45]);
+    set(&mut pose, R_SHOULDER, [0.0, 0.0, 1.45]);
+    match p {
+        Posture::Standing | Posture::Lying => {}
+        Posture::Sitting => {
+            set(&mut pose, L_HIP, [-h, 0.0, 0.0]);
+            set(&mut pose, R_HIP, [-h, 0.0, 0.0]);
+            set(&mut pose, L_KNEE, [h, 0.0, 0.0]);
+            set(&mut pose, R_KNEE, [h, 0.0, 0.0]);
+        }
+        Posture::Kneeling => {
+            set(&mut pose, L_KNEE, [h, 0.0, 0.0]);
+            set(&mut pose, R_KNEE, [h, 0.0, 0.0]);
+        }
+        Posture::Squatting => {
+            set(&mut pose, L_HIP, [-1.9, 0.0, 0.0]);
+            set(&mut pose, R_HIP, [-1.9, 0.0, 0.0]);
+            set(&mut pose, L_KNEE, [2.1, 0.0, 0.0]);
+            set(&mut pose, R_KNEE, [2.1, 0.0, 0.0]);
+            set(&mut pose, SPINE1, [0.4, 0.0, 0.0]);
+        }
+        Posture::Bending => {
+            set(&mut pose, SPINE1, [0.5, 0.0, 0.0]);
+            set(&mut pose, SPINE2, [0.4, 0.0, 0.0]);
+            set(&mut pose, L_HIP, [-0.3, 0.0, 0.0]);
+            set(&mut pose, R_HIP, [-0.3, 0.0, 0.0]);
+        }
+    }
+    pose
+}
+
+fn quat(aa: &[f64]) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_scaled_axis(Vector3::new(aa[0], aa[1], aa[2]))
+}
+
+/// Per-joint slerp of two poses.
+fn blend_pose(a: &[f64], b: &[f64], w: f64, out: &mut [f64]) {
+    for j in 0..POSE_LEN / 3 {
+        let (qa, qb) = (quat(&a[3 * j..3 * j + 3]), quat(&b[3 * j..3 * j + 3]));
+        let q = qa.try_slerp(&qb, w, 1e-9).unwrap_or(if w < 0.5 { qa } else { qb });
+        let s = q.scaled_axis();
+        out[3 * j..3 * j + 3].copy_from_slice(&[s.x, s.y, s.z]);
+    }
+}
+
+/// Root orientation of a posture at a heading (radians about +Y, 0 = facing +Z).
+fn root_orientation(p: Posture, heading: f64) -> UnitQuaternion<f64> {
+    let yaw = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), heading);
+    match p {
+        // On the back: the body's up turned to the heading's backward direction, face up.
+        Posture::Lying => {
+            yaw * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -std::f64::consts::FRAC_PI_2)
+        }
+        _ => yaw,
+    }
+}
+
+impl SimActor {
+    /// Plans `cfg.duration_s` of performance in `scene` with the built-in body and marker
+    /// layout (see the module docs).
+    pub fn new(scene: &Scene, cfg: SimConfig) -> Result<SimActor, SimError> {
+        let scene_id = scene.spec.scene.clone();
+        let fail = |message: String| SimError::Scene { scene: scene_id.clone(), message };
+        let ctx = Arc::new(PlanContext::new(scene).map_err(|e| fail(e.to_string()))?);
+        let query = scene.query().map_err(|e| fail(e.to_string()))?;
+        let model = BodyModel::builtin();
+        let layout = MarkerLayout::builtin();
+        let bound = layout.bind(model)?;
+        let marker_names = layout.names().iter().map(|s| s.to_string()).collect();
+        let mut planner = MarkovPlanner::new(ctx.clone(), &PlanConfig::with_seed(cfg.seed))
+            .map_err(|e| fail(e.to_string()))?;
+
+        let mut actor = SimActor {
+            cfg,
+            scene_id,
+            model,
+            layout: bound,
+            marker_names,
+            steps: Vec::new(),
+            object_ids: ctx.spec.objects.iter().map(|o| o.id.clone()).collect(),
+            floor_vertices: {
+                let pelvis_y = model.rest_joints()[joint::PELVIS][1];
+                (0..model.num_vertices())
+                    .filter(|&v| v % 3 == 0 && model.v_template()[v][1] < pelvis_y)
+                    .map(|v| v as u32)
+                    .collect()
+            },
+            query,
+        };
+        let mut ws = model.workspace();
+        let mut t = 0.0;
+        let mut prev_lift = 0.0;
+        let mut prev_shift = [0.0; 2];
+        // A bound on the steps, in case the chain ever stalls on zero-length steps.
+        let max_steps = (actor.cfg.duration_s.max(0.0) * 4.0) as usize + 16;
+        while t < actor.cfg.duration_s && actor.steps.len() < max_steps {
+            let Some(step) = planner.step() else { break };
+            let (mut path, mut cum) = walk_path(&ctx, &step);
+            if let Some(first) = path.first_mut() {
+                // Walk off from where the last step's clearance shift left the body.
+                first[0] += prev_shift[0];
+                first[1] += prev_shift[1];
+                cum = cumulative(&path);
+            }
+            let length = cum.last().copied().unwrap_or(0.0);
+            let walk_s = length / actor.cfg.walk_speed_mps.max(0.1);
+            let turn_s = 0.6;
+            let is_walk = path_is_walk(&path);
+            let dur = f64::from(step.duration_s).max(0.5).max(if path.is_empty() {
+                0.0
+            } else {
+                walk_s + turn_s
+            });
+            let mut p = Performed {
+                start: t,
+                end: t + dur,
+                step,
+                path,
+                cum,
+                walk_s,
+                lift: [prev_lift, 0.0],
+                shift: if is_walk { [[0.0; 2]; 2] } else { [prev_shift; 2] },
+            };
+            p.lift[1] = actor.seat_lift(&p, &mut ws)?;
+            prev_lift = p.lift[1];
+            t += dur;
+            actor.steps.push(p);
+            if !is_walk {
+                actor.clear_furniture(&mut ws)?;
+            }
+            prev_shift = actor.steps.last().map_or([0.0; 2], |p| p.shift[1]);
+        }
+        Ok(actor)
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &SimConfig {
+        &self.cfg
+    }
+
+    /// The scene id.
+    pub fn scene_id(&self) -> &str {
+        &self.scene_id
+    }
+
+    /// The body model the actor is made of.
+    pub fn model(&self) -> &'static BodyModel {
+        self.model
+    }
+
+    /// Marker names of the layout, in the order of [`SimActor::markers_at`].
+    pub fn marker_names(&self) -> &[String] {
+        &self.marker_names
+    }
+
+    /// The instructions the actor performs, in order.
+    pub fn instructions(&self) -> Vec<Instruction> {
+        self.steps.iter().map(|p| p.step.instruction.clone()).collect()
+    }
+
+    /// Start and end time of each performed instruction, s.
+    pub fn schedule(&self) -> Vec<(f64, f64)> {
+        self.steps.iter().map(|p| (p.start, p.end)).collect()
+    }
+
+    /// End of the performance, s.
+    pub fn end_s(&self) -> f64 {
+        self.steps.last().map_or(0.0, |p| p.end)
+    }
+
+    fn performed_at(&self, t: f64) -> Option<&Performed> {
+        let i = self.steps.partition_point(|p| p.end <= t);
+        self.steps.get(i.min(self.steps.len().saturating_sub(1)))
+    }
+
+    /// Index of the instruction being performed at `t`.
+    pub fn instruction_at(&self, t: f64) -> Option<u32> {
+        self.performed_at(t).map(|p| p.step.instruction.index)
+    }
+
+    /// The object id in each hand (left, right) at `t`: held from the middle of the grasp
+    /// step to the middle of the release step.
+    pub fn held_at(&self, t: f64) -> [Option<String>; 2] {
+        let Some(p) = self.performed_at(t) else { return [None, None] };
+        let state = if t < 0.5 * (p.start + p.end) { &p.step.before } else { &p.step.after };
+        state.hands.map(|h| h.and_then(|i| self.object_ids.get(i).cloned()))
+    }
+
+    /// The body at `t`: AMASS pose (165) and root translation (Y up, m).
+    pub fn pose_at(&self, t: f64, ws: &mut SkinWorkspace) -> (Vec<f64>, [f64; 3]) {
+        let mut pose = vec![0.0; POSE_LEN];
+        let rest = self.model.rest_joints()[joint::PELVIS];
+        let Some(p) = self.performed_at(t) else {
+            let pose = posture_pose(Posture::Standing);
+            let y = self.floor_pelvis_height(&pose, ws);
+            return (pose, [-rest[0], y - rest[1], -rest[2]]);
+        };
+        let (b, a) = (&p.step.before, &p.step.after);
+        let span = (p.end - p.start).max(1e-9);
+        let u = (t - p.start).clamp(0.0, span);
+        let walking = !p.path.is_empty() && u < p.walk_s;
+        let h0 = f64::from(b.heading_deg).to_radians();
+        let h1 = f64::from(a.heading_deg).to_radians();
+
+        // Root position over the floor and heading.
+        let (xz, heading, stride) = if p.path.is_empty() {
+            let w = smooth(u / span);
+            let x = f64::from(b.pos[0]) + (f64::from(a.pos[0]) - f64::from(b.pos[0])) * w;
+            let z = f64::from(b.pos[1]) + (f64::from(a.pos[1]) - f64::from(b.pos[1])) * w;
+            ([x, z], lerp_angle(h0, h1, w), None)
+        } else {
+            let s = (u * self.cfg.walk_speed_mps).min(*p.cum.last().unwrap_or(&0.0));
+            let here = along(&p.path, &p.cum, s);
+            let total = *p.cum.last().unwrap_or(&0.0);
+            let ahead = along(&p.path, &p.cum, (s + 0.3).min(total));
+            let back = along(&p.path, &p.cum, (s - 0.3).max(0.0));
+            let d = [ahead[0] - back[0], ahead[1] - back[1]];
+            let mut path_heading = d[0].atan2(d[1]);
+            // Walk backwards (facing away from the path) when the path leads behind the actor,
+            // as "walk back" asks, instead of spinning round on the spot.
+            let start_dir = {
+                let d = [p.path[1][0] - p.path[0][0], p.path[1][1] - p.path[0][1]];
+                d[0].atan2(d[1])
+            };
+            let backwards = wrap_angle(start_dir - h0).abs() > 2.0 * std::f64::consts::FRAC_PI_3;
+            if backwards {
+                path_heading = wrap_angle(path_heading + std::f64::consts::PI);
+            }
+            let turn_s = 0.3 + 0.35 * wrap_angle(path_heading - h0).abs();
+            let heading = if walking {
+                lerp_angle(h0, path_heading, smooth(u / turn_s))
+            } else {
+                let end_heading = {
+                    let n = p.path.len();
+                    let d =
+                        [p.path[n - 1][0] - p.path[n - 2][0], p.path[n - 1][1] - p.path[n - 2][1]];
+                    let h = d[0].atan2(d[1]);
+                    if backwards { wrap_angle(h + std::f64::consts::PI) } else { h }
+                };
+                lerp_angle(end_heading, h1, smooth((u - p.walk_s) / (span - p.walk_s).max(1e-9)))
+            };
+            (here, heading, walking.then_some(s))
+        };
+
+        // Clearance shift: blended over a step in place (walks start from the shifted spot).
+        let ws_ = smooth(u / span);
+        let xz = [
+            xz[0] + p.shift[0][0] + (p.shift[1][0] - p.shift[0][0]) * ws_,
+            xz[1] + p.shift[0][1] + (p.shift[1][1] - p.shift[0][1]) * ws_,
+        ];
+
+        // Posture blend.
+        let w = if p.path.is_empty() { smooth(u / span) } else { 1.0 };
+        blend_pose(&posture_pose(b.posture), &posture_pose(a.posture), w, &mut pose);
+        let q0 = root_orientation(b.posture, heading);
+        let q1 = root_orientation(a.posture, heading);
+        let qr = q0.try_slerp(&q1, w, 1e-9).unwrap_or(q1);
+        let s = qr.scaled_axis();
+        set(&mut pose, joint::PELVIS, [s.x, s.y, s.z]);
+
+        // Procedural gait (stand-in for retargeted clips): hips, knees and arms swing with
+        // the stride phase; amplitude ramps in and out at the ends of the walk.
+        if let Some(dist) = stride {
+            let total = *p.cum.last().unwrap_or(&0.0);
+            let amp = smooth(dist / 0.3).min(smooth((total - dist) / 0.3));
+            let phase = std::f64::consts::TAU * dist / 1.3;
+            let sw = phase.sin() * amp;
+            let add = |pose: &mut [f64], j: usize, ax: usize, v: f64| pose[3 * j + ax] += v;
+            add(&mut pose, joint::L_HIP, 0, -0.35 * sw);
+            add(&mut pose, joint::R_HIP, 0, 0.35 * sw);
+            add(&mut pose, joint::L_KNEE, 0, 0.5 * (phase.cos().max(0.0)) * amp);
+            add(&mut pose, joint::R_KNEE, 0, 0.5 * ((-phase.cos()).max(0.0)) * amp);
+            add(&mut pose, joint::L_SHOULDER, 1, 0.3 * sw);
+            add(&mut pose, joint::R_SHOULDER, 1, 0.3 * sw);
+        }
+
+        // Pelvis height: on the floor, the height that keeps this very pose's lowest leg
+        // vertex just above the floor; on a seat, the pelvis anchor (raised by the lift).
+        let floor_y = self.floor_pelvis_height(&pose, ws);
+        let y0 = self.pelvis_height(b, p.lift[0]).unwrap_or(floor_y);
+        let y1 = self.pelvis_height(a, p.lift[1]).unwrap_or(floor_y);
+        let y = y0 + (y1 - y0) * w;
+        // Root translation: the pelvis joint sits at `trans + rest pelvis`.
+        let trans = [xz[0] - rest[0], y - rest[1], xz[1] - rest[2]];
+
+        // Reaching: point the arm at the hand target, in and out over the step.
+        if let (Some(hand), Some(goal)) = (p.step.hand, p.step.instruction.goal)
+            && p.path.is_empty()
+            && b.posture == a.posture
+        {
+            let r = (std::f64::consts::PI * u / span).sin().powi(2);
+            self.reach(&mut pose, trans, hand, goal, r, ws);
+        }
+        (pose, trans)
+    }
+
+    /// Pelvis height on a seat or bed (the anchor plus `lift`); `None` on the floor.
+    fn pelvis_height(&self, s: &lingo_planner::state::ActorState, lift: f64) -> Option<f64> {
+        match s.location {
+            Location::Seat { anchor, .. }
+                if matches!(s.posture, Posture::Sitting | Posture::Lying) =>
+            {
+                Some(f64::from(anchor[1]) + lift)
+            }
+            _ => None,
+        }
+    }
+
+    /// Pelvis height that puts the lowest leg vertex of `pose` 5 mm above the floor.
+    fn floor_pelvis_height(&self, pose: &[f64], ws: &mut SkinWorkspace) -> f64 {
+        let rest = self.model.rest_joints()[joint::PELVIS];
+        let params = BodyParams { betas: &[], pose, trans: [0.0, -rest[1], 0.0] };
+        let mut out = Vec::with_capacity(self.floor_vertices.len());
+        if self.model.skin_vertices_into(&params, ws, &self.floor_vertices, &mut out).is_err() {
+            return rest[1];
+        }
+        let min_y = out.iter().map(|v| v[1]).fold(f64::INFINITY, f64::min);
+        if min_y.is_finite() { 0.005 - min_y } else { rest[1] }
+    }
+
+    /// Turns the shoulder so the arm points from the shoulder at `goal`, weight `r`.
+    fn reach(
+        &self,
+        pose: &mut [f64],
+        trans: [f64; 3],
+        hand: Hand,
+        goal: [f64; 3],
+        r: f64,
+        ws: &mut SkinWorkspace,
+    ) {
+        let (collar, shoulder, wrist) = match hand {
+            Hand::Left => (joint::L_COLLAR, joint::L_SHOULDER, joint::L_WRIST),
+            Hand::Right => (joint::R_COLLAR, joint::R_SHOULDER, joint::R_WRIST),
+        };
+        let params = BodyParams { betas: &[], pose, trans };
+        if self.model.pose_joints_into(&params, ws).is_err() {
+            return;
+        }
+        let sp = ws.joints()[shoulder];
+        let d = Vector3::new(goal[0] - sp[0], goal[1] - sp[1], goal[2] - sp[2]);
+        let rest = self.model.rest_joints();
+        let a = Vector3::new(
+            rest[wrist][0] - rest[shoulder][0],
+            rest[wrist][1] - rest[shoulder][1],
+            rest[wrist][2] - rest[shoulder][2],
+        );
+        let rc = ws.joint_transforms()[collar].rot;
+        let local = rc.transpose() * d;
+        let Some(target) = UnitQuaternion::rotation_between(&a, &local) else { return };
+        let cur = quat(&pose[3 * shoulder..3 * shoulder + 3]);
+        let q = cur.try_slerp(&target, r, 1e-9).unwrap_or(target);
+        let s = q.scaled_axis();
+        set(pose, shoulder, [s.x, s.y, s.z]);
+    }
+
+    /// Moves the end of the last step horizontally until its mid and final poses keep out of
+    /// the furniture: each round pushes the body along the horizontal direction from its
+    /// deepest vertex to that vertex's closest scene surface, by the depth plus 1 cm.
+    fn clear_furniture(&mut self, ws: &mut SkinWorkspace) -> Result<(), SimError> {
+        for _ in 0..4 {
+            let Some(p) = self.steps.last() else { return Ok(()) };
+            let (start, end) = (p.start, p.end);
+            let mut worst = (0.0f64, [0.0f64; 2]);
+            for frac in [0.5, 1.0] {
+                let t = start + (end - start) * frac - 1e-6;
+                let (pose, trans) = self.pose_at(t, ws);
+                self.model.skin_into(&BodyParams { betas: &[], pose: &pose, trans }, ws)?;
+                for v in ws.vertices().iter().step_by(4) {
+                    let q = [v[0] as f32, v[1] as f32, v[2] as f32];
+                    let depth = -f64::from(self.query.signed_distance(q));
+                    if depth <= worst.0 {
+                        continue;
+                    }
+                    let Some(c) = self.query.closest_point(q) else { continue };
+                    let d = [f64::from(c.point[0]) - v[0], f64::from(c.point[2]) - v[2]];
+                    let n = (d[0] * d[0] + d[1] * d[1]).sqrt();
+                    // Vertical contacts (the floor, a seat) are the lift's business.
+                    if n > 1e-6 && n > 0.3 * depth {
+                        worst = (depth, [d[0] / n, d[1] / n]);
+                    }
+                }
+            }
+            if worst.0 <= 0.01 {
+                return Ok(());
+            }
+            if let Some(p) = self.steps.last_mut() {
+                let k = worst.0 + 0.01;
+                p.shift[1] = [p.shift[1][0] + worst.1[0] * k, p.shift[1][1] + worst.1[1] * k];
+            }
+        }
+        Ok(())
+    }
+
+    /// Raise of the pelvis above the seat anchor so the step's final seated or lying pose
+    /// does not sink into the furniture (its penetration depth plus 1 cm; 0 off seats).
+    fn seat_lift(&self, p: &Performed, ws: &mut SkinWorkspace) -> Result<f64, SimError> {
+        let a = &p.step.after;
+        if !matches!(a.location, Location::Seat { .. })
+            || !matches!(a.posture, Posture::Sitting | Posture::Lying)
+        {
+            return Ok(0.0);
+        }
+        let mut pose = posture_pose(a.posture);
+        let s = root_orientation(a.posture, f64::from(a.heading_deg).to_radians()).scaled_axis();
+        set(&mut pose, joint::PELVIS, [s.x, s.y, s.z]);
+        let rest = self.model.rest_joints()[joint::PELVIS];
+        let y = self.pelvis_height(a, 0.0).unwrap_or(rest[1]);
+        let trans = [f64::from(a.pos[0]) - rest[0], y - rest[1], f64::from(a.pos[1]) - rest[2]];
+        let params = BodyParams { betas: &[], pose: &pose, trans };
+        self.model.skin_into(&params, ws)?;
+        let depth = self.max_penetration(ws.vertices(), 4);
+        Ok(if depth > 0.0 { depth + 0.01 } else { 0.0 })
+    }
+
+    /// Deepest penetration (m, ≥ 0) of every `stride`-th vertex into the scene's occupied set,
+    /// by the scene's signed distance.
+    pub fn max_penetration(&self, vertices: &[[f64; 3]], stride: usize) -> f64 {
+        vertices
+            .iter()
+            .step_by(stride.max(1))
+            .map(|v| {
+                -f64::from(self.query.signed_distance([v[0] as f32, v[1] as f32, v[2] as f32]))
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Penetration depth of the body into the scene at `t` (m, every `stride`-th vertex).
+    pub fn penetration_at(
+        &self,
+        t: f64,
+        stride: usize,
+        ws: &mut SkinWorkspace,
+    ) -> Result<f64, SimError> {
+        let (pose, trans) = self.pose_at(t, ws);
+        self.model.skin_into(&BodyParams { betas: &[], pose: &pose, trans }, ws)?;
+        Ok(self.max_penetration(ws.vertices(), stride))
+    }
+
+    /// Noiseless marker positions at `t`, stage frame (Y up, m), in layout order.
+    pub fn markers_at(
+        &self,
+        t: f64,
+        ws: &mut SkinWorkspace,
+        out: &mut Vec<[f64; 3]>,
+    ) -> Result<(), SimError> {
+        let (pose, trans) = self.pose_at(t, ws);
+        let params = BodyParams { betas: &[], pose: &pose, trans };
+        self.layout.pose_into(self.model, &params, ws, out)?;
+        Ok(())
+    }
+
+    /// Headset pose at `t`, stage frame (Y up, m): the head joint plus the configured offset
+    /// in the head's frame, and the head's orientation (x y z w).
+    pub fn headset_at(
+        &self,
+        t: f64,
+        ws: &mut SkinWorkspace,
+    ) -> Result<([f64; 3], [f64; 4]), SimError> {
+        let (pose, trans) = self.pose_at(t, ws);
+        self.model.pose_joints_into(&BodyParams { betas: &[], pose: &pose, trans }, ws)?;
+        let head = ws.joints()[joint::HEAD];
+        let r = ws.joint_transforms()[joint::HEAD].rot;
+        let o = self.cfg.headset_offset;
+        let off = r * Vector3::new(o[0], o[1], o[2]);
+        let q = UnitQuaternion::from_matrix(&r);
+        let c = q.coords;
+        Ok(([head[0] + off.x, head[1] + off.y, head[2] + off.z], [c.x, c.y, c.z, c.w]))
+    }
+}
+
+/// Cumulative lengths along a polyline, from 0.
+fn cumulative(pts: &[[f64; 2]]) -> Vec<f64> {
+    let mut cum = vec![0.0];
+    for w in pts.windows(2) {
+        let l = ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt();
+        cum.push(cum.last().copied().unwrap_or(0.0) + l);
+    }
+    cum
+}
+
+/// Whether a walk polyline is a real walk (two or more points).
+fn path_is_walk(path: &[[f64; 2]]) -> bool {
+    path.len() >= 2
+}
+
+/// Point at arc length `s` along a polyline.
+fn along(path: &[[f64; 2]], cum: &[f64], s: f64) -> [f64; 2] {
+    let i = cum.partition_point(|&c| c < s).clamp(1, path.len().saturating_sub(1).max(1));
+    if path.len() < 2 {
+        return path.first().copied().unwrap_or([0.0, 0.0]);
+    }
+    let (c0, c1) = (cum[i - 1], cum[i]);
+    let w = if c1 > c0 { ((s - c0) / (c1 - c0)).clamp(0.0, 1.0) } else { 1.0 };
+    [
+        path[i - 1][0] + (path[i][0] - path[i - 1][0]) * w,
+        path[i - 1][1] + (path[i][1] - path[i - 1][1]) * w,
+    ]
+}
+
+/// The A* path of a step that moves the actor over the floor (more than 5 cm, standing
+/// before and after), with cumulative lengths; empty otherwise.
+fn walk_path(ctx: &PlanContext, step: &PlanStep) -> (Vec<[f64; 2]>, Vec<f64>) {
+    let (b, a) = (&step.before, &step.after);
+    let dx = f64::from(a.pos[0] - b.pos[0]);
+    let dz = f64::from(a.pos[1] - b.pos[1]);
+    let moving = (dx * dx + dz * dz).sqrt() > 0.05
+        && b.posture == a.posture
+        && !matches!(a.location, Location::Seat { .. })
+        && !matches!(b.location, Location::Seat { .. });
+    if !moving {
+        return (Vec::new(), Vec::new());
+    }
+    let from = [b.pos[0], 0.0, b.pos[1]];
+    let to = [a.pos[0], 0.0, a.pos[1]];
+    let pts: Vec<[f64; 2]> = match find_path(&ctx.map, from, to, PathOptions { simplify: true }) {
+        Some(p) => p.waypoints.iter().map(|w| [f64::from(w[0]), f64::from(w[2])]).collect(),
+        // The planner only emits reachable goals; a straight line is the fallback.
+        None => {
+            vec![[f64::from(from[0]), f64::from(from[2])], [f64::from(to[0]), f64::from(to[2])]]
+        }
+    };
+    let cum = cumulative(&pts);
+    if pts.len() < 2 || cum.last().copied().unwrap_or(0.0) < 1e-6 {
+        return (Vec::new(), Vec::new());
+    }
+    (pts, cum)
+}

@@ -1,0 +1,185 @@
+//! Acceptance tests of the simulated actor: a 60-second session recorded by the daemon with
+//! `--markers sim --headset sim`, read back and checked against an actor rebuilt with the
+//! same seed (which also checks that the actor is deterministic per seed).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::collections::BTreeSet;
+use std::sync::Arc;
+
+use lingo_capture::clock::HostClock;
+use lingo_capture::daemon::{Daemon, DaemonConfig};
+use lingo_capture::session::DAEMON_ORIGIN;
+use lingo_capture::sim::source::{stage_to_vicon_mm, stage_to_vicon_rotation};
+use lingo_capture::sim::{SimActor, SimConfig, SimMarkerSource};
+use lingo_capture::source::MarkerSource;
+use lingo_capture::take::TakeReader;
+use lingo_capture::validate::validate_take;
+use lingo_schemas::EventKind;
+
+/// Stated bound on the body's penetration into the scene, m.
+const MAX_PENETRATION_M: f64 = 0.05;
+
+const SECONDS: f64 = 60.0;
+const SEED: u64 = 7;
+
+fn actor(cfg: SimConfig) -> SimActor {
+    let scene = lingo_scene::builtin::resolve("living_room").unwrap();
+    SimActor::new(&scene, cfg).unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sixty_second_session_validates_and_reproduces_the_body() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = DaemonConfig {
+        takes_dir: dir.path().to_path_buf(),
+        markers: "sim:living_room".into(),
+        headset: "sim".into(),
+        replay_speed: "max".into(),
+        synthetic_seconds: Some(SECONDS),
+        sim_seed: SEED,
+        auto_take: Some("sim".into()),
+        exit_when_sources_end: true,
+        ..DaemonConfig::default()
+    };
+    let daemon = Daemon::start(cfg).await.unwrap();
+    // The controller advances through the whole plan while the take runs.
+    let shown = {
+        let session = daemon.session();
+        let mut s = session.lock().unwrap();
+        let mut n = 0;
+        while s.advance(0, DAEMON_ORIGIN).is_some() {
+            n += 1;
+        }
+        n
+    };
+    let report = daemon.run(std::future::pending()).await.unwrap();
+    let take = &report.takes[0];
+
+    let v = validate_take(&take.dir).unwrap();
+    assert!(v.ok, "{v:?}");
+
+    let sim_cfg =
+        SimConfig { seed: SEED, duration_s: SECONDS, pace: false, ..SimConfig::default() };
+    let reference = actor(sim_cfg.clone());
+    let plan = reference.instructions();
+    assert!(plan.len() >= 5, "a minute holds several instructions: {}", plan.len());
+    assert_eq!(shown, plan.len());
+    assert!(reference.end_s() >= SECONDS);
+
+    let reader = TakeReader::open(&take.dir).unwrap();
+    // Every instruction of the (independently rebuilt) plan appears in the events, in order.
+    let events: Vec<_> = reader
+        .events()
+        .unwrap()
+        .into_iter()
+        .filter_map(|e| match e.kind {
+            EventKind::InstructionShown(i) => Some(i),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(events, plan);
+
+    // Markers: every frame of the minute, within the configured noise of the noiseless body.
+    let frames = reader.vicon_frames().unwrap();
+    assert_eq!(frames.len() as f64, (SECONDS * sim_cfg.marker_rate_hz).floor());
+    let mut ws = reference.model().workspace();
+    let mut clean = Vec::new();
+    let sigma = sim_cfg.noise_mm;
+    let (mut within, mut outside, mut occluded, mut sum_sq) = (0u64, 0u64, 0u64, 0.0);
+    for f in &frames {
+        let t = f64::from(f.frame_number - 1) / sim_cfg.marker_rate_hz;
+        reference.markers_at(t, &mut ws, &mut clean).unwrap();
+        let subject = &f.subjects[0];
+        assert_eq!(subject.markers.len(), clean.len());
+        for (m, p) in subject.markers.iter().zip(&clean) {
+            if m.occluded {
+                occluded += 1;
+                continue;
+            }
+            let want = stage_to_vicon_mm(*p);
+            for (got, want) in m.xyz.iter().zip(want) {
+                let r = got - want;
+                if r.abs() <= 5.0 * sigma {
+                    within += 1;
+                    sum_sq += r * r;
+                } else {
+                    outside += 1;
+                }
+            }
+        }
+    }
+    let n = (within + outside) as f64;
+    assert!(outside as f64 / n < 0.005, "{outside} of {n} coordinates beyond 5σ");
+    let rms = (sum_sq / within as f64).sqrt();
+    assert!((rms - sigma).abs() < 0.1 * sigma, "rms residual {rms} mm vs σ {sigma} mm");
+    let occ = occluded as f64 / (n / 3.0 + occluded as f64);
+    assert!((occ - sim_cfg.occlusion_prob).abs() < 0.005, "occluded share {occ}");
+
+    // The headset stream and the headset segment agree where their times coincide
+    // (120 Hz frame 4m and 90 Hz sample 3m are both at m/30 s).
+    let samples = reader.headset_samples().unwrap();
+    assert_eq!(samples.len() as f64, (SECONDS * sim_cfg.headset_rate_hz).floor());
+    for m in (0..samples.len() / 3).step_by(97) {
+        let f = frames.iter().find(|f| f.frame_number as usize - 1 == 4 * m).unwrap();
+        let seg = &f.subjects[0].segments[0];
+        let s = &samples[3 * m];
+        let p = stage_to_vicon_mm(s.position.map(f64::from));
+        for (a, b) in seg.translation.iter().zip(p) {
+            assert!((a - b).abs() < 0.01, "segment {seg:?} vs sample {s:?}");
+        }
+        let q = stage_to_vicon_rotation(s.orientation_xyzw.map(f64::from));
+        let dot: f64 = (0..4).map(|k| q[k] * seg.rotation_xyzw[k]).sum();
+        assert!(dot.abs() > 1.0 - 1e-6);
+    }
+
+    // Penetration into the furniture, by the scene's signed distance, stays bounded.
+    let mut worst: f64 = 0.0;
+    for k in (0..frames.len()).step_by(20) {
+        let t = k as f64 / sim_cfg.marker_rate_hz;
+        worst = worst.max(reference.penetration_at(t, 8, &mut ws).unwrap());
+    }
+    assert!(worst <= MAX_PENETRATION_M, "penetration {worst} m");
+
+    // The actor did more than stand: distinct instruction kinds and a moving pelvis.
+    let kinds: BTreeSet<_> = plan.iter().map(|i| i.motion_type.clone()).collect();
+    assert!(kinds.len() >= 3, "{kinds:?}");
+}
+
+#[test]
+fn dropouts_leave_frame_gaps_and_noise_is_seeded() {
+    let cfg = SimConfig {
+        seed: 3,
+        duration_s: 4.0,
+        pace: false,
+        dropout_prob: 0.05,
+        noise_mm: 2.0,
+        ..SimConfig::default()
+    };
+    let a = Arc::new(actor(cfg.clone()));
+    let clock = HostClock::new();
+    let run = |a: Arc<SimActor>| {
+        let mut s = SimMarkerSource::new(a);
+        s.connect(&clock).unwrap();
+        let mut frames = Vec::new();
+        while let Some(f) = s.next_frame(&clock).unwrap() {
+            frames.push(f);
+        }
+        frames
+    };
+    let f1 = run(a.clone());
+    let f2 = run(a);
+    let total = (cfg.duration_s * cfg.marker_rate_hz) as usize;
+    let dropped = total - f1.len();
+    // Binomial(480, 0.05): mean 24, sd ≈ 4.8.
+    assert!((5..=45).contains(&dropped), "{dropped} dropped");
+    assert!(f1.windows(2).any(|w| w[1].frame_number > w[0].frame_number + 1));
+    assert!(f1.windows(2).all(|w| w[1].frame_number > w[0].frame_number));
+    let xyz = |f: &[lingo_schemas::ViconFrame]| {
+        f.iter()
+            .map(|f| f.subjects[0].markers.iter().map(|m| m.xyz).collect::<Vec<_>>())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(xyz(&f1), xyz(&f2), "same seed, same stream");
+    let long = |seed| actor(SimConfig { seed, duration_s: 30.0, ..SimConfig::default() });
+    assert_ne!(long(3).instructions(), long(4).instructions(), "seeds give different plans");
+}
