@@ -647,6 +647,11 @@ impl Daemon {
         &self.token_file
     }
 
+    /// The host clock every stream and event of this daemon is stamped on.
+    pub fn clock(&self) -> &HostClock {
+        &self.clock
+    }
+
     /// The role tokens.
     pub fn tokens(&self) -> &Tokens {
         &self.tokens

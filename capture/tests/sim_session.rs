@@ -47,7 +47,7 @@ async fn sixty_second_session_validates_and_reproduces_the_body() {
         let session = daemon.session();
         let mut s = session.lock().unwrap();
         let mut n = 0;
-        while s.advance(0, DAEMON_ORIGIN).is_some() {
+        while s.advance(daemon.clock().now_ns(), DAEMON_ORIGIN).is_some() {
             n += 1;
         }
         n

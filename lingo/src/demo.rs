@@ -2,8 +2,9 @@
 //!
 //! Today that is the body (summary, SMPL-X-layout export, a seated pose placed in the room),
 //! the scene (summary, occupancy precompute, dual voxel grids for a walk and for sitting, a walk
-//! planned with A*), a Markov-chain plan, and a short synthetic capture take that is then
-//! validated. Later stages (post-processing, training, synthesis) join as they are built.
+//! planned with A*), a Markov-chain plan, and a short simulated capture session (the
+//! simulated actor performing the planned instructions in the room) that is then validated.
+//! Later stages (post-processing, training, synthesis) join as they are built.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -140,29 +141,33 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         .with_context(|| format!("writing {}", plan_json.display()))?;
     written.push((plan_json.clone(), "the planned instructions (JSON, a scripted plan)"));
 
-    // 6. Capture: the daemon records a short synthetic take through the real recorder and
-    // control server, with the plan loaded; then the take is validated.
+    // 6. Capture: the daemon records a short simulated session through the real recorder
+    // and control server (the simulated actor performs the seed-7 plan, a prefix of the plan
+    // above, and the controller advances through it); then the take is validated.
     let takes = out.join("takes");
-    let take = record_demo_take(&takes, &plan_json, &scene.id)?;
+    let (take, shown) = record_demo_take(&takes, &args.scene)?;
     let report = lingo_capture::validate::validate_take(&take)
         .with_context(|| format!("validating {}", take.display()))?;
     let rows: Vec<String> =
         report.streams.iter().map(|s| format!("{} {:?} rows", s.rows, s.stream)).collect();
     println!(
-        "\n[capture] recorded {} ({}); validation: {}",
+        "\n[capture] recorded {} ({}; {shown} instructions performed); validation: {}",
         report.take_id,
         rows.join(", "),
         if report.ok { "ok" } else { "FAILED" }
     );
     anyhow::ensure!(report.ok, "the demo take did not validate: {report:?}");
-    written.push((take, "a synthetic 2 s take (Arrow IPC segments + take.json)"));
+    written.push((
+        take,
+        "a simulated 10 s session of the planned instructions (Arrow IPC segments + take.json)",
+    ));
 
     println!("\nOutputs in {}:", out.display());
     for (path, what) in &written {
         println!("  {:<40} {what}", display_rel(path, out));
     }
     println!(
-        "\nNot built yet (later work): VICON/OpenXR bridges, simulated actor, consoles, \
+        "\nNot built yet (later work): VICON/OpenXR bridges, consoles, \
          post-processing, training, synthesis."
     );
     Ok(())
@@ -278,16 +283,18 @@ fn write_seated_body(
         .with_context(|| format!("writing {}", out.display()))
 }
 
-/// Runs the capture daemon on synthetic sources (240 Hz markers, 90 Hz headset) for two
-/// seconds with one automatic take, and returns the take's directory.
-fn record_demo_take(takes: &Path, plan: &Path, scene_id: &str) -> Result<PathBuf> {
+/// Runs the capture daemon on the simulated actor (markers and headset, unpaced) for ten
+/// seconds of the seed-7 plan in `scene`, with one automatic take through which the
+/// controller advances every instruction; returns the take's directory and how many
+/// instructions were shown.
+fn record_demo_take(takes: &Path, scene: &str) -> Result<(PathBuf, usize)> {
     let cfg = lingo_capture::daemon::DaemonConfig {
         takes_dir: takes.to_path_buf(),
-        markers: "synthetic:240".into(),
-        synthetic_seconds: Some(2.0),
-        headset: "synthetic".into(),
-        scene_id: scene_id.to_string(),
-        planner: Some(plan.to_path_buf()),
+        markers: format!("sim:{scene}"),
+        headset: "sim".into(),
+        synthetic_seconds: Some(10.0),
+        replay_speed: "max".into(),
+        sim_seed: 7,
         auto_take: Some("demo".into()),
         exit_when_sources_end: true,
         ..Default::default()
@@ -297,13 +304,23 @@ fn record_demo_take(takes: &Path, plan: &Path, scene_id: &str) -> Result<PathBuf
         .enable_all()
         .build()
         .context("starting the async runtime")?;
-    let report = runtime.block_on(async {
+    let (report, shown) = runtime.block_on(async {
         let daemon = lingo_capture::daemon::Daemon::start(cfg).await?;
-        daemon.run(std::future::pending::<()>()).await
+        let shown = {
+            let session = daemon.session();
+            let mut s = session.lock().unwrap_or_else(|p| p.into_inner());
+            let mut n = 0;
+            while s.advance(daemon.clock().now_ns(), "demo").is_some() {
+                n += 1;
+            }
+            n
+        };
+        daemon.run(std::future::pending::<()>()).await.map(|r| (r, shown))
     })?;
-    report
+    let take = report
         .takes
         .last()
         .map(|t| t.dir.clone())
-        .context("the capture daemon finished without recording a take")
+        .context("the capture daemon finished without recording a take")?;
+    Ok((take, shown))
 }
