@@ -140,6 +140,54 @@ async fn sixty_second_session_validates_and_reproduces_the_body() {
     }
     assert!(worst <= MAX_PENETRATION_M, "penetration {worst} m");
 
+    // Locomotion ends at the walk's goal; a reach brings the named hand towards its target.
+    let model = reference.model();
+    let rest_pelvis = model.rest_joints()[0];
+    let joints_at = |t: f64, ws: &mut lingo_body::SkinWorkspace| {
+        let (pose, trans) = reference.pose_at(t, ws);
+        model
+            .pose_joints_into(&lingo_body::BodyParams { betas: &[], pose: &pose, trans }, ws)
+            .unwrap();
+        (ws.joints().to_vec(), trans)
+    };
+    let (mut walks, mut reaches) = (0, 0);
+    for (i, &(start, end)) in plan.iter().zip(&reference.schedule()) {
+        let Some(goal) = i.goal else { continue };
+        if i.motion_type.starts_with("walk") && goal[1] == 0.0 {
+            let (_, trans) = joints_at(end - 1e-6, &mut ws);
+            let pelvis = [trans[0] + rest_pelvis[0], trans[2] + rest_pelvis[2]];
+            let d = ((pelvis[0] - goal[0]).powi(2) + (pelvis[1] - goal[2]).powi(2)).sqrt();
+            assert!(d < 0.05, "{}: pelvis {pelvis:?} ends {d} m from {goal:?}", i.text);
+            walks += 1;
+        }
+        let wrist = if i.text.contains("left hand") {
+            20
+        } else if i.text.contains("right hand") {
+            21
+        } else {
+            continue;
+        };
+        let dist =
+            |j: &[[f64; 3]]| (0..3).map(|k| (j[wrist][k] - goal[k]).powi(2)).sum::<f64>().sqrt();
+        // From the grasp on, the object is in the named hand.
+        if i.motion_type == "pick_up" {
+            let held = reference.held_at(end - 1e-6);
+            assert_eq!(held[wrist - 20], i.target_object, "{}", i.text);
+            assert_eq!(reference.held_at(start + 1e-6)[wrist - 20], None, "{}", i.text);
+        }
+        let (j0, _) = joints_at(start + 1e-6, &mut ws);
+        let (jm, _) = joints_at(0.5 * (start + end), &mut ws);
+        if dist(&j0) > 0.15 {
+            assert!(dist(&jm) < dist(&j0) - 0.05, "{}: {} -> {}", i.text, dist(&j0), dist(&jm));
+            reaches += 1;
+        }
+    }
+    assert!(walks >= 1, "the minute holds a walk to a goal");
+    assert!(reaches >= 1, "the minute holds a reach (seed 7 picks up the phone)");
+    if std::path::Path::new(lingo_body::bvh::CMU_BVH_DIR).join("01_03.bvh").exists() {
+        assert!(reference.uses_captured_gait(), "the CMU walk cycle is installed but unused");
+    }
+
     // The actor did more than stand: distinct instruction kinds and a moving pelvis.
     let kinds: BTreeSet<_> = plan.iter().map(|i| i.motion_type.clone()).collect();
     assert!(kinds.len() >= 3, "{kinds:?}");

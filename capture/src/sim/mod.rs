@@ -99,10 +99,13 @@ pub struct SimConfig {
     pub headset_offset: [f64; 3],
     /// Pace the streams on the host clock (false: as fast as pulled).
     pub pace: bool,
-    /// Walking speed, m/s.
+    /// Walking speed of the procedural gait, m/s (the captured cycle walks at its own speed).
     pub walk_speed_mps: f64,
     /// VICON subject name.
     pub subject: String,
+    /// Directory of the CMU BVH clips the walk cycle is retargeted from (`None`, or clips
+    /// missing: the procedural gait).
+    pub motion_dir: Option<std::path::PathBuf>,
 }
 
 impl Default for SimConfig {
@@ -120,6 +123,7 @@ impl Default for SimConfig {
             pace: true,
             walk_speed_mps: 1.0,
             subject: "actor".into(),
+            motion_dir: Some(lingo_body::bvh::CMU_BVH_DIR.into()),
         }
     }
 }
@@ -151,6 +155,10 @@ pub struct SimActor {
     marker_names: Vec<String>,
     steps: Vec<Performed>,
     object_ids: Vec<String>,
+    /// The captured walk cycle (CMU clip retargeted to the body), if it could be loaded.
+    walk: Option<lingo_body::retarget::WalkCycle>,
+    /// Walking speed along paths, m/s (the walk cycle's own speed when there is one).
+    walk_speed: f64,
     /// Leg vertices (every third below the rest pelvis) that rest on the floor.
     floor_vertices: Vec<u32>,
     query: SceneQuery,
@@ -267,7 +275,20 @@ impl SimActor {
         let mut planner = MarkovPlanner::new(ctx.clone(), &PlanConfig::with_seed(cfg.seed))
             .map_err(|e| fail(e.to_string()))?;
 
+        let walk = cfg.motion_dir.as_ref().and_then(
+            |dir| match lingo_body::retarget::cmu_walk_cycle(dir, model, &[]) {
+                Ok(w) if w.speed_m_s > 0.2 && w.clip.duration_s() > 0.0 => Some(w),
+                Ok(_) => None,
+                Err(e) => {
+                    tracing::warn!(error = %e, "no captured walk cycle; using the procedural gait");
+                    None
+                }
+            },
+        );
+        let walk_speed = walk.as_ref().map_or(cfg.walk_speed_mps.max(0.1), |w| w.speed_m_s);
         let mut actor = SimActor {
+            walk,
+            walk_speed,
             cfg,
             scene_id,
             model,
@@ -300,7 +321,7 @@ impl SimActor {
                 cum = cumulative(&path);
             }
             let length = cum.last().copied().unwrap_or(0.0);
-            let walk_s = length / actor.cfg.walk_speed_mps.max(0.1);
+            let walk_s = length / actor.walk_speed;
             let turn_s = 0.6;
             let is_walk = path_is_walk(&path);
             let dur = f64::from(step.duration_s).max(0.5).max(if path.is_empty() {
@@ -338,6 +359,12 @@ impl SimActor {
     /// The scene id.
     pub fn scene_id(&self) -> &str {
         &self.scene_id
+    }
+
+    /// Whether walking uses the captured (retargeted CMU) walk cycle rather than the
+    /// procedural stand-in.
+    pub fn uses_captured_gait(&self) -> bool {
+        self.walk.is_some()
     }
 
     /// The body model the actor is made of.
@@ -406,7 +433,7 @@ impl SimActor {
             let z = f64::from(b.pos[1]) + (f64::from(a.pos[1]) - f64::from(b.pos[1])) * w;
             ([x, z], lerp_angle(h0, h1, w), None)
         } else {
-            let s = (u * self.cfg.walk_speed_mps).min(*p.cum.last().unwrap_or(&0.0));
+            let s = (u * self.walk_speed).min(*p.cum.last().unwrap_or(&0.0));
             let here = along(&p.path, &p.cum, s);
             let total = *p.cum.last().unwrap_or(&0.0);
             let ahead = along(&p.path, &p.cum, (s + 0.3).min(total));
@@ -436,7 +463,7 @@ impl SimActor {
                 };
                 lerp_angle(end_heading, h1, smooth((u - p.walk_s) / (span - p.walk_s).max(1e-9)))
             };
-            (here, heading, walking.then_some(s))
+            (here, heading, walking.then_some((s, backwards)))
         };
 
         // Clearance shift: blended over a step in place (walks start from the shifted spot).
@@ -455,20 +482,49 @@ impl SimActor {
         let s = qr.scaled_axis();
         set(&mut pose, joint::PELVIS, [s.x, s.y, s.z]);
 
-        // Procedural gait (stand-in for retargeted clips): hips, knees and arms swing with
-        // the stride phase; amplitude ramps in and out at the ends of the walk.
-        if let Some(dist) = stride {
+        // Gait: the captured walk cycle sampled by distance walked (so the feet keep pace), or,
+        // without clips, a procedural stand-in (hips, knees and arms swinging with the stride
+        // phase); either blends in and out over the first and last 0.3 m of the walk.
+        if let Some((dist, backwards)) = stride {
             let total = *p.cum.last().unwrap_or(&0.0);
             let amp = smooth(dist / 0.3).min(smooth((total - dist) / 0.3));
-            let phase = std::f64::consts::TAU * dist / 1.3;
-            let sw = phase.sin() * amp;
-            let add = |pose: &mut [f64], j: usize, ax: usize, v: f64| pose[3 * j + ax] += v;
-            add(&mut pose, joint::L_HIP, 0, -0.35 * sw);
-            add(&mut pose, joint::R_HIP, 0, 0.35 * sw);
-            add(&mut pose, joint::L_KNEE, 0, 0.5 * (phase.cos().max(0.0)) * amp);
-            add(&mut pose, joint::R_KNEE, 0, 0.5 * ((-phase.cos()).max(0.0)) * amp);
-            add(&mut pose, joint::L_SHOULDER, 1, 0.3 * sw);
-            add(&mut pose, joint::R_SHOULDER, 1, 0.3 * sw);
+            if let Some(walk) = &self.walk {
+                let cycle = walk.clip.duration_s();
+                let phase = (dist / walk.speed_m_s) % cycle;
+                // Walking backwards plays the cycle in reverse.
+                let phase = if backwards { cycle - phase } else { phase };
+                let (mut gait, _) = walk.clip.sample(phase);
+                // The cycle faces +Z; keep its root tilt and sway under the path heading.
+                let root = quat(&pose[0..3]) * quat(&gait[0..3]);
+                let r = root.scaled_axis();
+                gait[0..3].copy_from_slice(&[r.x, r.y, r.z]);
+                // Arms stay at the sides (the clip's swing reaches past the body radius the
+                // walkable map keeps from walls and furniture).
+                for j in [
+                    joint::L_COLLAR,
+                    joint::R_COLLAR,
+                    joint::L_SHOULDER,
+                    joint::R_SHOULDER,
+                    joint::L_SHOULDER + 2,
+                    joint::R_SHOULDER + 2,
+                    joint::L_WRIST,
+                    joint::R_WRIST,
+                ] {
+                    gait[3 * j..3 * j + 3].copy_from_slice(&pose[3 * j..3 * j + 3]);
+                }
+                let base = pose.clone();
+                blend_pose(&base, &gait, amp, &mut pose);
+            } else {
+                let phase = std::f64::consts::TAU * dist / 1.3;
+                let sw = if backwards { -phase.sin() } else { phase.sin() } * amp;
+                let add = |pose: &mut [f64], j: usize, ax: usize, v: f64| pose[3 * j + ax] += v;
+                add(&mut pose, joint::L_HIP, 0, -0.35 * sw);
+                add(&mut pose, joint::R_HIP, 0, 0.35 * sw);
+                add(&mut pose, joint::L_KNEE, 0, 0.5 * (phase.cos().max(0.0)) * amp);
+                add(&mut pose, joint::R_KNEE, 0, 0.5 * ((-phase.cos()).max(0.0)) * amp);
+                add(&mut pose, joint::L_SHOULDER, 1, 0.3 * sw);
+                add(&mut pose, joint::R_SHOULDER, 1, 0.3 * sw);
+            }
         }
 
         // Pelvis height: on the floor, the height that keeps this very pose's lowest leg
