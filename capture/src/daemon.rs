@@ -264,6 +264,8 @@ pub struct DaemonConfig {
     /// Seed of the simulated actor's plan and noise (`sim` sources); its length is
     /// `synthetic_seconds` (default 600 s) and `replay_speed = "max"` runs it unpaced.
     pub sim_seed: u64,
+    /// Stream settings of the simulated actor (rates, noise, occlusion, swaps, dropouts).
+    pub sim: crate::sim::SimSettings,
 }
 
 impl Default for DaemonConfig {
@@ -286,6 +288,7 @@ impl Default for DaemonConfig {
             exit_when_sources_end: false,
             reconnect_initial_ms: 100,
             sim_seed: 0,
+            sim: crate::sim::SimSettings::default(),
         }
     }
 }
@@ -429,12 +432,12 @@ fn open_sim_actor(
     };
     let loaded = lingo_scene::builtin::resolve(&scene).map_err(|e| fail(e.to_string()))?;
     let pace = !cfg.replay_speed.trim().eq_ignore_ascii_case("max");
-    let sim_cfg = crate::sim::SimConfig {
+    let sim_cfg = cfg.sim.apply(crate::sim::SimConfig {
         seed: cfg.sim_seed,
         duration_s: cfg.synthetic_seconds.filter(|s| s.is_finite() && *s >= 0.0).unwrap_or(600.0),
         pace,
         ..crate::sim::SimConfig::default()
-    };
+    });
     let actor = crate::sim::SimActor::new(&loaded, sim_cfg).map_err(|e| fail(e.to_string()))?;
     Ok(Some(Arc::new(actor)))
 }
@@ -841,5 +844,12 @@ mod tests {
         let err = DaemonConfig::load(&json_path).unwrap_err().to_string();
         assert!(err.contains("c.json") && err.contains("colour"), "{err}");
         assert_eq!(c.token_path(), PathBuf::from("takes/tokens.json"));
+        let sim_path = dir.path().join("s.toml");
+        std::fs::write(&sim_path, "markers = \"sim\"\n[sim]\nnoise_mm = 2.5\n").unwrap();
+        let s = DaemonConfig::load(&sim_path).unwrap();
+        assert_eq!(s.sim.noise_mm, 2.5);
+        assert_eq!(s.sim.marker_rate_hz, crate::sim::SimSettings::default().marker_rate_hz);
+        let applied = s.sim.apply(crate::sim::SimConfig::default());
+        assert_eq!(applied.noise_mm, 2.5);
     }
 }

@@ -179,6 +179,23 @@ async fn sixty_second_session_validates_and_reproduces_the_body() {
         let (jm, _) = joints_at(0.5 * (start + end), &mut ws);
         if dist(&j0) > 0.15 {
             assert!(dist(&jm) < dist(&j0) - 0.05, "{}: {} -> {}", i.text, dist(&j0), dist(&jm));
+            // Within the arm's span, the two-bone IK puts the wrist on the target at mid-step
+            // (the reach weight is 1 there).
+            let arm = |a: usize, b: usize| {
+                let r = model.rest_joints();
+                (0..3).map(|k| (r[b][k] - r[a][k]).powi(2)).sum::<f64>().sqrt()
+            };
+            let span = arm(wrist - 4, wrist - 2) + arm(wrist - 2, wrist);
+            let to_shoulder =
+                (0..3).map(|k| (jm[wrist - 4][k] - goal[k]).powi(2)).sum::<f64>().sqrt();
+            if to_shoulder < span - 0.01 {
+                assert!(
+                    dist(&jm) < 0.01,
+                    "{}: wrist {} m from a reachable target",
+                    i.text,
+                    dist(&jm)
+                );
+            }
             reaches += 1;
         }
     }

@@ -12,8 +12,9 @@
 //!   about x, knees +90°; lie: root turned onto the back; kneel, squat, bend) per joint by
 //!   quaternion slerp, with the pelvis moving to the seat's pelvis anchor, raised by the depth
 //!   the seated pose would sink into the furniture;
-//! * **reaching** turns the shoulder so that the (straight) arm points at the hand target,
-//!   blended in and out over the step.
+//! * **reaching** is two-bone IK: the elbow bends so that the shoulder–wrist distance
+//!   matches the distance to the hand target (law of cosines), and the shoulder swings that
+//!   line onto the target (minimal rotation), blended in and out over the step.
 //!
 //! The streams ([`source`]) pose the mesh, place the markers of the layout, convert to VICON
 //! (Z up, mm) and add noise, occlusions, label swaps and dropouts; the headset stream is the
@@ -50,6 +51,8 @@ mod joint {
     pub const HEAD: usize = 15;
     pub const L_SHOULDER: usize = 16;
     pub const R_SHOULDER: usize = 17;
+    pub const L_ELBOW: usize = 18;
+    pub const R_ELBOW: usize = 19;
     pub const L_WRIST: usize = 20;
     pub const R_WRIST: usize = 21;
 }
@@ -124,6 +127,61 @@ impl Default for SimConfig {
             walk_speed_mps: 1.0,
             subject: "actor".into(),
             motion_dir: Some(lingo_body::bvh::CMU_BVH_DIR.into()),
+        }
+    }
+}
+
+/// The stream settings of the simulated actor as a daemon config file writes them
+/// (`[sim]` table); absent keys keep the [`SimConfig`] defaults.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimSettings {
+    /// Marker frame rate, Hz.
+    pub marker_rate_hz: f64,
+    /// Headset sample rate, Hz.
+    pub headset_rate_hz: f64,
+    /// Marker noise σ, mm.
+    pub noise_mm: f64,
+    /// Per-marker, per-frame occlusion probability.
+    pub occlusion_prob: f64,
+    /// Per-frame label-swap probability.
+    pub swap_prob: f64,
+    /// Per-frame dropout probability.
+    pub dropout_prob: f64,
+}
+
+impl Default for SimSettings {
+    fn default() -> Self {
+        let d = SimConfig::default();
+        SimSettings {
+            marker_rate_hz: d.marker_rate_hz,
+            headset_rate_hz: d.headset_rate_hz,
+            noise_mm: d.noise_mm,
+            occlusion_prob: d.occlusion_prob,
+            swap_prob: d.swap_prob,
+            dropout_prob: d.dropout_prob,
+        }
+    }
+}
+
+impl SimSettings {
+    /// These settings over `base` (rates must be positive, probabilities in [0, 1], noise
+    /// non-negative; out-of-range values keep the base's).
+    pub fn apply(&self, base: SimConfig) -> SimConfig {
+        let rate = |v: f64, d: f64| if v.is_finite() && v > 0.0 { v } else { d };
+        let prob = |v: f64, d: f64| if (0.0..=1.0).contains(&v) { v } else { d };
+        SimConfig {
+            marker_rate_hz: rate(self.marker_rate_hz, base.marker_rate_hz),
+            headset_rate_hz: rate(self.headset_rate_hz, base.headset_rate_hz),
+            noise_mm: if self.noise_mm.is_finite() && self.noise_mm >= 0.0 {
+                self.noise_mm
+            } else {
+                base.noise_mm
+            },
+            occlusion_prob: prob(self.occlusion_prob, base.occlusion_prob),
+            swap_prob: prob(self.swap_prob, base.swap_prob),
+            dropout_prob: prob(self.dropout_prob, base.dropout_prob),
+            ..base
         }
     }
 }
@@ -428,7 +486,16 @@ impl SimActor {
 
         // Root position over the floor and heading.
         let (xz, heading, stride) = if p.path.is_empty() {
-            let w = smooth(u / span);
+            // Onto a seat the pelvis moves over it first and then sinks (the height follows
+            // the slower posture blend); off a seat it rises first and then moves away.
+            let onto = matches!(a.location, Location::Seat { .. });
+            let off = matches!(b.location, Location::Seat { .. });
+            let x = u / span;
+            let w = match (onto, off) {
+                (true, false) => smooth(1.6 * x),
+                (false, true) => smooth(1.6 * x - 0.6),
+                _ => smooth(x),
+            };
             let x = f64::from(b.pos[0]) + (f64::from(a.pos[0]) - f64::from(b.pos[0])) * w;
             let z = f64::from(b.pos[1]) + (f64::from(a.pos[1]) - f64::from(b.pos[1])) * w;
             ([x, z], lerp_angle(h0, h1, w), None)
@@ -505,8 +572,8 @@ impl SimActor {
                     joint::R_COLLAR,
                     joint::L_SHOULDER,
                     joint::R_SHOULDER,
-                    joint::L_SHOULDER + 2,
-                    joint::R_SHOULDER + 2,
+                    joint::L_ELBOW,
+                    joint::R_ELBOW,
                     joint::L_WRIST,
                     joint::R_WRIST,
                 ] {
@@ -532,7 +599,8 @@ impl SimActor {
         let floor_y = self.floor_pelvis_height(&pose, ws);
         let y0 = self.pelvis_height(b, p.lift[0]).unwrap_or(floor_y);
         let y1 = self.pelvis_height(a, p.lift[1]).unwrap_or(floor_y);
-        let y = y0 + (y1 - y0) * w;
+        // Never below the floor: sitting down, the feet stay on it while the pelvis sinks.
+        let y = (y0 + (y1 - y0) * w).max(floor_y);
         // Root translation: the pelvis joint sits at `trans + rest pelvis`.
         let trans = [xz[0] - rest[0], y - rest[1], xz[1] - rest[2]];
 
@@ -542,7 +610,7 @@ impl SimActor {
             && b.posture == a.posture
         {
             let r = (std::f64::consts::PI * u / span).sin().powi(2);
-            self.reach(&mut pose, trans, hand, goal, r, ws);
+            reach(self.model, &mut pose, trans, hand, goal, r, ws);
         }
         (pose, trans)
     }
@@ -571,41 +639,6 @@ impl SimActor {
         if min_y.is_finite() { 0.005 - min_y } else { rest[1] }
     }
 
-    /// Turns the shoulder so the arm points from the shoulder at `goal`, weight `r`.
-    fn reach(
-        &self,
-        pose: &mut [f64],
-        trans: [f64; 3],
-        hand: Hand,
-        goal: [f64; 3],
-        r: f64,
-        ws: &mut SkinWorkspace,
-    ) {
-        let (collar, shoulder, wrist) = match hand {
-            Hand::Left => (joint::L_COLLAR, joint::L_SHOULDER, joint::L_WRIST),
-            Hand::Right => (joint::R_COLLAR, joint::R_SHOULDER, joint::R_WRIST),
-        };
-        let params = BodyParams { betas: &[], pose, trans };
-        if self.model.pose_joints_into(&params, ws).is_err() {
-            return;
-        }
-        let sp = ws.joints()[shoulder];
-        let d = Vector3::new(goal[0] - sp[0], goal[1] - sp[1], goal[2] - sp[2]);
-        let rest = self.model.rest_joints();
-        let a = Vector3::new(
-            rest[wrist][0] - rest[shoulder][0],
-            rest[wrist][1] - rest[shoulder][1],
-            rest[wrist][2] - rest[shoulder][2],
-        );
-        let rc = ws.joint_transforms()[collar].rot;
-        let local = rc.transpose() * d;
-        let Some(target) = UnitQuaternion::rotation_between(&a, &local) else { return };
-        let cur = quat(&pose[3 * shoulder..3 * shoulder + 3]);
-        let q = cur.try_slerp(&target, r, 1e-9).unwrap_or(target);
-        let s = q.scaled_axis();
-        set(pose, shoulder, [s.x, s.y, s.z]);
-    }
-
     /// Moves the end of the last step horizontally until its mid and final poses keep out of
     /// the furniture: each round pushes the body along the horizontal direction from its
     /// deepest vertex to that vertex's closest scene surface, by the depth plus 1 cm.
@@ -613,6 +646,8 @@ impl SimActor {
         for _ in 0..4 {
             let Some(p) = self.steps.last() else { return Ok(()) };
             let (start, end) = (p.start, p.end);
+            let last_location = p.step.after.location;
+            let back_heading = f64::from(p.step.after.heading_deg).to_radians();
             let mut worst = (0.0f64, [0.0f64; 2]);
             for frac in [0.5, 1.0] {
                 let t = start + (end - start) * frac - 1e-6;
@@ -625,11 +660,18 @@ impl SimActor {
                         continue;
                     }
                     let Some(c) = self.query.closest_point(q) else { continue };
+                    // The floor is the floor clamp's business.
+                    if c.point[1] < 0.02 {
+                        continue;
+                    }
                     let d = [f64::from(c.point[0]) - v[0], f64::from(c.point[2]) - v[2]];
                     let n = (d[0] * d[0] + d[1] * d[1]).sqrt();
-                    // Vertical contacts (the floor, a seat) are the lift's business.
-                    if n > 1e-6 && n > 0.3 * depth {
+                    if n > 0.3 * depth && n > 1e-6 {
                         worst = (depth, [d[0] / n, d[1] / n]);
+                    } else if !matches!(last_location, Location::Seat { .. }) {
+                        // Into a surface from above or below (bending over a table): step
+                        // back, against the facing direction.
+                        worst = (depth, [-back_heading.sin(), -back_heading.cos()]);
                     }
                 }
             }
@@ -721,6 +763,65 @@ impl SimActor {
     }
 }
 
+/// Two-bone IK of the arm of `hand` towards `goal` (the wrist), blended by weight `r`.
+fn reach(
+    model: &BodyModel,
+    pose: &mut [f64],
+    trans: [f64; 3],
+    hand: Hand,
+    goal: [f64; 3],
+    r: f64,
+    ws: &mut SkinWorkspace,
+) {
+    let (collar, shoulder, elbow, wrist, side) = match hand {
+        Hand::Left => (joint::L_COLLAR, joint::L_SHOULDER, joint::L_ELBOW, joint::L_WRIST, -1.0),
+        Hand::Right => (joint::R_COLLAR, joint::R_SHOULDER, joint::R_ELBOW, joint::R_WRIST, 1.0),
+    };
+    let params = BodyParams { betas: &[], pose, trans };
+    if model.pose_joints_into(&params, ws).is_err() {
+        return;
+    }
+    let sp = ws.joints()[shoulder];
+    let d = Vector3::new(goal[0] - sp[0], goal[1] - sp[1], goal[2] - sp[2]);
+    let rest = model.rest_joints();
+    let v = |a: usize, b: usize| {
+        Vector3::new(rest[b][0] - rest[a][0], rest[b][1] - rest[a][1], rest[b][2] - rest[a][2])
+    };
+    let (upper, lower) = (v(shoulder, elbow), v(elbow, wrist));
+    let (l1, l2) = (upper.norm(), lower.norm());
+    // Two-bone IK: the elbow bend (forearm folding forwards) that makes the shoulder–wrist
+    // distance equal the shoulder–goal distance, clamped to what the arm can span. The law
+    // of cosines would do for a straight rest arm; bisection also covers a bent one.
+    let span = |t: f64| {
+        (upper + UnitQuaternion::from_axis_angle(&Vector3::y_axis(), side * t) * lower).norm()
+    };
+    let want = d.norm().clamp((l1 - l2).abs() + 1e-3, l1 + l2);
+    let (mut lo, mut hi) = (0.0, 0.95 * std::f64::consts::PI);
+    for _ in 0..50 {
+        let mid = 0.5 * (lo + hi);
+        if span(mid) > want {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let bend = 0.5 * (lo + hi);
+    let q_elbow = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), side * bend);
+    // ...then the shoulder swing that points the bent arm's shoulder–wrist line at the goal.
+    let a = upper + q_elbow * lower;
+    let rc = ws.joint_transforms()[collar].rot;
+    let local = rc.transpose() * d;
+    let Some(target) = UnitQuaternion::rotation_between(&a, &local) else { return };
+    let cur = quat(&pose[3 * shoulder..3 * shoulder + 3]);
+    let q = cur.try_slerp(&target, r, 1e-9).unwrap_or(target);
+    let s = q.scaled_axis();
+    set(pose, shoulder, [s.x, s.y, s.z]);
+    let cur = quat(&pose[3 * elbow..3 * elbow + 3]);
+    let q = cur.try_slerp(&q_elbow, r, 1e-9).unwrap_or(q_elbow);
+    let s = q.scaled_axis();
+    set(pose, elbow, [s.x, s.y, s.z]);
+}
+
 /// Cumulative lengths along a polyline, from 0.
 fn cumulative(pts: &[[f64; 2]]) -> Vec<f64> {
     let mut cum = vec![0.0];
@@ -777,4 +878,40 @@ fn walk_path(ctx: &PlanContext, step: &PlanStep) -> (Vec<[f64; 2]>, Vec<f64>) {
         return (Vec::new(), Vec::new());
     }
     (pts, cum)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_bone_ik_puts_the_wrist_on_a_reachable_target() {
+        let model = BodyModel::builtin();
+        let mut ws = model.workspace();
+        let base = posture_pose(Posture::Standing);
+        let rest = model.rest_joints();
+        for (hand, s, w) in [
+            (Hand::Left, joint::L_SHOULDER, joint::L_WRIST),
+            (Hand::Right, joint::R_SHOULDER, joint::R_WRIST),
+        ] {
+            let sp = rest[s];
+            // Forward, down and inwards: closer than the arm's span, so the elbow must bend.
+            let goal = [sp[0] * 0.5, sp[1] - 0.2, sp[2] + 0.3];
+            let mut pose = base.clone();
+            reach(model, &mut pose, [0.0; 3], hand, goal, 1.0, &mut ws);
+            let params = BodyParams { betas: &[], pose: &pose, trans: [0.0; 3] };
+            model.pose_joints_into(&params, &mut ws).unwrap();
+            let j = ws.joints()[w];
+            let d = (0..3).map(|k| (j[k] - goal[k]).powi(2)).sum::<f64>().sqrt();
+            assert!(d < 0.005, "{hand:?}: wrist {d} m from the target");
+            // Half weight stays short of it.
+            let mut half = base.clone();
+            reach(model, &mut half, [0.0; 3], hand, goal, 0.5, &mut ws);
+            let params = BodyParams { betas: &[], pose: &half, trans: [0.0; 3] };
+            model.pose_joints_into(&params, &mut ws).unwrap();
+            let j = ws.joints()[w];
+            let d = (0..3).map(|k| (j[k] - goal[k]).powi(2)).sum::<f64>().sqrt();
+            assert!(d > 0.02, "{hand:?}: half-blended reach already on the target");
+        }
+    }
 }
