@@ -76,7 +76,8 @@ pub struct ServeArgs {
     /// Where to write the role tokens (mode 0600) [default: TAKES/tokens.json].
     #[arg(long, value_name = "FILE")]
     pub token_file: Option<PathBuf>,
-    /// Marker source: synthetic[:RATE_HZ] | replay:TAKE_DIR | csm:FILE | c3d:FILE
+    /// Marker source: sim[:SCENE] (a simulated actor performing a seeded plan; length from
+    /// --synthetic-seconds) | synthetic[:RATE_HZ] | replay:TAKE_DIR | csm:FILE | c3d:FILE
     /// [default: synthetic:240].
     #[arg(long, value_name = "SPEC")]
     pub markers: Option<String>,
@@ -87,7 +88,8 @@ pub struct ServeArgs {
     /// --exit-when-sources-end this records a take of exactly RATE x SECONDS frames.
     #[arg(long, value_name = "SECONDS")]
     pub synthetic_seconds: Option<f64>,
-    /// Headset source: synthetic | replay:TAKE_DIR | none [default: synthetic].
+    /// Headset source: sim (the simulated actor's head) | synthetic | replay:TAKE_DIR | none
+    /// [default: synthetic].
     #[arg(long, value_name = "SPEC")]
     pub headset: Option<String>,
     /// Replay speed of replay sources: 1 (as recorded), a factor N, or max.
