@@ -102,19 +102,7 @@ impl OccupancyGrid {
         let mut grid = Self::empty(bounds, floor_y, cell)?;
         let mut stats = BuildStats::default();
         for m in meshes {
-            let nv = m.vertices.len() as u32;
-            if m.triangles.iter().flatten().any(|&i| i >= nv) {
-                return Err(SceneError::InvalidParameter {
-                    name: "meshes",
-                    what: format!("mesh '{}' has a triangle index >= its {nv} vertices", m.name),
-                });
-            }
-            if let Some(bad) = m.vertices.iter().position(|v| v.iter().any(|c| !c.is_finite())) {
-                return Err(SceneError::InvalidParameter {
-                    name: "meshes",
-                    what: format!("mesh '{}' vertex {bad} is not finite", m.name),
-                });
-            }
+            m.check()?;
             if m.triangles.is_empty() {
                 continue;
             }

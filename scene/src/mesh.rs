@@ -106,6 +106,25 @@ impl TriMesh {
         TriMesh::new(name, vertices, triangles)
     }
 
+    /// Checks what every geometric query assumes: triangle indices within the vertices and
+    /// finite coordinates. The error names the mesh and the first bad vertex.
+    pub fn check(&self) -> Result<(), crate::error::SceneError> {
+        let nv = self.vertices.len() as u32;
+        if self.triangles.iter().flatten().any(|&i| i >= nv) {
+            return Err(crate::error::SceneError::InvalidParameter {
+                name: "meshes",
+                what: format!("mesh '{}' has a triangle index >= its {nv} vertices", self.name),
+            });
+        }
+        if let Some(bad) = self.vertices.iter().position(|v| v.iter().any(|c| !c.is_finite())) {
+            return Err(crate::error::SceneError::InvalidParameter {
+                name: "meshes",
+                what: format!("mesh '{}' vertex {bad} is not finite", self.name),
+            });
+        }
+        Ok(())
+    }
+
     /// Bounding box of the vertices (empty for a mesh without vertices).
     pub fn aabb(&self) -> Aabb {
         let mut b = Aabb::EMPTY;

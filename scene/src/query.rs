@@ -288,19 +288,7 @@ impl SceneQuery {
             if m.triangles.is_empty() {
                 continue;
             }
-            let nv = m.vertices.len() as u32;
-            if m.triangles.iter().flatten().any(|&i| i >= nv) {
-                return Err(SceneError::InvalidParameter {
-                    name: "meshes",
-                    what: format!("mesh '{}' has a triangle index >= its {nv} vertices", m.name),
-                });
-            }
-            if let Some(bad) = m.vertices.iter().position(|v| v.iter().any(|c| !c.is_finite())) {
-                return Err(SceneError::InvalidParameter {
-                    name: "meshes",
-                    what: format!("mesh '{}' vertex {bad} is not finite", m.name),
-                });
-            }
+            m.check()?;
             let verts: Vec<Vector> =
                 m.vertices.iter().map(|v| Vector::new(v[0], v[1], v[2])).collect();
             let parry = parry3d::shape::TriMesh::new(verts, m.triangles.clone()).map_err(|e| {
