@@ -6,11 +6,14 @@
 mod bench;
 mod body_cmd;
 mod capture_cmd;
+mod console_cmd;
 mod demo;
 mod files;
 mod machine;
 mod plan_cmd;
+mod postprocess_cmd;
 mod scene_cmd;
+mod vicon_emu_cmd;
 
 use std::process::ExitCode;
 
@@ -48,14 +51,14 @@ enum Command {
     #[command(subcommand)]
     Capture(capture_cmd::CaptureCommand),
     /// [not built yet] Serve a VICON DataStream emulator from a take, C3D or CSM file.
-    ViconEmu(NotBuilt),
+    ViconEmu(vicon_emu_cmd::ViconEmuArgs),
     /// Plan instruction sequences (Markov chain, balanced motion types) or decompose a complex
     /// instruction into stages.
     Plan(plan_cmd::PlanArgs),
     /// [not built yet] Start the actor, controller or assistant console.
-    Console(NotBuilt),
+    Console(console_cmd::ConsoleArgs),
     /// [not built yet] Turn raw takes into the Parquet store (fit, bind, cut, mirror, augment).
-    Postprocess(NotBuilt),
+    Postprocess(postprocess_cmd::PostprocessArgs),
     /// [not built yet] Train the motion diffusion model and scheduler from a store.
     Train(NotBuilt),
     /// [not built yet] Synthesize multi-stage motion in a scene from text and a goal.
@@ -96,10 +99,10 @@ fn main() -> ExitCode {
         Command::Scene(cmd) => scene_cmd::run(cmd),
         Command::Bench(args) => bench::run(&args),
         Command::Capture(cmd) => capture_cmd::run(cmd),
-        Command::ViconEmu(_) => not_built("vicon-emu"),
+        Command::ViconEmu(args) => vicon_emu_cmd::run(&args),
         Command::Plan(args) => plan_cmd::run(&args),
-        Command::Console(_) => not_built("console"),
-        Command::Postprocess(_) => not_built("postprocess"),
+        Command::Console(args) => console_cmd::run(&args),
+        Command::Postprocess(args) => postprocess_cmd::run(&args),
         Command::Train(_) => not_built("train"),
         Command::Synth(_) => not_built("synth"),
     };
