@@ -8,6 +8,7 @@ pub mod align;
 pub mod clock;
 pub mod control;
 pub mod daemon;
+pub mod emulator;
 pub mod hub;
 pub mod live;
 pub mod recorder;
@@ -17,3 +18,5 @@ pub mod sim;
 pub mod source;
 pub mod take;
 pub mod validate;
+#[cfg(feature = "vicon")]
+pub mod vicon;
