@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use arrow_array::types::{Float32Type, Float64Type, UInt32Type};
+use arrow_array::types::{Float32Type, Float64Type, UInt8Type, UInt32Type};
 use arrow_array::{
     ArrayRef, BooleanArray, ListArray, PrimitiveArray, RecordBatch, StringArray, StructArray,
 };
@@ -46,6 +46,13 @@ pub struct FrameRow {
     pub contact_right: bool,
     /// This frame belongs to a mirrored copy of the take.
     pub mirrored: bool,
+    /// RMS distance between the observed (cleaned) markers and the fitted body's markers,
+    /// metres; NaN when no marker was visible.
+    pub marker_rms_m: f32,
+    /// Clean-up flags per marker of the take's layout, in layout order (bits: 1 spline fill,
+    /// 2 rigid fill, 4 spike removed, 8 label swap corrected, 16 still missing), OR-ed over
+    /// the source frames this store frame was resampled from.
+    pub marker_flags: Vec<u8>,
 }
 
 /// One object's pose in a frame.
@@ -89,6 +96,8 @@ pub fn schema() -> SchemaRef {
             Field::new("contact_left", DataType::Boolean, false),
             Field::new("contact_right", DataType::Boolean, false),
             Field::new("mirrored", DataType::Boolean, false),
+            Field::new("marker_rms_m", DataType::Float32, false),
+            Field::new("marker_flags", list_type(DataType::UInt8), false),
         ],
     )
 }
@@ -117,6 +126,8 @@ pub fn to_record_batch(rows: &[FrameRow]) -> Result<RecordBatch, SchemaError> {
         )?;
         let betas =
             prim::<Float32Type>(rows.iter().flat_map(|r| r.betas.iter().copied()).collect());
+        let flags =
+            prim::<UInt8Type>(rows.iter().flat_map(|r| r.marker_flags.iter().copied()).collect());
         let flag = |f: fn(&FrameRow) -> bool| -> ArrayRef {
             Arc::new(BooleanArray::from(rows.iter().map(f).collect::<Vec<_>>()))
         };
@@ -141,6 +152,8 @@ pub fn to_record_batch(rows: &[FrameRow]) -> Result<RecordBatch, SchemaError> {
             flag(|r| r.contact_left),
             flag(|r| r.contact_right),
             flag(|r| r.mirrored),
+            prim::<Float32Type>(rows.iter().map(|r| r.marker_rms_m).collect()),
+            list_array(rows.iter().map(|r| r.marker_flags.len()).collect(), flags)?,
         ];
         RecordBatch::try_new(schema(), columns)
     };
@@ -167,6 +180,9 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<FrameRow>, SchemaErr
     let cl = r.column::<BooleanArray>("contact_left")?;
     let cr = r.column::<BooleanArray>("contact_right")?;
     let mirrored = r.column::<BooleanArray>("mirrored")?;
+    let rms = r.column::<PrimitiveArray<Float32Type>>("marker_rms_m")?;
+    let flags = r.column::<ListArray>("marker_flags")?;
+    let flag_values = list_values::<PrimitiveArray<UInt8Type>>(TABLE, flags, "marker_flags")?;
 
     let mut out = Vec::with_capacity(r.rows());
     for row in 0..r.rows() {
@@ -174,6 +190,10 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<FrameRow>, SchemaErr
         let mut betas_out = Vec::new();
         for (k, b) in at.range(betas, row, &|| "betas".into())?.enumerate() {
             betas_out.push(at.req(beta_values, b, &|| format!("betas[{k}]"))?);
+        }
+        let mut flags_out = Vec::new();
+        for (k, b) in at.range(flags, row, &|| "marker_flags".into())?.enumerate() {
+            flags_out.push(at.req(flag_values, b, &|| format!("marker_flags[{k}]"))?);
         }
         let mut objects_out = Vec::new();
         for (k, o) in at.range(objects, row, &|| "objects".into())?.enumerate() {
@@ -203,6 +223,8 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<FrameRow>, SchemaErr
             contact_left: at.boolean(cl, row, &|| "contact_left".into())?,
             contact_right: at.boolean(cr, row, &|| "contact_right".into())?,
             mirrored: at.boolean(mirrored, row, &|| "mirrored".into())?,
+            marker_rms_m: at.req(rms, row, &|| "marker_rms_m".into())?,
+            marker_flags: flags_out,
         });
     }
     Ok(out)

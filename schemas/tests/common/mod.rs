@@ -272,6 +272,8 @@ pub fn frame_row(take: &str, index: u32, mirrored: bool, objects: Vec<ObjectPose
         contact_left: index.is_multiple_of(2),
         contact_right: mirrored,
         mirrored,
+        marker_rms_m: 0.004,
+        marker_flags: vec![0, 1, 2, 4, 8, 16],
     }
 }
 

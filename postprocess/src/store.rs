@@ -1,0 +1,441 @@
+//! The Parquet store (DESIGN.md §3; columns and units in `postprocess/STORE.md`):
+//!
+//! ```text
+//! store/manifest.json                                   schema version, takes, stats
+//! store/frames/scene=<scene>/take=<take>/original.parquet   30 fps body frames
+//! store/frames/scene=<scene>/take=<take>/mirrored.parquet   their left/right mirror
+//! store/clips/scene=<scene>/<take>.parquet              clips of the take (both copies)
+//! store/scenes/<scene>/spec.json, scene.glb             the scene (built-in scenes)
+//! store/_state/<take>.json                              input and settings hashes per take
+//! ```
+//!
+//! Files are zstd(3) Parquet, floats BYTE_STREAM_SPLIT without dictionary. A take's output is
+//! written in a staging folder and renamed into place; its state file is written last, so an
+//! interrupted take is simply done again on the next run.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_array::RecordBatch;
+use arrow_schema::SchemaRef;
+use lingo_schemas::{ClipRow, FrameRow, Record, SCHEMA_VERSION};
+use parquet::arrow::{ArrowSchemaConverter, ArrowWriter};
+use parquet::basic::{Compression, Encoding, Type as PhysicalType, ZstdLevel};
+use parquet::file::properties::WriterProperties;
+use serde::{Deserialize, Serialize};
+
+/// Version of the store's folder layout (independent of the record schema version).
+pub const STORE_LAYOUT_VERSION: u32 = 1;
+/// The store manifest's file name.
+pub const MANIFEST_FILE: &str = "manifest.json";
+/// Rows per Parquet row group for frames (about one minute at 30 fps).
+pub const FRAME_ROW_GROUP: usize = 2048;
+
+/// Why the store could not be written or read; names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// An I/O error.
+    #[error("{file}: {source}")]
+    Io {
+        /// The file.
+        file: String,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// Parquet failed.
+    #[error("{file}: parquet: {source}")]
+    Parquet {
+        /// The file.
+        file: String,
+        /// The error.
+        source: parquet::errors::ParquetError,
+    },
+    /// Rows did not convert to or from the table schema.
+    #[error("{file}: {source}")]
+    Schema {
+        /// The file.
+        file: String,
+        /// The error.
+        source: Box<lingo_schemas::SchemaError>,
+    },
+    /// JSON failed.
+    #[error("{file}: {source}")]
+    Json {
+        /// The file.
+        file: String,
+        /// The error.
+        source: serde_json::Error,
+    },
+    /// An id cannot be a path component.
+    #[error("{what} '{id}' cannot name a store folder (use letters, digits, '.', '_' or '-')")]
+    BadId {
+        /// Which id.
+        what: &'static str,
+        /// The id.
+        id: String,
+    },
+    /// The store was written by an incompatible version.
+    #[error("{file}: store schema version {found} cannot be read by this build ({SCHEMA_VERSION})")]
+    Version {
+        /// The manifest.
+        file: String,
+        /// Version found.
+        found: String,
+    },
+}
+
+pub(crate) fn io(path: &Path, source: std::io::Error) -> StoreError {
+    StoreError::Io { file: path.display().to_string(), source }
+}
+
+/// Checks that an id is safe as one path component and as a Hive partition value.
+pub fn check_id(what: &'static str, id: &str) -> Result<(), StoreError> {
+    let ok = !id.is_empty()
+        && id != "."
+        && id != ".."
+        && !id.starts_with(['.', '_'])
+        && id.bytes().all(|b| b.is_ascii_alphanumeric() || matches!(b, b'.' | b'_' | b'-'));
+    if ok { Ok(()) } else { Err(StoreError::BadId { what, id: id.to_string() }) }
+}
+
+/// Paths inside a store.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StorePaths {
+    /// The store root.
+    pub root: PathBuf,
+}
+
+impl StorePaths {
+    /// Paths under `root`.
+    pub fn new(root: impl Into<PathBuf>) -> StorePaths {
+        StorePaths { root: root.into() }
+    }
+    /// `frames/scene=<scene>/take=<take>`.
+    pub fn frames_dir(&self, scene: &str, take: &str) -> PathBuf {
+        self.root.join("frames").join(format!("scene={scene}")).join(format!("take={take}"))
+    }
+    /// `clips/scene=<scene>/<take>.parquet`.
+    pub fn clips_file(&self, scene: &str, take: &str) -> PathBuf {
+        self.root.join("clips").join(format!("scene={scene}")).join(format!("{take}.parquet"))
+    }
+    /// `_state/<take>.json`.
+    pub fn state_file(&self, take: &str) -> PathBuf {
+        self.root.join("_state").join(format!("{take}.json"))
+    }
+    /// `manifest.json`.
+    pub fn manifest(&self) -> PathBuf {
+        self.root.join(MANIFEST_FILE)
+    }
+    /// `scenes/<scene>`.
+    pub fn scene_dir(&self, scene: &str) -> PathBuf {
+        self.root.join("scenes").join(scene)
+    }
+}
+
+/// Writer settings for a table: zstd(3); every float leaf column BYTE_STREAM_SPLIT without
+/// dictionary (leaf paths taken from the Parquet schema itself, so nested paths are right).
+pub fn writer_properties(
+    schema: &SchemaRef,
+) -> Result<WriterProperties, parquet::errors::ParquetError> {
+    let mut b = WriterProperties::builder()
+        .set_compression(Compression::ZSTD(ZstdLevel::try_new(3)?))
+        .set_max_row_group_row_count(Some(FRAME_ROW_GROUP));
+    let descr = ArrowSchemaConverter::new().convert(schema)?;
+    for col in descr.columns() {
+        if matches!(col.physical_type(), PhysicalType::FLOAT | PhysicalType::DOUBLE) {
+            b = b
+                .set_column_dictionary_enabled(col.path().clone(), false)
+                .set_column_encoding(col.path().clone(), Encoding::BYTE_STREAM_SPLIT);
+        }
+    }
+    Ok(b.build())
+}
+
+/// Writes rows of one table as a Parquet file and fsyncs it.
+pub fn write_parquet<T: Record>(path: &Path, rows: &[T]) -> Result<(), StoreError> {
+    let file_name = path.display().to_string();
+    let pq = |source| StoreError::Parquet { file: file_name.clone(), source };
+    let schema = T::schema();
+    let props = writer_properties(&schema).map_err(pq)?;
+    let file = File::create(path).map_err(|e| io(path, e))?;
+    let mut w = ArrowWriter::try_new(file, schema, Some(props)).map_err(pq)?;
+    for chunk in rows.chunks(FRAME_ROW_GROUP.max(1)) {
+        let batch = T::to_record_batch(chunk)
+            .map_err(|e| StoreError::Schema { file: file_name.clone(), source: Box::new(e) })?;
+        w.write(&batch).map_err(pq)?;
+    }
+    let file = w.into_inner().map_err(pq)?;
+    file.sync_all().map_err(|e| io(path, e))
+}
+
+/// Reads every row of a Parquet file of one table, re-attaching the stored schema (with its
+/// version metadata) to each batch before decoding.
+pub fn read_parquet<T: Record>(path: &Path) -> Result<Vec<T>, StoreError> {
+    let file_name = path.display().to_string();
+    let pq = |source| StoreError::Parquet { file: file_name.clone(), source };
+    let file = File::open(path).map_err(|e| io(path, e))?;
+    let builder =
+        parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file).map_err(pq)?;
+    let schema = builder.schema().clone();
+    let reader = builder.build().map_err(pq)?;
+    let mut rows = Vec::new();
+    for batch in reader {
+        let batch =
+            batch.map_err(|e| pq(parquet::errors::ParquetError::ArrowError(e.to_string())))?;
+        let batch: RecordBatch = batch
+            .with_schema(Arc::clone(&schema))
+            .map_err(|e| pq(parquet::errors::ParquetError::ArrowError(e.to_string())))?;
+        rows.extend(
+            T::from_record_batch(&batch)
+                .map_err(|e| StoreError::Schema { file: file_name.clone(), source: Box::new(e) })?,
+        );
+    }
+    Ok(rows)
+}
+
+/// What the store remembers about one processed take (`_state/<take>.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TakeState {
+    /// Take id.
+    pub take_id: String,
+    /// Scene id.
+    pub scene_id: String,
+    /// SHA-256 of the take's inputs.
+    pub input_hash: String,
+    /// Hash of the settings it was processed with.
+    pub settings_hash: String,
+    /// Store frames per copy (original, and mirrored when written).
+    pub frames: usize,
+    /// Clips (originals).
+    pub clips: usize,
+    /// Whether mirrored copies were written.
+    pub mirrored: bool,
+}
+
+impl TakeState {
+    /// Loads a state file; `None` when absent or unreadable (the take is then redone).
+    pub fn load(path: &Path) -> Option<TakeState> {
+        serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
+    }
+}
+
+fn sync_dir(dir: &Path) -> Result<(), StoreError> {
+    File::open(dir).and_then(|d| d.sync_all()).map_err(|e| io(dir, e))
+}
+
+/// Writes `bytes` to `path` atomically (temporary file, fsync, rename, fsync of the folder).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let unique = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp.{}.{unique}", std::process::id()));
+    {
+        use std::io::Write;
+        let mut f = File::create(&tmp).map_err(|e| io(&tmp, e))?;
+        f.write_all(bytes).map_err(|e| io(&tmp, e))?;
+        f.sync_all().map_err(|e| io(&tmp, e))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| io(path, e))?;
+    sync_dir(dir)
+}
+
+/// One take's output, ready to be written.
+#[derive(Debug, Clone)]
+pub struct TakeOutput {
+    /// State to record.
+    pub state: TakeState,
+    /// Original frames.
+    pub frames: Vec<FrameRow>,
+    /// Mirrored frames (empty when mirroring is off).
+    pub mirrored_frames: Vec<FrameRow>,
+    /// Clips, original and mirrored.
+    pub clips: Vec<ClipRow>,
+}
+
+/// Writes a take's output atomically per file: staged, then renamed into place, the state
+/// file last. A previous output of the take (also under another scene) is replaced.
+pub fn write_take(paths: &StorePaths, out: &TakeOutput) -> Result<(), StoreError> {
+    let (scene, take) = (&out.state.scene_id, &out.state.take_id);
+    check_id("scene id", scene)?;
+    check_id("take id", take)?;
+    let staging = paths.root.join("_staging").join(format!("{take}.{}", std::process::id()));
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging).map_err(|e| io(&staging, e))?;
+    }
+    let staged_frames = staging.join("frames");
+    std::fs::create_dir_all(&staged_frames).map_err(|e| io(&staged_frames, e))?;
+    write_parquet(&staged_frames.join("original.parquet"), &out.frames)?;
+    if !out.mirrored_frames.is_empty() {
+        write_parquet(&staged_frames.join("mirrored.parquet"), &out.mirrored_frames)?;
+    }
+    let staged_clips = staging.join("clips.parquet");
+    write_parquet(&staged_clips, &out.clips)?;
+    sync_dir(&staged_frames)?;
+    sync_dir(&staging)?;
+
+    // From here the old output goes away; without a state file the take is redone.
+    let state_path = paths.state_file(take);
+    let old = TakeState::load(&state_path);
+    if state_path.exists() {
+        std::fs::remove_file(&state_path).map_err(|e| io(&state_path, e))?;
+    }
+    if let Some(old) = old.filter(|o| o.scene_id != *scene) {
+        remove_take_output(paths, &old.scene_id, take)?;
+    }
+    let frames_dir = paths.frames_dir(scene, take);
+    let parent = frames_dir.parent().unwrap_or(&paths.root).to_path_buf();
+    std::fs::create_dir_all(&parent).map_err(|e| io(&parent, e))?;
+    if frames_dir.exists() {
+        let trash = staging.join("old-frames");
+        std::fs::rename(&frames_dir, &trash).map_err(|e| io(&frames_dir, e))?;
+    }
+    std::fs::rename(&staged_frames, &frames_dir).map_err(|e| io(&frames_dir, e))?;
+    sync_dir(&parent)?;
+    let clips_file = paths.clips_file(scene, take);
+    let clips_dir = clips_file.parent().unwrap_or(&paths.root).to_path_buf();
+    std::fs::create_dir_all(&clips_dir).map_err(|e| io(&clips_dir, e))?;
+    std::fs::rename(&staged_clips, &clips_file).map_err(|e| io(&clips_file, e))?;
+    sync_dir(&clips_dir)?;
+    let json = serde_json::to_vec_pretty(&out.state)
+        .map_err(|source| StoreError::Json { file: state_path.display().to_string(), source })?;
+    write_atomic(&state_path, &json)?;
+    std::fs::remove_dir_all(&staging).map_err(|e| io(&staging, e))?;
+    Ok(())
+}
+
+/// Removes a take's frames folder and clips file under `scene`.
+pub fn remove_take_output(paths: &StorePaths, scene: &str, take: &str) -> Result<(), StoreError> {
+    let dir = paths.frames_dir(scene, take);
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir).map_err(|e| io(&dir, e))?;
+    }
+    let clips = paths.clips_file(scene, take);
+    if clips.exists() {
+        std::fs::remove_file(&clips).map_err(|e| io(&clips, e))?;
+    }
+    Ok(())
+}
+
+/// The store manifest (`manifest.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StoreManifest {
+    /// Record schema version of the tables (`MAJOR.MINOR`).
+    pub schema_version: String,
+    /// Folder layout version.
+    pub layout_version: u32,
+    /// Store frame rate, frames per second.
+    pub fps: f64,
+    /// Where the tables are and how they are partitioned.
+    pub tables: Vec<TableInfo>,
+    /// Every take in the store, by id.
+    pub takes: Vec<TakeState>,
+    /// Totals.
+    pub stats: StoreStats,
+}
+
+/// One table of the store.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TableInfo {
+    /// Table name (`frames`, `clips`).
+    pub name: String,
+    /// Glob of its files, relative to the store root.
+    pub files: String,
+    /// Hive partition keys in path order.
+    pub partitions: Vec<String>,
+}
+
+/// Store totals.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct StoreStats {
+    /// Takes.
+    pub takes: usize,
+    /// Scenes.
+    pub scenes: usize,
+    /// Frame rows (originals and mirrored copies).
+    pub frame_rows: usize,
+    /// Clip rows (originals and mirrored copies).
+    pub clip_rows: usize,
+    /// Total duration of the original frames, seconds.
+    pub hours: f64,
+}
+
+/// Rebuilds `manifest.json` from the state files; the file is only rewritten when its
+/// content changes (so that a rerun with nothing to do leaves the store untouched).
+pub fn write_manifest(paths: &StorePaths, fps: f64) -> Result<StoreManifest, StoreError> {
+    let dir = paths.root.join("_state");
+    let mut takes = Vec::new();
+    if dir.exists() {
+        for e in std::fs::read_dir(&dir).map_err(|e| io(&dir, e))? {
+            let p = e.map_err(|e| io(&dir, e))?.path();
+            if p.extension().is_some_and(|x| x == "json")
+                && let Some(s) = TakeState::load(&p)
+            {
+                takes.push(s);
+            }
+        }
+    }
+    takes.sort_by(|a, b| a.take_id.cmp(&b.take_id));
+    let mut scenes: Vec<&str> = takes.iter().map(|t| t.scene_id.as_str()).collect();
+    scenes.sort_unstable();
+    scenes.dedup();
+    let copies = |t: &TakeState| if t.mirrored { 2 } else { 1 };
+    let stats = StoreStats {
+        takes: takes.len(),
+        scenes: scenes.len(),
+        frame_rows: takes.iter().map(|t| t.frames * copies(t)).sum(),
+        clip_rows: takes.iter().map(|t| t.clips * copies(t)).sum(),
+        hours: takes.iter().map(|t| t.frames as f64 / fps).sum::<f64>() / 3600.0,
+    };
+    let manifest = StoreManifest {
+        schema_version: SCHEMA_VERSION.to_string(),
+        layout_version: STORE_LAYOUT_VERSION,
+        fps,
+        tables: vec![
+            TableInfo {
+                name: lingo_schemas::FRAMES_TABLE.into(),
+                files: "frames/scene=*/take=*/*.parquet".into(),
+                partitions: vec!["scene".into(), "take".into()],
+            },
+            TableInfo {
+                name: lingo_schemas::CLIPS_TABLE.into(),
+                files: "clips/scene=*/*.parquet".into(),
+                partitions: vec!["scene".into()],
+            },
+        ],
+        takes,
+        stats,
+    };
+    let path = paths.manifest();
+    let mut json = serde_json::to_vec_pretty(&manifest)
+        .map_err(|source| StoreError::Json { file: path.display().to_string(), source })?;
+    json.push(b'\n');
+    if std::fs::read(&path).ok().as_deref() != Some(json.as_slice()) {
+        write_atomic(&path, &json)?;
+    }
+    Ok(manifest)
+}
+
+/// Writes the scene's interaction spec and mesh under `scenes/<id>/` for a built-in scene
+/// (once; an existing folder is kept). Returns whether the scene is built in.
+pub fn write_builtin_scene(paths: &StorePaths, scene: &str) -> Result<bool, StoreError> {
+    check_id("scene id", scene)?;
+    let (Ok(spec), Ok(glb)) =
+        (lingo_scene::builtin::spec(scene), lingo_scene::builtin::glb_bytes(scene))
+    else {
+        return Ok(false);
+    };
+    let dir = paths.scene_dir(scene);
+    if dir.join("spec.json").exists() && dir.join("scene.glb").exists() {
+        return Ok(true);
+    }
+    let json = serde_json::to_vec_pretty(&spec).map_err(|source| StoreError::Json {
+        file: dir.join("spec.json").display().to_string(),
+        source,
+    })?;
+    write_atomic(&dir.join("spec.json"), &json)?;
+    write_atomic(&dir.join("scene.glb"), glb)?;
+    Ok(true)
+}

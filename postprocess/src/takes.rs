@@ -1,0 +1,206 @@
+//! Reading raw takes (DESIGN.md §3): `take.json` plus the Arrow IPC stream segments
+//! `markers-NNN.arrows`, `headset-NNN.arrows` and `events-NNN.arrows`.
+//!
+//! This is a small pure reader on the `schemas` types, so that post-processing does not depend
+//! on the capture daemon. It reads whole segments; a segment whose tail was cut by a crash
+//! fails with the file and the batch where decoding stopped (repair it with
+//! `lingo capture repair` first), and the take is reported as bad.
+
+use std::fs::File;
+use std::io::{BufReader, Read};
+use std::path::{Path, PathBuf};
+
+use arrow_ipc::reader::StreamReader;
+use lingo_schemas::{HeadsetSample, Record, SessionEvent, TakeManifest, ViconFrame};
+use sha2::{Digest, Sha256};
+
+/// File name of a take's manifest.
+pub const MANIFEST_FILE: &str = "take.json";
+
+/// Why a take could not be read; every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum TakeReadError {
+    /// An I/O error.
+    #[error("{file}: {source}")]
+    Io {
+        /// The file or directory.
+        file: String,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// The manifest is missing or invalid.
+    #[error(transparent)]
+    Manifest(#[from] lingo_schemas::ManifestError),
+    /// A segment is no valid Arrow IPC stream (or is cut off).
+    #[error("{file}: batch {batch}: not a readable Arrow IPC stream: {reason}")]
+    Ipc {
+        /// The segment.
+        file: String,
+        /// Index of the batch where reading failed.
+        batch: usize,
+        /// Arrow's description.
+        reason: String,
+    },
+    /// A batch is Arrow but not the lingo table it should hold.
+    #[error("{file}: batch {batch}: {source}")]
+    Schema {
+        /// The segment.
+        file: String,
+        /// Batch index.
+        batch: usize,
+        /// The decoding error (names row and field).
+        source: Box<lingo_schemas::SchemaError>,
+    },
+    /// Segment numbering has a hole.
+    #[error("{dir}: stream `{stream}` has no segment {missing} but later ones")]
+    MissingSegment {
+        /// The take directory.
+        dir: String,
+        /// Stream name.
+        stream: &'static str,
+        /// The missing file name.
+        missing: String,
+    },
+    /// The take has no marker frames at all.
+    #[error("{dir}: no marker frames (markers-NNN.arrows empty or absent)")]
+    NoFrames {
+        /// The take directory.
+        dir: String,
+    },
+}
+
+fn io(path: &Path, source: std::io::Error) -> TakeReadError {
+    TakeReadError::Io { file: path.display().to_string(), source }
+}
+
+/// A raw take read into memory.
+#[derive(Debug, Clone)]
+pub struct RawTake {
+    /// The take directory.
+    pub dir: PathBuf,
+    /// Its manifest.
+    pub manifest: TakeManifest,
+    /// VICON frames in file order.
+    pub frames: Vec<ViconFrame>,
+    /// Headset samples in file order.
+    pub headset: Vec<HeadsetSample>,
+    /// Session events in file order.
+    pub events: Vec<SessionEvent>,
+}
+
+/// The segment files of `stream` (`markers`, `headset`, `events`) in `dir`, in index order.
+pub fn segment_files(dir: &Path, stream: &'static str) -> Result<Vec<PathBuf>, TakeReadError> {
+    let mut found: Vec<(u32, PathBuf)> = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(|e| io(dir, e))? {
+        let entry = entry.map_err(|e| io(dir, e))?;
+        let name = entry.file_name();
+        let Some(name) = name.to_str() else { continue };
+        let Some(stem) = name.strip_suffix(".arrows") else { continue };
+        let Some((prefix, digits)) = stem.rsplit_once('-') else { continue };
+        if prefix != stream || digits.len() < 3 || !digits.bytes().all(|b| b.is_ascii_digit()) {
+            continue;
+        }
+        if let Ok(index) = digits.parse::<u32>() {
+            found.push((index, entry.path()));
+        }
+    }
+    found.sort();
+    for (expected, (index, _)) in found.iter().enumerate() {
+        if u32::try_from(expected).ok() != Some(*index) {
+            return Err(TakeReadError::MissingSegment {
+                dir: dir.display().to_string(),
+                stream,
+                missing: format!("{stream}-{expected:03}.arrows"),
+            });
+        }
+    }
+    Ok(found.into_iter().map(|(_, p)| p).collect())
+}
+
+/// Reads every row of one segment file as records of `T`.
+pub fn read_segment<T: Record>(path: &Path) -> Result<Vec<T>, TakeReadError> {
+    let file_name = path.display().to_string();
+    let file = File::open(path).map_err(|e| io(path, e))?;
+    let reader = StreamReader::try_new(BufReader::new(file), None).map_err(|e| {
+        TakeReadError::Ipc { file: file_name.clone(), batch: 0, reason: e.to_string() }
+    })?;
+    let mut rows = Vec::new();
+    for (batch, next) in reader.enumerate() {
+        let b = next.map_err(|e| TakeReadError::Ipc {
+            file: file_name.clone(),
+            batch,
+            reason: e.to_string(),
+        })?;
+        let decoded = T::from_record_batch(&b).map_err(|e| TakeReadError::Schema {
+            file: file_name.clone(),
+            batch,
+            source: Box::new(e),
+        })?;
+        rows.extend(decoded);
+    }
+    Ok(rows)
+}
+
+fn read_stream<T: Record>(dir: &Path, stream: &'static str) -> Result<Vec<T>, TakeReadError> {
+    let mut rows = Vec::new();
+    for f in segment_files(dir, stream)? {
+        rows.extend(read_segment::<T>(&f)?);
+    }
+    Ok(rows)
+}
+
+impl RawTake {
+    /// Reads a take directory: manifest and all three streams.
+    pub fn read(dir: &Path) -> Result<RawTake, TakeReadError> {
+        let manifest = TakeManifest::load(&dir.join(MANIFEST_FILE))?;
+        let frames: Vec<ViconFrame> = read_stream(dir, "markers")?;
+        if frames.is_empty() {
+            return Err(TakeReadError::NoFrames { dir: dir.display().to_string() });
+        }
+        let headset = read_stream(dir, "headset")?;
+        let events = read_stream(dir, "events")?;
+        Ok(RawTake { dir: dir.to_path_buf(), manifest, frames, headset, events })
+    }
+}
+
+/// The take directories under `root`: every direct subdirectory holding a `take.json`, sorted
+/// by name (so that shards and reports are stable).
+pub fn list_takes(root: &Path) -> Result<Vec<PathBuf>, TakeReadError> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(root).map_err(|e| io(root, e))? {
+        let entry = entry.map_err(|e| io(root, e))?;
+        let path = entry.path();
+        if path.is_dir() && path.join(MANIFEST_FILE).is_file() {
+            out.push(path);
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// SHA-256 over a take's inputs: the manifest and every segment file (names and bytes, in
+/// name order). Any change to a recorded byte changes the hash; other files are ignored.
+pub fn content_hash(dir: &Path) -> Result<String, TakeReadError> {
+    let mut files = vec![dir.join(MANIFEST_FILE)];
+    for stream in ["markers", "headset", "events"] {
+        files.extend(segment_files(dir, stream)?);
+    }
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 16];
+    for f in files {
+        let name = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        h.update((name.len() as u64).to_le_bytes());
+        h.update(name.as_bytes());
+        let mut file = File::open(&f).map_err(|e| io(&f, e))?;
+        let len = file.metadata().map_err(|e| io(&f, e))?.len();
+        h.update(len.to_le_bytes());
+        loop {
+            let n = file.read(&mut buf).map_err(|e| io(&f, e))?;
+            if n == 0 {
+                break;
+            }
+            h.update(&buf[..n]);
+        }
+    }
+    Ok(hex::encode(h.finalize()))
+}

@@ -1,0 +1,276 @@
+//! Test takes written directly with the schemas types and Arrow IPC, from known body motion of
+//! the built-in body (so that every stored value has an independent expected value), and a
+//! solver that answers with that known motion.
+#![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use arrow_ipc::writer::StreamWriter;
+use lingo_body::{BodyModel, BodyParams, MarkerLayout};
+use lingo_postprocess::fit::MarkerObs;
+use lingo_postprocess::pipeline::{BodySolver, BodyTrack, FittedFrame};
+use lingo_schemas::{
+    ActorInfo, EventKind, Hand, Instruction, LabeledMarker, Record, SegmentFile, SessionEvent,
+    SourceInfo, SourceKind, StreamSegments, SubjectFrame, TakeManifest, ViconFrame,
+};
+
+/// Source rate of the test takes, Hz.
+pub const RATE: f64 = 120.0;
+/// Host clock of source frame 0, ns.
+pub const T0_NS: i64 = 5_000_000_000;
+
+/// The known motion: walking-like root travel along +x with swinging arms and legs; `phase`
+/// makes takes differ.
+pub fn truth(t: f64, phase: f64) -> (Vec<f64>, [f64; 3]) {
+    let mut pose = vec![0.0; lingo_body::POSE_LEN];
+    let w = 2.0 * std::f64::consts::PI * 0.8;
+    let s = (w * t + phase).sin();
+    pose[1] = 0.3 * (0.5 * t + phase).sin(); // root yaw
+    pose[3] = 0.4 * s; // left hip
+    pose[6] = -0.4 * s; // right hip
+    pose[12] = 0.5 * (1.0 + s); // left knee
+    pose[15] = 0.5 * (1.0 - s); // right knee
+    pose[3 * 16 + 2] = -1.1 + 0.2 * s; // left shoulder down
+    pose[3 * 17 + 2] = 1.1 + 0.2 * s; // right shoulder down
+    pose[3 * 18 + 1] = 0.6 + 0.3 * s; // left elbow
+    pose[3 * 19 + 1] = -0.6 - 0.5 * (w * t).cos().abs(); // right elbow (reaches)
+    (pose, [0.35 * t + phase * 0.1, 0.02 * s, 0.1 * t])
+}
+
+/// VICON (Z up, mm) from the canonical world (Y up, m).
+pub fn to_vicon_mm(p: [f64; 3]) -> [f64; 3] {
+    [p[0] * 1000.0, -p[2] * 1000.0, p[1] * 1000.0]
+}
+
+/// Known marker positions (world, m) of the built-in layout at time `t`.
+pub fn truth_markers(t: f64, phase: f64) -> Vec<[f64; 3]> {
+    let model = BodyModel::builtin();
+    let bound = MarkerLayout::builtin().bind(model).unwrap();
+    let (pose, trans) = truth(t, phase);
+    let mut ws = model.workspace();
+    model.skin_into(&BodyParams { betas: &[], pose: &pose, trans }, &mut ws).unwrap();
+    bound.positions(ws.vertices()).unwrap()
+}
+
+/// What a test take holds.
+#[derive(Debug, Clone)]
+pub struct TakeSpec {
+    /// Take id.
+    pub id: String,
+    /// Motion phase.
+    pub phase: f64,
+    /// Source frames.
+    pub frames: usize,
+    /// (time s, motion type, text, target object) per instruction advance.
+    pub advances: Vec<(f64, &'static str, &'static str, Option<&'static str>)>,
+    /// (time s, grasp?, hand, object) per hand mark.
+    pub marks: Vec<(f64, bool, Hand, &'static str)>,
+}
+
+impl TakeSpec {
+    /// A 4 s take: walk, pick up the cup with the right hand, drink, put it down.
+    pub fn standard(id: &str, phase: f64) -> TakeSpec {
+        TakeSpec {
+            id: id.into(),
+            phase,
+            frames: 480,
+            advances: vec![
+                (0.0, "walk_forward", "walk to the cup", Some("cup_0")),
+                (1.2, "pick_up", "pick up the cup with your right hand", Some("cup_0")),
+                (2.0, "drink", "drink from the cup", Some("cup_0")),
+                (3.0, "put_down", "put down the cup", Some("cup_0")),
+            ],
+            marks: vec![(1.5, true, Hand::Right, "cup_0"), (3.5, false, Hand::Right, "cup_0")],
+        }
+    }
+}
+
+fn write_stream<T: Record>(path: &Path, rows: &[T]) {
+    let file = std::fs::File::create(path).unwrap();
+    let mut w = StreamWriter::try_new(file, &T::schema()).unwrap();
+    for chunk in rows.chunks(120) {
+        w.write(&T::to_record_batch(chunk).unwrap()).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+/// Host time of a take time, ns.
+pub fn host_ns(t: f64) -> i64 {
+    T0_NS + (t * 1e9).round() as i64
+}
+
+/// Writes a take folder under `root`; returns its path. Marker damage: marker 5 occluded for
+/// 6 frames (spline), marker 10 for 120 frames (rigid fill), one spike on marker 3.
+pub fn write_take(root: &Path, spec: &TakeSpec) -> PathBuf {
+    let dir = root.join(&spec.id);
+    std::fs::create_dir_all(&dir).unwrap();
+    let layout = MarkerLayout::builtin();
+    let mut frames = Vec::new();
+    for k in 0..spec.frames {
+        let t = k as f64 / RATE;
+        let pts = truth_markers(t, spec.phase);
+        let markers = layout
+            .markers
+            .iter()
+            .zip(&pts)
+            .enumerate()
+            .map(|(i, (m, p))| {
+                let occluded =
+                    (i == 5 && (100..106).contains(&k)) || (i == 10 && (200..320).contains(&k));
+                let mut xyz = if occluded { [0.0; 3] } else { to_vicon_mm(*p) };
+                if i == 3 && k == 50 {
+                    xyz[2] += 150.0;
+                }
+                LabeledMarker { name: m.name.clone(), xyz, occluded }
+            })
+            .collect();
+        let ns = host_ns(t);
+        frames.push(ViconFrame {
+            frame_number: 1000 + k as u32,
+            hardware_frame_number: Some(1000 + k as u32),
+            frame_rate_hz: RATE,
+            timecode: None,
+            host_receive_ns: ns + 4_000_000,
+            est_capture_ns: ns,
+            latency_s: 0.004,
+            subjects: vec![SubjectFrame { name: "actor".into(), markers, segments: vec![] }],
+            unlabeled_markers: vec![],
+        });
+    }
+    let mut events = vec![SessionEvent {
+        id: 1,
+        host_ns: host_ns(0.0) - 1_000_000,
+        origin: "daemon".into(),
+        kind: EventKind::TakeStart { take_id: spec.id.clone(), name: spec.id.clone() },
+    }];
+    for (k, (t, motion, text, object)) in spec.advances.iter().enumerate() {
+        events.push(SessionEvent {
+            id: events.len() as u64 + 1,
+            host_ns: host_ns(*t),
+            origin: "controller".into(),
+            kind: EventKind::InstructionAdvanced(Instruction {
+                index: k as u32,
+                text: (*text).into(),
+                motion_type: (*motion).into(),
+                target_object: object.map(String::from),
+                goal: None,
+            }),
+        });
+    }
+    for (t, grasp, hand, object) in &spec.marks {
+        let kind = if *grasp {
+            EventKind::Grasp { hand: *hand, object_id: (*object).into() }
+        } else {
+            EventKind::Release { hand: *hand, object_id: (*object).into() }
+        };
+        events.push(SessionEvent {
+            id: events.len() as u64 + 1,
+            host_ns: host_ns(*t),
+            origin: "assistant".into(),
+            kind,
+        });
+    }
+    events.sort_by_key(|e| e.host_ns);
+    write_stream(&dir.join("markers-000.arrows"), &frames);
+    write_stream(&dir.join("events-000.arrows"), &events);
+    let seg = |stream: &str, file: &str, rows: usize| StreamSegments {
+        stream: stream.into(),
+        files: vec![SegmentFile { file: file.into(), rows: rows as u64 }],
+    };
+    let manifest = TakeManifest {
+        schema_version: lingo_schemas::SCHEMA_VERSION.into(),
+        take_id: spec.id.clone(),
+        scene_id: "living_room".into(),
+        actor: ActorInfo { id: "test".into(), height_m: None, notes: None },
+        marker_layout: layout.name.clone(),
+        sources: vec![SourceInfo {
+            name: "vicon".into(),
+            kind: SourceKind::Vicon,
+            frame: "vicon_z_up_mm".into(),
+            units: "mm".into(),
+            nominal_rate_hz: Some(RATE),
+        }],
+        calibration: None,
+        planner_seed: 1,
+        start_unix_ns: 1_700_000_000_000_000_000,
+        stop_unix_ns: Some(1_700_000_004_000_000_000),
+        software_version: "test".into(),
+        segments: vec![
+            seg("markers", "markers-000.arrows", frames.len()),
+            seg("events", "events-000.arrows", events.len()),
+        ],
+    };
+    manifest.save(&dir.join("take.json")).unwrap();
+    dir
+}
+
+/// A solver that returns the known motion (by the take's phase) and records how far the
+/// markers it was given are from the known markers.
+pub struct Oracle {
+    /// Phase per take id.
+    pub phases: Vec<(String, f64)>,
+    /// Per take: marker errors (m) of every visible marker of every store frame.
+    pub errors: Mutex<Vec<(String, Vec<f64>)>>,
+}
+
+impl Oracle {
+    /// An oracle for these takes.
+    pub fn new(specs: &[TakeSpec]) -> Oracle {
+        Oracle {
+            phases: specs.iter().map(|s| (s.id.clone(), s.phase)).collect(),
+            errors: Mutex::new(vec![]),
+        }
+    }
+}
+
+impl BodySolver for Oracle {
+    fn id(&self) -> String {
+        "oracle".into()
+    }
+    fn model(&self) -> &BodyModel {
+        BodyModel::builtin()
+    }
+    fn solve(&self, take_id: &str, markers: &[MarkerObs]) -> Result<BodyTrack, String> {
+        let phase = self.phases.iter().find(|p| p.0 == take_id).ok_or("unknown take")?.1;
+        let mut errs = Vec::new();
+        let frames = markers
+            .iter()
+            .enumerate()
+            .map(|(k, obs)| {
+                let t = k as f64 / 30.0;
+                for (o, p) in obs.iter().zip(truth_markers(t, phase)) {
+                    if let Some(o) = o {
+                        errs.push(
+                            ((o[0] - p[0]).powi(2) + (o[1] - p[1]).powi(2) + (o[2] - p[2]).powi(2))
+                                .sqrt(),
+                        );
+                    }
+                }
+                let (pose, trans) = truth(t, phase);
+                FittedFrame { pose, trans, marker_rms_m: 0.001 }
+            })
+            .collect();
+        self.errors.lock().unwrap().push((take_id.to_string(), errs));
+        Ok(BodyTrack { betas: vec![0.0; 10], frames })
+    }
+}
+
+/// Every file under `dir` with its bytes and modification time.
+pub fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>, std::time::SystemTime)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let mtime = std::fs::metadata(&p).unwrap().modified().unwrap();
+                out.push((p.clone(), std::fs::read(&p).unwrap(), mtime));
+            }
+        }
+    }
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
+}

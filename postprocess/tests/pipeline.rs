@@ -1,0 +1,348 @@
+//! The pipeline end to end on takes made from known body motion: what the store holds (frames
+//! against forward kinematics of the known motion, clips against the advances, mirrored
+//! copies), that a rerun is a no-op, that a changed take alone is redone, that a corrupted take
+//! is reported while the others are processed, and that real clients (pyarrow, DuckDB) read
+//! the store as documented (`scripts/check-store.py`, skipped when Python lacks them).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::path::Path;
+
+use common::{Oracle, TakeSpec, snapshot, truth, write_take};
+use lingo_body::{BodyModel, BodyParams, MarkerLayout, select_motion_joints};
+use lingo_postprocess::mirror::{marker_mirror_map, mirror_clip, mirror_frame};
+use lingo_postprocess::pipeline::{MarkerFitter, Pipeline, Settings, Shard, TakeStatus};
+use lingo_postprocess::reader::Store;
+use lingo_schemas::{GoalKind, Hand, Stage};
+
+fn run(
+    takes: &Path,
+    store: &Path,
+    oracle: &Oracle,
+    jobs: usize,
+) -> lingo_postprocess::pipeline::RunReport {
+    let p = Pipeline::new(store, Settings::default(), oracle, MarkerLayout::builtin().clone());
+    p.run(takes, Shard::ALL, jobs, false).unwrap()
+}
+
+#[test]
+fn store_holds_the_known_motion_clips_and_mirrors_and_a_rerun_is_a_noop() {
+    let dir = tempfile::tempdir().unwrap();
+    let takes = dir.path().join("takes");
+    let store = dir.path().join("store");
+    let specs = [TakeSpec::standard("t-a", 0.0), TakeSpec::standard("t-b", 1.3)];
+    for s in &specs {
+        write_take(&takes, s);
+    }
+    let oracle = Oracle::new(&specs);
+    let report = run(&takes, &store, &oracle, 2);
+    assert_eq!((report.processed, report.skipped, report.failed), (2, 0, 0), "{}", report.table());
+    let t = &report.takes[0];
+    // 480 source frames at 120 Hz span 3.99 s: 120 store frames
+    assert_eq!((t.source_frames, t.frames, t.clips), (480, 120, 4));
+    assert_eq!(t.cleanup.spikes, 1, "{:?}", t.cleanup);
+    assert!(
+        t.cleanup.gaps_filled >= 2
+            && t.cleanup.spline_samples >= 6
+            && t.cleanup.rigid_samples >= 120,
+        "{:?}",
+        t.cleanup
+    );
+
+    // The markers the solver saw are the known markers in the canonical world.
+    for (take, errs) in oracle.errors.lock().unwrap().iter() {
+        let mut e = errs.clone();
+        e.sort_by(f64::total_cmp);
+        let median = e[e.len() / 2];
+        let max = e[e.len() - 1];
+        assert!(median < 1e-6 && max < 0.03, "{take}: marker error median {median} m, max {max} m");
+    }
+
+    let s = Store::open(&store).unwrap();
+    assert_eq!(s.manifest().stats.takes, 2);
+    assert_eq!(s.manifest().stats.frame_rows, 2 * 2 * 120);
+    let clips = s.clips().unwrap();
+    assert_eq!(clips.len(), 2 * 2 * 4);
+
+    // Frames against forward kinematics of the known motion.
+    let model = BodyModel::builtin();
+    let mut ws = model.workspace();
+    let frames = s.take_frames("t-b", false).unwrap();
+    assert_eq!(frames.len(), 120);
+    for f in frames.iter() {
+        let t = f64::from(f.frame_index) / 30.0;
+        assert!((f.time_s - t).abs() < 1e-12);
+        let (pose, trans) = truth(t, 1.3);
+        model
+            .pose_joints_into(&BodyParams { betas: &[0.0; 10], pose: &pose, trans }, &mut ws)
+            .unwrap();
+        let expected = select_motion_joints(ws.joints()).unwrap();
+        for (j, (a, b)) in f.joints.iter().zip(expected).enumerate() {
+            let d = ((f64::from(a[0]) - b[0]).powi(2)
+                + (f64::from(a[1]) - b[1]).powi(2)
+                + (f64::from(a[2]) - b[2]).powi(2))
+            .sqrt();
+            assert!(d < 1e-5, "frame {} joint {j}: {d} m", f.frame_index);
+        }
+        assert_eq!(f.marker_flags.len(), 43);
+        assert_eq!(f.objects.len(), frames[0].objects.len());
+    }
+    let cup = frames[0].objects.iter().position(|o| o.object_id == "cup_0").expect("cup_0 stored");
+    // Marker flags of the spline gap (source frames 100..106 = store frames 25..27).
+    assert!(frames[26].marker_flags[5] & lingo_postprocess::cleanup::FLAG_SPLINE != 0);
+    assert!(frames[60].marker_flags[10] & lingo_postprocess::cleanup::FLAG_RIGID != 0);
+    assert_eq!(frames[100].marker_flags[10], 0);
+
+    // Clips: advance to advance, stage and goal by motion type, text variants, the grasp.
+    let originals: Vec<_> = clips.iter().filter(|c| c.take_id == "t-b" && !c.mirrored).collect();
+    let ranges: Vec<(u32, u32)> = originals.iter().map(|c| (c.start_frame, c.end_frame)).collect();
+    assert_eq!(ranges, vec![(0, 36), (36, 60), (60, 90), (90, 120)]);
+    let stages: Vec<(Stage, GoalKind)> = originals.iter().map(|c| (c.stage, c.goal_kind)).collect();
+    assert_eq!(
+        stages,
+        vec![
+            (Stage::Locomotion, GoalKind::Pelvis),
+            (Stage::Grasp, GoalKind::Hand),
+            (Stage::Interaction, GoalKind::None),
+            (Stage::Release, GoalKind::Hand),
+        ]
+    );
+    // walk goal: the pelvis at the clip's last frame
+    let last = &frames[35];
+    let g = originals[0].goal.unwrap();
+    assert!(
+        (0..3).all(|c| (g[c] - last.joints[0][c]).abs() < 1e-6),
+        "{g:?} vs {:?}",
+        last.joints[0]
+    );
+    let grasp = originals[1];
+    assert_eq!((grasp.hand, grasp.object_id.as_deref()), (Some(Hand::Right), Some("cup_0")));
+    // independently: the frame within 0.5 s (15 frames) of the grasp mark (frame 45) where the
+    // right index finger (joint 40) of the known motion is closest to the cup's rest position
+    let rest = frames[0].objects[cup].translation.map(f64::from);
+    let mut dist = |k: usize| {
+        let (pose, trans) = truth(k as f64 / 30.0, 1.3);
+        model
+            .pose_joints_into(&BodyParams { betas: &[0.0; 10], pose: &pose, trans }, &mut ws)
+            .unwrap();
+        let p = ws.joints()[40];
+        (0..3).map(|c| (p[c] - rest[c]).powi(2)).sum::<f64>()
+    };
+    let d: Vec<f64> = (30..=60).map(&mut dist).collect();
+    let closest = 30 + (0..d.len()).min_by(|&a, &b| d[a].total_cmp(&d[b])).unwrap();
+    assert_eq!(grasp.hand_contact_frame, Some(closest.clamp(36, 59) as u32));
+    let contact = closest as u32;
+    assert_eq!(originals[2].hand, Some(Hand::Right), "drinking holds the cup");
+    assert!(originals.iter().all(|c| !c.text_variants.is_empty()));
+    // the cup follows the right hand while held and rests before and after
+    assert!(
+        !frames[contact as usize - 1].contact_right && frames[contact as usize].contact_right,
+        "held from the closest frame {contact}"
+    );
+    assert!(
+        frames[104].contact_right && !frames[105].contact_right,
+        "released at 3.5 s = frame 105"
+    );
+    assert_eq!(
+        frames[0].objects[cup].translation,
+        frames[contact as usize - 1].objects[cup].translation
+    );
+    assert_eq!(frames[110].objects[cup].translation, frames[119].objects[cup].translation);
+    assert_ne!(frames[60].objects[cup].translation, frames[0].objects[cup].translation);
+    let others: Vec<usize> = (0..frames[0].objects.len()).filter(|&o| o != cup).collect();
+    for o in others {
+        assert_eq!(frames[0].objects[o], frames[119].objects[o], "objects not grasped stay put");
+    }
+
+    // Mirrored copies are the mirror of the originals, and mirroring twice is the identity.
+    let mirrored = s.take_frames("t-b", true).unwrap();
+    let map = marker_mirror_map(
+        &MarkerLayout::builtin().names().iter().map(|n| n.to_string()).collect::<Vec<_>>(),
+    );
+    for (o, m) in frames.iter().zip(mirrored.iter()) {
+        assert_eq!(&mirror_frame(o, &map), m);
+        assert_eq!(&mirror_frame(m, &map), o);
+    }
+    for c in clips.iter().filter(|c| !c.mirrored) {
+        let m = clips.iter().find(|m| m.source_clip_id.as_deref() == Some(&c.clip_id)).unwrap();
+        assert_eq!(&mirror_clip(c), m);
+        assert_eq!(&mirror_clip(m), c);
+        assert!(m.text.contains("left") == c.text.contains("right"));
+    }
+    // A clip's frames and windows come from its take copy.
+    let w = s.clip_windows(originals[2], 10, 5).unwrap();
+    assert_eq!(w.len(), (30 - 10) / 5 + 1);
+    assert_eq!(w[1][0].frame_index, 65);
+
+    // A rerun is a no-op: every take skipped, no file touched.
+    let before = snapshot(&store);
+    let again = run(&takes, &store, &oracle, 1);
+    assert_eq!((again.processed, again.skipped, again.failed), (0, 2, 0));
+    assert_eq!(snapshot(&store), before, "a rerun changed the store");
+
+    // Changing one take redoes that take only.
+    let mut changed = TakeSpec::standard("t-a", 0.0);
+    changed.advances.pop();
+    write_take(&takes, &changed);
+    let third = run(&takes, &store, &oracle, 2);
+    let status: Vec<(String, TakeStatus)> =
+        third.takes.iter().map(|t| (t.take_id.clone(), t.status)).collect();
+    assert_eq!(
+        status,
+        vec![("t-a".into(), TakeStatus::Processed), ("t-b".into(), TakeStatus::Skipped)]
+    );
+    assert_eq!(
+        Store::open(&store).unwrap().clips().unwrap().iter().filter(|c| c.take_id == "t-a").count(),
+        6
+    );
+
+    check_with_python(&store);
+    if let Ok(keep) = std::env::var("LINGO_KEEP_STORE") {
+        copy_dir(&store, Path::new(&keep));
+        println!("store kept in {keep}");
+    }
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let target = to.join(p.file_name().unwrap());
+        if p.is_dir() {
+            copy_dir(&p, &target);
+        } else {
+            std::fs::copy(&p, &target).unwrap();
+        }
+    }
+}
+
+/// Runs `scripts/check-store.py` when python3 with pyarrow and duckdb is present.
+fn check_with_python(store: &Path) {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/check-store.py");
+    let probe =
+        std::process::Command::new("python3").args(["-c", "import pyarrow, duckdb"]).output();
+    if !probe.is_ok_and(|o| o.status.success()) {
+        println!(
+            "SKIPPED: python3 with pyarrow and duckdb not found; scripts/check-store.py not run"
+        );
+        return;
+    }
+    let out = std::process::Command::new("python3").arg(&script).arg(store).output().unwrap();
+    let text =
+        format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "check-store.py failed:\n{text}");
+    println!("{text}");
+}
+
+#[test]
+fn a_corrupted_take_is_reported_and_the_others_are_processed() {
+    let dir = tempfile::tempdir().unwrap();
+    let takes = dir.path().join("takes");
+    let store = dir.path().join("store");
+    let specs = [
+        TakeSpec::standard("c-1", 0.0),
+        TakeSpec::standard("c-2", 0.5),
+        TakeSpec::standard("c-3", 1.0),
+    ];
+    for s in &specs {
+        write_take(&takes, s);
+    }
+    // c-2: markers segment cut in the middle of a batch; c-3: manifest is not JSON
+    let seg = takes.join("c-2").join("markers-000.arrows");
+    let len = std::fs::metadata(&seg).unwrap().len();
+    let f = std::fs::OpenOptions::new().write(true).open(&seg).unwrap();
+    f.set_len(len / 2).unwrap();
+    std::fs::write(takes.join("c-3").join("take.json"), "{ not json").unwrap();
+    let oracle = Oracle::new(&specs);
+    let report = run(&takes, &store, &oracle, 2);
+    assert_eq!((report.processed, report.failed), (1, 2), "{}", report.table());
+    let e2 = report.takes[1].error.as_deref().unwrap();
+    assert!(e2.contains("markers-000.arrows"), "{e2}");
+    let e3 = report.takes[2].error.as_deref().unwrap();
+    assert!(e3.contains("take.json"), "{e3}");
+    assert!(report.table().contains("FAILED"));
+    let s = Store::open(&store).unwrap();
+    assert_eq!(
+        s.manifest().takes.iter().map(|t| t.take_id.as_str()).collect::<Vec<_>>(),
+        vec!["c-1"]
+    );
+    // the failed takes are tried again on the next run (nothing recorded for them)
+    let again = run(&takes, &store, &oracle, 1);
+    assert_eq!((again.skipped, again.failed), (1, 2));
+}
+
+#[test]
+fn shards_split_the_takes() {
+    let dir = tempfile::tempdir().unwrap();
+    let takes = dir.path().join("takes");
+    let specs: Vec<TakeSpec> = (0..3)
+        .map(|k| {
+            let mut s = TakeSpec::standard(&format!("s-{k}"), k as f64);
+            s.frames = 120;
+            s.advances.truncate(1);
+            s.marks.clear();
+            s
+        })
+        .collect();
+    for s in &specs {
+        write_take(&takes, s);
+    }
+    let oracle = Oracle::new(&specs);
+    let mut seen = Vec::new();
+    for i in 0..2 {
+        let store = dir.path().join(format!("store-{i}"));
+        let p =
+            Pipeline::new(&store, Settings::default(), &oracle, MarkerLayout::builtin().clone());
+        let r = p.run(&takes, Shard::parse(&format!("{i}/2")).unwrap(), 1, false).unwrap();
+        seen.extend(r.takes.iter().map(|t| t.take_id.clone()));
+    }
+    seen.sort();
+    assert_eq!(seen, vec!["s-0", "s-1", "s-2"]);
+    assert!(
+        Shard::parse("2/2").is_err() && Shard::parse("1").is_err() && Shard::parse("0/0").is_err()
+    );
+}
+
+/// The real fitter end to end, once it is built (until then this prints why it is skipped).
+#[test]
+fn real_fitter_end_to_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let takes = dir.path().join("takes");
+    let store = dir.path().join("store");
+    let spec = TakeSpec::standard("fit-1", 0.4);
+    write_take(&takes, &spec);
+    let fitter =
+        MarkerFitter::new(None, MarkerLayout::builtin().clone(), Default::default()).unwrap();
+    let p = Pipeline::new(&store, Settings::default(), &fitter, MarkerLayout::builtin().clone());
+    let report = p.run(&takes, Shard::ALL, 1, false).unwrap();
+    let t = &report.takes[0];
+    if t.error.as_deref().is_some_and(|e| e.contains("not built")) {
+        println!("SKIPPED: the body fitter is not built yet ({:?})", t.error);
+        return;
+    }
+    assert_eq!(t.status, TakeStatus::Processed, "{}", report.table());
+    let rms = t.fit_rms_mm_mean.unwrap();
+    assert!(rms < 10.0, "mean marker RMS {rms} mm");
+    let s = Store::open(&store).unwrap();
+    let frames = s.take_frames("fit-1", false).unwrap();
+    let model = BodyModel::builtin();
+    let mut ws = model.workspace();
+    let mut err = Vec::new();
+    for f in frames.iter() {
+        let (pose, trans) = truth(f64::from(f.frame_index) / 30.0, 0.4);
+        model.pose_joints_into(&BodyParams { betas: &[], pose: &pose, trans }, &mut ws).unwrap();
+        let expected = select_motion_joints(ws.joints()).unwrap();
+        for (a, b) in f.joints.iter().zip(expected).take(22) {
+            err.push(
+                ((f64::from(a[0]) - b[0]).powi(2)
+                    + (f64::from(a[1]) - b[1]).powi(2)
+                    + (f64::from(a[2]) - b[2]).powi(2))
+                .sqrt(),
+            );
+        }
+    }
+    let mean = err.iter().sum::<f64>() / err.len() as f64;
+    println!("real fitter: marker RMS {rms:.2} mm, mean body-joint error {:.1} mm", mean * 1000.0);
+    assert!(mean < 0.03, "mean joint error {mean} m");
+}
