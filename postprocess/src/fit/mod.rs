@@ -63,9 +63,12 @@ pub struct FitConfig {
     pub offset_normal_m: f64,
     /// Prior σ of a marker's offset change along the skin.
     pub offset_tangent_m: f64,
-    /// A tracked frame with an RMS above this is also fitted from scratch (the better fit
-    /// is kept).
-    pub restart_rms_m: f64,
+    /// A tracked frame where at least [`FitConfig::restart_markers`] markers are further
+    /// than this from the model is also fitted from scratch (the better fit is kept): one
+    /// loose marker does not restart, a lost limb does.
+    pub restart_distance_m: f64,
+    /// How many markers beyond [`FitConfig::restart_distance_m`] make a restart.
+    pub restart_markers: usize,
 }
 
 impl Default for FitConfig {
@@ -85,7 +88,8 @@ impl Default for FitConfig {
             beta_prior: 1.0,
             offset_normal_m: 0.003,
             offset_tangent_m: 0.02,
-            restart_rms_m: 0.03,
+            restart_distance_m: 0.05,
+            restart_markers: 3,
         }
     }
 }
@@ -316,7 +320,9 @@ impl Fitter {
                 };
                 let mut x = pred;
                 let (mut it, _) = p.solve(&mut x, cfg.max_iterations, &mut self.scratch);
-                if rms(&self.model, &self.shape, &x, &obs) > cfg.restart_rms_m {
+                if far_markers(&self.model, &self.shape, &x, &obs, cfg.restart_distance_m)
+                    >= cfg.restart_markers.max(1)
+                {
                     // lost track (a jump in the data, or a bad local minimum): fit this frame
                     // on its own from the tracked pose and from scratch, keep the better
                     let single = FrameProblem { weights: Weights::single(cfg), target: None, ..p };
@@ -389,17 +395,18 @@ fn predict(prev: &FrameX, prev2: Option<&FrameX>) -> FrameX {
     x
 }
 
-/// Marker RMS of parameters `x`.
-fn rms(model: &MarkerModel, shape: &RestShape, x: &FrameX, obs: &[Option<Vector3<f64>>]) -> f64 {
+/// How many seen markers are further than `limit` from the model posed by `x`.
+fn far_markers(
+    model: &MarkerModel,
+    shape: &RestShape,
+    x: &FrameX,
+    obs: &[Option<Vector3<f64>>],
+    limit: f64,
+) -> usize {
     let mut posed = marker_model::Posed::new();
     model.pose(shape, x, &mut posed);
-    let mut sq = 0.0;
-    let mut n = 0;
-    for (i, o) in obs.iter().enumerate() {
-        if let Some(o) = o {
-            sq += (model.marker(shape, &posed, i) - o).norm_squared();
-            n += 1;
-        }
-    }
-    if n == 0 { 0.0 } else { (sq / n as f64).sqrt() }
+    obs.iter()
+        .enumerate()
+        .filter(|(i, o)| o.is_some_and(|o| (model.marker(shape, &posed, *i) - o).norm() > limit))
+        .count()
 }
