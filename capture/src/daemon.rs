@@ -115,10 +115,13 @@ pub enum MarkerSpec {
         /// The scene.
         scene: Option<String>,
     },
+    /// A VICON DataStream server through the real SDK (cargo feature `vicon`):
+    /// `HOST[:PORT][?mode=pull]`, port 801 and ServerPush by default.
+    Vicon(String),
 }
 
-const MARKER_FORMS: &str =
-    "synthetic[:RATE_HZ] | replay:TAKE_DIR | csm:FILE | c3d:FILE | sim[:SCENE]";
+const MARKER_FORMS: &str = "synthetic[:RATE_HZ] | replay:TAKE_DIR | csm:FILE | c3d:FILE | sim[:SCENE] \
+                            | vicon:HOST[:PORT][?mode=pull]";
 const HEADSET_FORMS: &str = "synthetic | replay:TAKE_DIR | sim | none";
 
 impl FromStr for MarkerSpec {
@@ -141,6 +144,7 @@ impl FromStr for MarkerSpec {
             ("c3d", Some(p)) if !p.is_empty() => Ok(MarkerSpec::C3d(p.into())),
             ("sim", None) => Ok(MarkerSpec::Sim { scene: None }),
             ("sim", Some(s)) if !s.is_empty() => Ok(MarkerSpec::Sim { scene: Some(s.into()) }),
+            ("vicon", Some(h)) if !h.is_empty() => Ok(MarkerSpec::Vicon(h.into())),
             _ => Err(bad()),
         }
     }
@@ -480,7 +484,22 @@ fn open_marker_source(
             let actor = sim.ok_or_else(|| fail("no simulated actor".into()))?;
             Box::new(crate::sim::SimMarkerSource::new(actor.clone()))
         }
+        MarkerSpec::Vicon(host) => open_vicon(host).map_err(fail)?,
     })
+}
+
+#[cfg(feature = "vicon")]
+fn open_vicon(spec: &str) -> Result<Box<dyn MarkerSource>, String> {
+    let cfg = crate::vicon::ViconConfig::parse(spec)?;
+    Ok(Box::new(crate::vicon::ViconMarkerSource::new(cfg)))
+}
+
+#[cfg(not(feature = "vicon"))]
+fn open_vicon(_spec: &str) -> Result<Box<dyn MarkerSource>, String> {
+    Err("this build has no VICON DataStream support; build the SDK with scripts/build-vicon-sdk, \
+         export the VICON_DATASTREAM_SDK_DIR it prints and rebuild with the `vicon` feature \
+         (`cargo build --release -p lingo --features vicon`)"
+        .into())
 }
 
 fn open_headset_source(
@@ -791,6 +810,28 @@ pub async fn run_daemon(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn vicon_spec_parses_and_without_the_feature_says_how_to_enable_it() {
+        assert_eq!(
+            "vicon:10.0.0.5:801?mode=pull".parse::<MarkerSpec>().unwrap(),
+            MarkerSpec::Vicon("10.0.0.5:801?mode=pull".into())
+        );
+        assert!("vicon:".parse::<MarkerSpec>().is_err());
+        let opened = open_marker_source(
+            &DaemonConfig::default(),
+            &MarkerSpec::Vicon("localhost".into()),
+            None,
+        );
+        #[cfg(not(feature = "vicon"))]
+        {
+            let err = opened.err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(err.contains("--features vicon"), "{err}");
+            assert!(err.contains("scripts/build-vicon-sdk"), "{err}");
+        }
+        #[cfg(feature = "vicon")]
+        assert!(opened.is_ok(), "the source opens lazily; it connects in the runner");
+    }
 
     #[test]
     fn specs_parse_and_bad_ones_name_the_forms() {

@@ -77,8 +77,9 @@ pub struct ServeArgs {
     #[arg(long, value_name = "FILE")]
     pub token_file: Option<PathBuf>,
     /// Marker source: sim[:SCENE] (a simulated actor performing a seeded plan; length from
-    /// --synthetic-seconds) | synthetic[:RATE_HZ] | replay:TAKE_DIR | csm:FILE | c3d:FILE
-    /// [default: synthetic:240].
+    /// --synthetic-seconds) | synthetic[:RATE_HZ] | replay:TAKE_DIR | csm:FILE | c3d:FILE |
+    /// vicon:HOST[:PORT][?mode=pull] (a VICON DataStream server, port 801, ServerPush; needs a
+    /// build with --features vicon, e.g. against `lingo vicon-emu`) [default: synthetic:240].
     #[arg(long, value_name = "SPEC")]
     pub markers: Option<String>,
     /// Markers per frame of the synthetic marker source [default: 53].
