@@ -410,3 +410,79 @@ fn far_markers(
         .filter(|(i, o)| o.is_some_and(|o| (model.marker(shape, &posed, *i) - o).norm() > limit))
         .count()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lingo_body::BodyParams;
+
+    /// Markers of the built-in layout on the built-in body at `pose`/`trans`.
+    fn markers(pose: &[f64], trans: [f64; 3]) -> MarkerObs {
+        let body = BodyModel::builtin();
+        let bound = MarkerLayout::builtin().bind(body).unwrap();
+        let mut ws = body.workspace();
+        let mut out = Vec::new();
+        let params = BodyParams { betas: &[], pose, trans };
+        bound.pose_into(body, &params, &mut ws, &mut out).unwrap();
+        out.into_iter().map(Some).collect()
+    }
+
+    fn fitter() -> Fitter {
+        Fitter::new(BodyModel::builtin(), MarkerLayout::builtin(), FitConfig::default()).unwrap()
+    }
+
+    #[test]
+    fn wrong_marker_count_names_the_frame() {
+        let mut f = fitter();
+        let obs = vec![Some([0.0; 3]); 5];
+        match f.fit_frame(&obs, 17) {
+            Err(FitError::MarkerCount { frame: 17, found: 5, expected: 43 }) => {}
+            other => panic!("expected a marker-count error, got {other:?}"),
+        }
+        assert!(f.calibrate(&[obs]).is_err());
+    }
+
+    #[test]
+    fn too_few_markers_hold_the_previous_pose() {
+        let mut pose = vec![0.0; POSE_LEN];
+        pose[3 * 18 + 1] = -0.6;
+        let obs = markers(&pose, [0.2, 0.95, -0.1]);
+        let mut f = fitter();
+        let first = f.fit_frame(&obs, 0).unwrap();
+        assert!(first.fitted);
+        // three markers seen, one of them non-finite: below min_visible
+        let mut sparse: MarkerObs = vec![None; obs.len()];
+        sparse[0] = obs[0];
+        sparse[1] = obs[1];
+        sparse[2] = Some([f64::NAN, 0.0, 0.0]);
+        let held = f.fit_frame(&sparse, 1).unwrap();
+        assert!(!held.fitted);
+        assert_eq!(held.pose, first.pose);
+        assert!(held.marker_residual_m.iter().all(Option::is_none));
+    }
+
+    #[test]
+    fn a_posed_body_is_recovered_from_its_own_markers() {
+        // the layout's own markers at a known pose (no noise): the fit finds the pose
+        let mut pose = vec![0.0; POSE_LEN];
+        pose[1] = 0.7; // turn
+        pose[3 * 4] = 0.6; // left knee
+        pose[3 * 16 + 2] = -0.5; // left shoulder
+        pose[3 * 19 + 1] = 0.8; // right elbow
+        let obs = markers(&pose, [0.3, 0.9, 0.5]);
+        let mut f = fitter();
+        let fit = f.fit_frame(&obs, 0).unwrap();
+        assert!(fit.marker_rms_m < 0.004, "RMS {} m", fit.marker_rms_m);
+        let body = BodyModel::builtin();
+        let mut ws = body.workspace();
+        body.pose_joints_into(
+            &BodyParams { betas: &[], pose: &pose, trans: [0.3, 0.9, 0.5] },
+            &mut ws,
+        )
+        .unwrap();
+        for j in 0..22 {
+            let e: f64 = (0..3).map(|c| (fit.joints[j][c] - ws.joints()[j][c]).powi(2)).sum();
+            assert!(e.sqrt() < 0.02, "joint {j} off by {:.1} mm", e.sqrt() * 1e3);
+        }
+    }
+}
