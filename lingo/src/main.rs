@@ -57,7 +57,8 @@ enum Command {
     Plan(plan_cmd::PlanArgs),
     /// [not built yet] Start the actor, controller or assistant console.
     Console(console_cmd::ConsoleArgs),
-    /// [not built yet] Turn raw takes into the Parquet store (fit, bind, cut, mirror, augment).
+    /// Turn raw takes into the Parquet store: marker clean-up, body fit, objects, clips,
+    /// paraphrases, mirroring (idempotent, resumable, sharded).
     Postprocess(postprocess_cmd::PostprocessArgs),
     /// [not built yet] Train the motion diffusion model and scheduler from a store.
     Train(NotBuilt),

@@ -404,6 +404,8 @@ impl<'a> Pipeline<'a> {
             }
         });
         bar.finish_and_clear();
+        // the staging folder is empty unless a write failed midway
+        let _ = std::fs::remove_dir(self.paths.root.join("_staging"));
         let takes: Vec<TakeReport> =
             results.into_inner().unwrap_or_else(|p| p.into_inner()).into_iter().flatten().collect();
         let manifest = write_manifest(&self.paths, STORE_FPS).map_err(|e| e.to_string())?;
