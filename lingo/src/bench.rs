@@ -16,7 +16,8 @@ use crate::machine::Machine;
 /// Benchmarks: `scene.precompute_grid`, `scene.dual_voxels`, `body.skin_full_mesh`,
 /// `body.skin_full_mesh_dense_correctives`, and `capture.*` (100 markers at 2,000 Hz plus a
 /// 90 Hz headset through the real recorder into a scratch take, at the default 50 ms flush
-/// interval and at 1 ms).
+/// interval and at 1 ms), and `vicon.*` (with `--features vicon`: real-SDK throughput into the
+/// recorder and the latency the SDK path adds at 2,000 Hz, against our DataStream emulator).
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
     /// Run only the benchmarks whose name contains this text (e.g. `capture`, `scene`, `body`).
@@ -194,6 +195,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     }
     if wanted("capture") {
         bench_capture(&machine, args)?;
+    }
+    if wanted("vicon") {
+        #[cfg(feature = "vicon")]
+        crate::bench_vicon::run(&machine, args)?;
+        #[cfg(not(feature = "vicon"))]
+        eprintln!(
+            "bench vicon: skipped (needs a build with --features vicon; see scripts/build-vicon-sdk)"
+        );
     }
     Ok(())
 }

@@ -4,6 +4,8 @@
 //! their help, and exit with an error when run, so that nothing pretends to work.
 
 mod bench;
+#[cfg(feature = "vicon")]
+mod bench_vicon;
 mod body_cmd;
 mod capture_cmd;
 mod console_cmd;
@@ -50,7 +52,8 @@ enum Command {
     /// serve, repair, replay, validate.
     #[command(subcommand)]
     Capture(capture_cmd::CaptureCommand),
-    /// [not built yet] Serve a VICON DataStream emulator from a take, C3D or CSM file.
+    /// Serve a VICON DataStream emulator (the real SDK connects to it) from a take, a C3D or
+    /// CSM file or the synthetic stream, with injected occlusions, drops, latency, disconnects.
     ViconEmu(vicon_emu_cmd::ViconEmuArgs),
     /// Plan instruction sequences (Markov chain, balanced motion types) or decompose a complex
     /// instruction into stages.
