@@ -3,8 +3,9 @@
 //! Today that is the body (summary, SMPL-X-layout export, a seated pose placed in the room),
 //! the scene (summary, occupancy precompute, dual voxel grids for a walk and for sitting, a walk
 //! planned with A*), a Markov-chain plan, and a short simulated capture session (the
-//! simulated actor performing the planned instructions in the room) that is then validated.
-//! Later stages (post-processing, training, synthesis) join as they are built.
+//! simulated actor performing the planned instructions in the room) that is then validated
+//! and post-processed into a Parquet store. Later stages (training, synthesis) join as they
+//! are built.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -162,14 +163,80 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         "a simulated 10 s session of the planned instructions (Arrow IPC segments + take.json)",
     ));
 
+    // 7. Post-processing: the recorded takes into the Parquet store, then a summary of it.
+    let store = out.join("store");
+    postprocess_demo(&takes, &store)?;
+    written.push((
+        store,
+        "the Parquet store (frames and clips, Hive layout; see postprocess/STORE.md)",
+    ));
+
     println!("\nOutputs in {}:", out.display());
     for (path, what) in &written {
         println!("  {:<40} {what}", display_rel(path, out));
     }
     println!(
         "\nNot built yet (later work): VICON/OpenXR bridges, consoles, \
-         post-processing, training, synthesis."
+         training, synthesis."
     );
+    Ok(())
+}
+
+/// Post-processes every take under `takes` into `store` and prints what the store holds.
+fn postprocess_demo(takes: &Path, store: &Path) -> Result<()> {
+    let args = crate::postprocess_cmd::PostprocessArgs {
+        takes: takes.to_path_buf(),
+        out: store.to_path_buf(),
+        jobs: 1,
+        shard: "0/1".into(),
+        body_model: None,
+        report: None,
+        variants: 4,
+        chat: false,
+        no_mirror: false,
+    };
+    let t = Instant::now();
+    let report = crate::postprocess_cmd::process(&args, false)?;
+    println!(
+        "\n[postprocess] {} takes in {:.1} s: {} processed, {} unchanged (skipped), {} failed",
+        report.takes.len(),
+        t.elapsed().as_secs_f64(),
+        report.processed,
+        report.skipped,
+        report.failed
+    );
+    print!("{}", report.table());
+    for take in &report.takes {
+        for w in take.warnings.iter().take(4) {
+            println!("[postprocess] {}: {w}", take.take_id);
+        }
+    }
+    let opened = lingo_postprocess::reader::Store::open(store)
+        .with_context(|| format!("opening the store {}", store.display()))?;
+    let stats = &opened.manifest().stats;
+    println!(
+        "[store] {}: {} takes, {} scenes, {} frame rows and {} clip rows (with mirrored copies), {:.1} min of motion at 30 fps",
+        store.display(),
+        stats.takes,
+        stats.scenes,
+        stats.frame_rows,
+        stats.clip_rows,
+        stats.hours * 60.0
+    );
+    let clips = opened.clips().context("reading the store's clips")?;
+    for c in clips.iter().filter(|c| !c.mirrored).take(6) {
+        println!(
+            "  {} frames {:>4}..{:<4} {:<11} goal {:<6} '{}' (e.g. '{}')",
+            c.clip_id,
+            c.start_frame,
+            c.end_frame,
+            c.stage.as_str(),
+            c.goal_kind.as_str(),
+            c.text,
+            c.text_variants.first().map_or("-", String::as_str)
+        );
+    }
+    anyhow::ensure!(report.failed == 0, "{} demo takes failed to post-process", report.failed);
     Ok(())
 }
 
