@@ -109,9 +109,7 @@ fn short_clip(
 fn mean_joint_error(fits: &[lingo_postprocess::fit::FrameFit], truth: &[Vec<[f64; 3]>]) -> f64 {
     let mut e = Vec::new();
     for (fit, t) in fits.iter().zip(truth) {
-        for j in 0..22 {
-            e.push(dist(fit.joints[j], t[j]));
-        }
+        e.extend(fit.joints.iter().zip(t).take(22).map(|(a, b)| dist(*a, *b)));
     }
     e.iter().sum::<f64>() / e.len() as f64
 }
