@@ -31,8 +31,11 @@ pub enum FramesError {
         /// Subject names in the data.
         subjects: Vec<String>,
     },
-    /// The take is too long for a frame grid (frame numbers span too far).
-    #[error("frame numbers span {span} frames, more than the {max} a take may hold")]
+    /// Frame numbers span far more frames than the take holds (or than a take may hold).
+    #[error(
+        "frame numbers span {span} frames, more than {max} (4 x the frames recorded + 1,200, \
+         at most 10,000,000): the frame numbering is broken"
+    )]
     TooLong {
         /// Span found.
         span: u64,
@@ -156,8 +159,10 @@ impl MarkerTrack {
         let base = first.frame_number;
         let last = frames.iter().map(|f| f.frame_number).max().unwrap_or(base);
         let span = u64::from(last.saturating_sub(base)) + 1;
-        if span > MAX_GRID_FRAMES {
-            return Err(FramesError::TooLong { span, max: MAX_GRID_FRAMES });
+        // a grid mostly made of missing frames means broken frame numbers, not a long take
+        let max = MAX_GRID_FRAMES.min(4 * frames.len() as u64 + 1200);
+        if span > max {
+            return Err(FramesError::TooLong { span, max });
         }
         let n = span as usize;
         let mut grid: Vec<MarkerObs> = vec![vec![None; names.len()]; n];
@@ -341,4 +346,65 @@ pub fn pose_joints(
         joints: ws.joints().to_vec(),
         rotations: ws.joint_transforms().iter().map(|t| t.rot).collect(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn calibration(q: [f64; 4], t: [f64; 3]) -> Calibration {
+        Calibration {
+            rotation_xyzw: q,
+            translation_m: t,
+            scale: 1.0,
+            rms_residual_m: 0.0,
+            calibrated_unix_ns: 0,
+        }
+    }
+
+    #[test]
+    fn calibration_inverts_stage_to_vicon_and_the_default_is_the_axis_turn() {
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        // +90° about x maps stage (Y up) to VICON (Z up): (x, y, z) -> (x, -z, y)
+        let turn = [h, 0.0, 0.0, h];
+        let t = [0.1, -0.2, 0.3];
+        let w = WorldTransform::new(Some(&calibration(turn, t)));
+        let p = [0.4, 1.5, -2.0];
+        let vicon_mm = [(p[0] + t[0]) * 1000.0, (-p[2] + t[1]) * 1000.0, (p[1] + t[2]) * 1000.0];
+        let back = w.apply(vicon_mm);
+        assert!((0..3).all(|c| (back[c] - p[c]).abs() < 1e-12), "{back:?}");
+        let fixed = WorldTransform::new(None).apply([p[0] * 1000.0, -p[2] * 1000.0, p[1] * 1000.0]);
+        assert!((0..3).all(|c| (fixed[c] - p[c]).abs() < 1e-12), "{fixed:?}");
+    }
+
+    #[test]
+    fn resampling_interpolates_and_event_times_follow_capture_stamps() {
+        // one marker moving 1 m/s along x at 120 Hz, missing at frame 6
+        let mut frames: Vec<MarkerObs> =
+            (0..13).map(|k| vec![Some([k as f64 / 120.0, 0.0, 0.0])]).collect();
+        frames[6][0] = None;
+        let flags = vec![vec![0u8]; 13];
+        let (out, _) = resample_markers(&frames, &flags, 120.0, 30.0);
+        assert_eq!(out.len(), 4); // 0.1 s -> frames at 0, 1/30, 2/30, 3/30
+        for (k, o) in out.iter().enumerate() {
+            if k != 2 {
+                let x = o[0].expect("seen")[0];
+                assert!((x - k as f64 / 30.0).abs() < 1e-12);
+            }
+        }
+        let track = MarkerTrack {
+            rate_hz: 120.0,
+            first_frame_number: 0,
+            frames: frames.clone(),
+            capture_ns: (0..13).map(|k| Some(1_000 + k * 1_000_000)).collect(),
+            names: vec!["A".into()],
+            warnings: vec![],
+        };
+        assert!((track.time_of_host_ns(1_000 + 6_500_000) - 6.5 / 120.0).abs() < 1e-12);
+        assert_eq!(track.time_of_host_ns(0), 0.0);
+        assert_eq!(track.time_of_host_ns(i64::MAX), 12.0 / 120.0);
+        assert_eq!(store_frame_of(0.049, 30.0, 4), 1);
+        assert_eq!(store_frame_of(f64::NAN, 30.0, 4), 0);
+        assert_eq!(store_frame_of(99.0, 30.0, 4), 3);
+    }
 }
