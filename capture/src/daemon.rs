@@ -122,7 +122,7 @@ pub enum MarkerSpec {
 
 const MARKER_FORMS: &str = "synthetic[:RATE_HZ] | replay:TAKE_DIR | csm:FILE | c3d:FILE | sim[:SCENE] \
                             | vicon:HOST[:PORT][?mode=pull]";
-const HEADSET_FORMS: &str = "synthetic | replay:TAKE_DIR | sim | none";
+const HEADSET_FORMS: &str = "synthetic | replay:TAKE_DIR | sim | openxr[:RATE_HZ] | none";
 
 impl FromStr for MarkerSpec {
     type Err = DaemonError;
@@ -159,6 +159,12 @@ pub enum HeadsetSpec {
     Replay(PathBuf),
     /// The simulated actor's head (the scene of the `sim` marker source).
     Sim,
+    /// An OpenXR runtime through the Khronos loader (cargo feature `openxr`), VIEW in STAGE
+    /// at this rate (Hz, 90 by default).
+    OpenXr {
+        /// Sampling rate, Hz.
+        rate_hz: f64,
+    },
     /// No headset.
     None,
 }
@@ -171,6 +177,10 @@ impl FromStr for HeadsetSpec {
             None if spec == "none" => Ok(HeadsetSpec::None),
             None if spec == "sim" => Ok(HeadsetSpec::Sim),
             Some(("replay", p)) if !p.is_empty() => Ok(HeadsetSpec::Replay(p.into())),
+            None if spec == "openxr" => Ok(HeadsetSpec::OpenXr { rate_hz: 90.0 }),
+            Some(("openxr", r)) if r.parse::<f64>().is_ok_and(|r| r.is_finite() && r > 0.0) => {
+                Ok(HeadsetSpec::OpenXr { rate_hz: r.parse().unwrap_or(90.0) })
+            }
             _ => Err(DaemonError::BadSpec {
                 what: "headset",
                 spec: spec.into(),
@@ -245,7 +255,7 @@ pub struct DaemonConfig {
     /// Length of the synthetic streams, s (`None`: endless); with `exit_when_sources_end` and
     /// `auto_take` this records a take of exactly `rate × seconds` frames (demo, tests).
     pub synthetic_seconds: Option<f64>,
-    /// Headset source: `synthetic`, `replay:TAKE` or `none`.
+    /// Headset source: `synthetic`, `replay:TAKE`, `sim`, `openxr[:RATE_HZ]` or `none`.
     pub headset: String,
     /// Replay speed: `1` (real time), any factor `N`, or `max` (as fast as possible).
     pub replay_speed: String,
@@ -534,7 +544,22 @@ fn open_headset_source(
             let actor = sim.ok_or_else(|| fail("no simulated actor".into()))?;
             Some(Box::new(crate::sim::SimHeadsetSource::new(actor.clone())))
         }
+        HeadsetSpec::OpenXr { rate_hz } => Some(open_openxr(*rate_hz).map_err(fail)?),
     })
+}
+
+#[cfg(feature = "openxr")]
+fn open_openxr(rate_hz: f64) -> Result<Box<dyn HeadsetSource>, String> {
+    let cfg = crate::openxr::OpenXrConfig { rate_hz, ..crate::openxr::OpenXrConfig::default() };
+    Ok(Box::new(crate::openxr::OpenXrHeadset::new(cfg)))
+}
+
+#[cfg(not(feature = "openxr"))]
+fn open_openxr(_rate_hz: f64) -> Result<Box<dyn HeadsetSource>, String> {
+    Err("this build has no OpenXR support; rebuild with the `openxr` feature \
+         (`cargo build --release -p lingo --features openxr`) and install the loader \
+         (Debian: apt-get install libopenxr-loader1)"
+        .into())
 }
 
 fn sink_for(

@@ -5,12 +5,15 @@
 //! everything here runs on replayed, imported or synthetic sources behind the same traits.
 
 pub mod align;
+pub mod calibrate;
 pub mod clock;
 pub mod control;
 pub mod daemon;
 pub mod emulator;
 pub mod hub;
 pub mod live;
+#[cfg(feature = "openxr")]
+pub mod openxr;
 pub mod recorder;
 pub mod repair;
 pub mod session;

@@ -56,6 +56,17 @@ fn thomas_fechten_is_fitted_with_the_builtin_body() {
         .collect();
     println!("per-marker RMS (mm): {}", table.join(", "));
 
+    // the store's rate: every 4th frame (30 fps), as the pipeline fits after resampling
+    let sub: Vec<_> = csm.frames.iter().step_by(4).cloned().collect();
+    let fits30 = fitter.fit_sequence(&sub).expect("fit at 30 fps");
+    let r30: Vec<f64> =
+        fits30.iter().flat_map(|f| f.marker_residual_m.iter().flatten().copied()).collect();
+    println!(
+        "at 30 fps: {} frames, marker RMS {:.2} mm overall",
+        fits30.len(),
+        fit_support::rms(&r30) * 1e3
+    );
+
     let dir = match std::env::var_os("LINGO_FIT_SHEET_DIR") {
         Some(d) => std::path::PathBuf::from(d),
         None => std::env::temp_dir().join("lingo-fit-sheet"),

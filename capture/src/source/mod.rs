@@ -14,7 +14,7 @@ pub mod replay;
 pub mod runner;
 pub mod synthetic;
 
-use lingo_schemas::{HeadsetSample, SourceInfo, ViconFrame};
+use lingo_schemas::{EventKind, HeadsetSample, SourceInfo, ViconFrame};
 
 use crate::clock::HostClock;
 
@@ -69,4 +69,10 @@ pub trait HeadsetSource: Send {
     fn connect(&mut self, clock: &HostClock) -> Result<(), SourceError>;
     /// Blocks until the next sample, stamped on `clock`; `Ok(None)` at the end of the stream.
     fn next_sample(&mut self, clock: &HostClock) -> Result<Option<HeadsetSample>, SourceError>;
+    /// Status events the source noticed since the last call (tracking-flag changes, runtime
+    /// session states); the runner records them after each connect and each sample. Sources
+    /// with nothing to say keep the default, which returns none.
+    fn take_events(&mut self) -> Vec<EventKind> {
+        Vec::new()
+    }
 }

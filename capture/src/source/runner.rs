@@ -82,6 +82,10 @@ trait Pull: Send {
     fn info(&self) -> SourceInfo;
     fn connect(&mut self, clock: &HostClock) -> Result<(), SourceError>;
     fn pull(&mut self, clock: &HostClock) -> Result<Option<SourceOutput>, SourceError>;
+    /// Status events the source noticed itself (none for marker sources).
+    fn events(&mut self) -> Vec<EventKind> {
+        Vec::new()
+    }
 }
 
 struct MarkerPull(Box<dyn MarkerSource>);
@@ -108,6 +112,9 @@ impl Pull for HeadsetPull {
     }
     fn pull(&mut self, clock: &HostClock) -> Result<Option<SourceOutput>, SourceError> {
         Ok(self.0.next_sample(clock)?.map(SourceOutput::Headset))
+    }
+    fn events(&mut self) -> Vec<EventKind> {
+        self.0.take_events()
     }
 }
 
@@ -219,7 +226,9 @@ impl Runner {
             if self.stopped() {
                 return;
             }
-            match self.source.connect(clock) {
+            let connected = self.source.connect(clock);
+            self.forward_events(sink);
+            match connected {
                 Ok(()) => {
                     self.last_receive_ns = None;
                     tracing::info!(source = %self.name, "source up");
@@ -251,7 +260,9 @@ impl Runner {
                     sink(self.down("stopped".into()));
                     return;
                 }
-                match self.source.pull(clock) {
+                let pulled = self.source.pull(clock);
+                self.forward_events(sink);
+                match pulled {
                     Ok(Some(item)) => {
                         self.check(&item, sink);
                         sink(item);
@@ -278,6 +289,13 @@ impl Runner {
                     }
                 }
             }
+        }
+    }
+
+    /// Hands the events the source noticed itself to the sink.
+    fn forward_events(&mut self, sink: &mut dyn FnMut(SourceOutput)) {
+        for kind in self.source.events() {
+            sink(SourceOutput::Status(kind));
         }
     }
 
