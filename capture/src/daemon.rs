@@ -19,7 +19,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use lingo_planner::{Planner, ScriptedPlanner};
-use lingo_schemas::control::SourceStatus;
+use lingo_schemas::control::{LiveMarker, LivePose, LiveView, SourceStatus};
 use lingo_schemas::{EventKind, ServerMessage, SourceInfo};
 use serde::{Deserialize, Serialize};
 use tokio::sync::{broadcast, watch};
@@ -415,6 +415,7 @@ pub struct Daemon {
     stop_server: watch::Sender<bool>,
     server: tokio::task::JoinHandle<()>,
     exit_when_sources_end: bool,
+    marker_frame: String,
 }
 
 /// Frames of a synthetic stream lasting `seconds` at `rate_hz` (rounded to the nearest).
@@ -606,6 +607,7 @@ impl Daemon {
         let token_file = cfg.token_path();
         tokens.write_file(&token_file)?;
 
+        let marker_frame = markers.info().frame;
         let mut infos: Vec<SourceInfo> = vec![markers.info()];
         if let Some(h) = &headset {
             infos.push(h.info());
@@ -681,6 +683,7 @@ impl Daemon {
             stop_server,
             server,
             exit_when_sources_end: cfg.exit_when_sources_end,
+            marker_frame,
         })
     }
 
@@ -722,7 +725,7 @@ impl Daemon {
     }
 
     /// The status report now (sources with their rates over `rates`).
-    fn status(&self, rates: &[f64]) -> ServerMessage {
+    fn status(&self, rates: &[f64], live: Option<Box<LiveView>>) -> ServerMessage {
         let session = lock(&self.session);
         let (take, recorder) = session.status();
         ServerMessage::Status(lingo_schemas::control::StatusReport {
@@ -738,6 +741,8 @@ impl Daemon {
             instruction: session.current_instruction().cloned(),
             calibration: None,
             clients: self.shared.clients.load(Ordering::Relaxed),
+            instructions_total: session.instructions_total(),
+            live,
         })
     }
 
@@ -752,6 +757,9 @@ impl Daemon {
         ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         // (host time, received count) per source over the last second, for the rates.
         let mut history: Vec<VecDeque<(i64, u64)>> = vec![VecDeque::new(); self.sources.len()];
+        // The newest frame and pose, for the consoles' top-down views.
+        let mut live_rx = self.subscribe_live();
+        let mut live = LiveTracker::new(self.marker_frame.clone());
         loop {
             tokio::select! {
                 () = &mut shutdown => break,
@@ -772,7 +780,8 @@ impl Daemon {
                         };
                         rates.push(rate);
                     }
-                    let _ = self.shared.broadcast.send(self.status(&rates));
+                    live.drain(&mut live_rx);
+                    let _ = self.shared.broadcast.send(self.status(&rates, live.view()));
                     if self.exit_when_sources_end
                         && self.sources.iter().all(|s| s.thread.is_finished())
                     {
@@ -807,6 +816,63 @@ impl Daemon {
         let takes = lock(&self.session).finished_takes().to_vec();
         result?;
         Ok(DaemonReport { addr: self.addr, takes, sources: finals })
+    }
+}
+
+/// Keeps the newest marker frame and headset sample of the live stream, for the status
+/// report's [`LiveView`].
+struct LiveTracker {
+    marker_frame: String,
+    frame: Option<Arc<SourceOutput>>,
+    headset: Option<Arc<SourceOutput>>,
+}
+
+impl LiveTracker {
+    fn new(marker_frame: String) -> LiveTracker {
+        LiveTracker { marker_frame, frame: None, headset: None }
+    }
+
+    /// Takes everything queued, keeping the newest of each kind (a lag only skips older ones).
+    fn drain(&mut self, rx: &mut broadcast::Receiver<Arc<SourceOutput>>) {
+        loop {
+            match rx.try_recv() {
+                Ok(item) => match &*item {
+                    SourceOutput::Vicon(_) => self.frame = Some(item),
+                    SourceOutput::Headset(_) => self.headset = Some(item),
+                    SourceOutput::Status(_) => {}
+                },
+                Err(broadcast::error::TryRecvError::Lagged(_)) => continue,
+                Err(_) => break,
+            }
+        }
+    }
+
+    fn view(&self) -> Option<Box<LiveView>> {
+        if self.frame.is_none() && self.headset.is_none() {
+            return None;
+        }
+        let markers = match self.frame.as_deref() {
+            Some(SourceOutput::Vicon(f)) => f
+                .subjects
+                .iter()
+                .flat_map(|s| s.markers.iter())
+                .filter(|m| !m.occluded && m.xyz.iter().all(|c| c.is_finite()))
+                .map(|m| LiveMarker {
+                    name: m.name.clone(),
+                    xyz: [m.xyz[0] as f32, m.xyz[1] as f32, m.xyz[2] as f32],
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
+        let headset = match self.headset.as_deref() {
+            Some(SourceOutput::Headset(h)) => Some(LivePose {
+                position: h.position,
+                orientation_xyzw: h.orientation_xyzw,
+                tracked: h.flags.position_tracked && h.flags.orientation_tracked,
+            }),
+            _ => None,
+        };
+        Some(Box::new(LiveView { marker_frame: self.marker_frame.clone(), markers, headset }))
     }
 }
 

@@ -232,7 +232,11 @@ pub struct Session {
     route: TakeRoute,
     broadcast: broadcast::Sender<ServerMessage>,
     finished: Vec<FinishedTake>,
+    shown: u32,
 }
+
+/// Longest plan whose length the session reports (a longer or endless planner reports none).
+const PLAN_LENGTH_LIMIT: usize = 100_000;
 
 impl Session {
     /// A session with no take running and no instruction shown yet.
@@ -253,7 +257,18 @@ impl Session {
             route,
             broadcast,
             finished: Vec::new(),
+            shown: 0,
         }
+    }
+
+    /// Instructions of the whole plan (shown so far plus still to come), when the planner's
+    /// remaining list is finite and shorter than a limit.
+    pub fn instructions_total(&self) -> Option<u32> {
+        let rest = self.planner.upcoming(PLAN_LENGTH_LIMIT).len();
+        if rest >= PLAN_LENGTH_LIMIT {
+            return None;
+        }
+        u32::try_from(rest).ok().map(|r| r.saturating_add(self.shown))
     }
 
     /// The route frames take to the running take.
@@ -414,6 +429,7 @@ impl Session {
     /// `instruction_shown` by the daemon when a take runs) and broadcasts it.
     pub fn advance(&mut self, host_ns: i64, origin: &str) -> Option<u64> {
         self.current = self.planner.next_instruction();
+        self.shown += u32::from(self.current.is_some());
         let mut event_id = None;
         if let Some(instr) = self.current.clone()
             && self.take.is_some()

@@ -26,10 +26,21 @@ pub struct DemoArgs {
     /// Built-in room or scene path to run in.
     #[arg(long, default_value = builtin::DEFAULT)]
     pub scene: String,
+    /// Instead of the batch demo: start the daemon with the simulated actor and open the
+    /// actor, controller and assistant consoles (same as `lingo console session`).
+    #[arg(long)]
+    pub with_consoles: bool,
 }
 
 /// Runs the demo and prints each step and where its outputs are.
 pub fn run(args: &DemoArgs) -> Result<()> {
+    if args.with_consoles {
+        return crate::console_cmd::run_session(&crate::console_cmd::SessionArgs {
+            scene: args.scene.clone(),
+            takes: args.out.join("takes"),
+            seed: 0,
+        });
+    }
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut written: Vec<(PathBuf, &str)> = Vec::new();

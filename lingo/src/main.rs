@@ -58,7 +58,8 @@ enum Command {
     /// Plan instruction sequences (Markov chain, balanced motion types) or decompose a complex
     /// instruction into stages.
     Plan(plan_cmd::PlanArgs),
-    /// [not built yet] Start the actor, controller or assistant console.
+    /// The actor, controller and assistant consoles (windows), their screenshots, and a
+    /// whole simulated session with the three consoles on one machine.
     Console(console_cmd::ConsoleArgs),
     /// Turn raw takes into the Parquet store: marker clean-up, body fit, objects, clips,
     /// paraphrases, mirroring (idempotent, resumable, sharded).

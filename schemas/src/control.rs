@@ -326,6 +326,46 @@ pub struct StatusReport {
     pub calibration: Option<Calibration>,
     /// Consoles connected now.
     pub clients: u32,
+    /// Instructions the plan holds in all (shown so far plus still to come), when the planner
+    /// can tell; the actor console shows progress as "n of N".
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instructions_total: Option<u32>,
+    /// The newest marker frame and headset pose, for the consoles' top-down views (boxed:
+    /// it is large beside the other fields).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub live: Option<Box<LiveView>>,
+}
+
+/// What the consoles draw of the body: the newest marker frame and headset pose, sent with
+/// each status report (10 Hz), not every frame.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct LiveView {
+    /// The frame of `markers` as the marker source names it (e.g. `vicon_z_up_mm`).
+    pub marker_frame: String,
+    /// Labelled, unoccluded markers of the newest frame, in the source's own units.
+    pub markers: Vec<LiveMarker>,
+    /// The newest headset pose, in stage space (Y up, metres).
+    pub headset: Option<LivePose>,
+}
+
+/// One labelled marker of a [`LiveView`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LiveMarker {
+    /// Marker label (e.g. `LWRA`).
+    pub name: String,
+    /// Position in the source's units and frame.
+    pub xyz: [f32; 3],
+}
+
+/// The headset pose of a [`LiveView`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LivePose {
+    /// Position, stage space, metres.
+    pub position: [f32; 3],
+    /// Orientation quaternion x y z w.
+    pub orientation_xyzw: [f32; 4],
+    /// Whether the runtime reported both position and orientation as tracked.
+    pub tracked: bool,
 }
 
 /// The running take.
@@ -463,6 +503,13 @@ mod tests {
     }
 
     #[test]
+    fn status_without_the_newer_fields_still_parses() {
+        let text = r#"{"host_ns":1,"take":null,"sources":[],"recorder":null,"instruction":null,"calibration":null,"clients":2}"#;
+        let s: StatusReport = serde_json::from_str(text).unwrap();
+        assert_eq!((s.clients, s.instructions_total, s.live), (2, None, None));
+    }
+
+    #[test]
     fn server_messages_round_trip() {
         let instr = Instruction {
             index: 0,
@@ -484,6 +531,16 @@ mod tests {
                 }],
                 recorder: Some(RecorderStatus { frames_written: 2, ..Default::default() }),
                 instruction: Some(instr.clone()),
+                instructions_total: Some(12),
+                live: Some(Box::new(LiveView {
+                    marker_frame: "vicon_z_up_mm".into(),
+                    markers: vec![LiveMarker { name: "LWRA".into(), xyz: [1.0, 2.0, 3.0] }],
+                    headset: Some(LivePose {
+                        position: [0.0, 1.7, 0.0],
+                        orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+                        tracked: true,
+                    }),
+                })),
                 ..Default::default()
             }),
             ServerMessage::Instruction { current: Some(instr.clone()), upcoming: vec![instr] },
