@@ -26,6 +26,7 @@
 
 pub mod bvh;
 pub mod clip;
+pub mod deepmimic;
 pub mod default_body;
 pub mod error;
 mod isosurface;

@@ -9,7 +9,7 @@
 
 use nalgebra::{Matrix3, Rotation3, Unit, UnitQuaternion, Vector3};
 
-use crate::bvh::{Bvh, BvhError, BvhPose};
+use crate::bvh::{Bvh, BvhError};
 use crate::clip::MotionClip;
 use crate::joints::{NUM_JOINTS, POSE_LEN};
 use crate::model::BodyModel;
@@ -85,6 +85,50 @@ pub fn retarget_bvh(bvh: &Bvh, model: &BodyModel) -> Result<MotionClip, BvhError
     retarget_bvh_shaped(bvh, model, &[])
 }
 
+/// Joint positions of a skeleton per frame, under the CMU (cgspeed) joint names of
+/// [`CMU_BONES`] (an End Site is named `<joint>_end`), so that any source skeleton (BVH,
+/// DeepMimic) goes through one bone-direction retargeting.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NamedMotion {
+    /// Source name (file path or stem), used in errors and as the clip name.
+    pub name: String,
+    /// Frames per second.
+    pub fps: f64,
+    /// Joint names, indexing each frame's positions.
+    pub names: Vec<String>,
+    /// World positions (Y up, metres or the source's units) per frame, per name.
+    pub frames: Vec<Vec<[f64; 3]>>,
+    /// Mean leg length (hip to knee to ankle) of the source skeleton, same units.
+    pub leg_length: f64,
+}
+
+impl NamedMotion {
+    /// The joint positions of every frame of a BVH file, with End Sites as `<joint>_end`.
+    pub fn from_bvh(bvh: &Bvh) -> Result<Self, BvhError> {
+        let fail = |reason: String| BvhError::Retarget { file: bvh.name.clone(), reason };
+        let mut names: Vec<String> = bvh.joints.iter().map(|j| j.name.clone()).collect();
+        let ends: Vec<usize> =
+            (0..bvh.joints.len()).filter(|&i| bvh.joints[i].end_site.is_some()).collect();
+        names.extend(ends.iter().map(|&i| format!("{}_end", bvh.joints[i].name)));
+        let off = |n: &str| {
+            bvh.joint_index(n)
+                .map(|i| Vector3::from(bvh.joints[i].offset).norm())
+                .ok_or_else(|| fail(format!("no joint named {n}")))
+        };
+        let leg_length =
+            0.5 * (off("LeftLeg")? + off("LeftFoot")? + off("RightLeg")? + off("RightFoot")?);
+        let mut frames = Vec::with_capacity(bvh.frames.len());
+        for f in 0..bvh.frames.len() {
+            // `f` is in range, so FK succeeds
+            let Some(p) = bvh.pose(f) else { break };
+            let mut row = p.positions.clone();
+            row.extend(ends.iter().map(|&i| p.end_sites[i].unwrap_or(p.positions[i])));
+            frames.push(row);
+        }
+        Ok(NamedMotion { name: bvh.name.clone(), fps: bvh.fps(), names, frames, leg_length })
+    }
+}
+
 /// Retargets a CMU BVH clip to `model` with shape `betas`: one SMPL-X pose and `trans` per
 /// BVH frame, at the BVH's frame rate. Fails (naming the joint) if the file lacks a joint
 /// of [`CMU_BONES`], has no frames, or has a zero-length bone.
@@ -93,10 +137,27 @@ pub fn retarget_bvh_shaped(
     model: &BodyModel,
     betas: &[f64],
 ) -> Result<MotionClip, BvhError> {
-    let file = bvh.name.clone();
-    let fail = |reason: String| BvhError::Retarget { file: file.clone(), reason };
     if bvh.frames.is_empty() {
-        return Err(fail("the MOTION block has no frames".into()));
+        return Err(BvhError::Retarget {
+            file: bvh.name.clone(),
+            reason: "the MOTION block has no frames".into(),
+        });
+    }
+    retarget_named(&NamedMotion::from_bvh(bvh)?, model, betas)
+}
+
+/// Retargets named joint positions (see [`NamedMotion`]) to `model` with shape `betas`, by
+/// bone directions: one SMPL-X pose and `trans` per frame. Fails (naming the joint) if a
+/// joint of [`CMU_BONES`] is missing, there are no frames, or a bone has zero length.
+pub fn retarget_named(
+    motion: &NamedMotion,
+    model: &BodyModel,
+    betas: &[f64],
+) -> Result<MotionClip, BvhError> {
+    let file = motion.name.clone();
+    let fail = |reason: String| BvhError::Retarget { file: file.clone(), reason };
+    if motion.frames.is_empty() {
+        return Err(fail("the motion has no frames".into()));
     }
     let rest = model
         .shaped_joints(betas)
@@ -105,19 +166,19 @@ pub fn retarget_bvh_shaped(
     let parents = model.parents();
 
     // resolve names once
-    let find = |n: &str| bvh.joint_index(n).ok_or_else(|| fail(format!("no joint named {n}")));
+    let find = |n: &str| {
+        motion.names.iter().position(|m| m == n).ok_or_else(|| fail(format!("no joint named {n}")))
+    };
     let mut bones = Vec::with_capacity(CMU_BONES.len());
     for b in &CMU_BONES {
         let from = find(b.bvh_from)?;
         let to = match b.bvh_to {
-            BvhEnd::Joint(n) => End::Joint(find(n)?),
-            BvhEnd::EndSite(n) => {
-                let i = find(n)?;
-                if bvh.joints[i].end_site.is_none() {
-                    return Err(fail(format!("joint {n} has no End Site")));
-                }
-                End::Site(i)
-            }
+            BvhEnd::Joint(n) => find(n)?,
+            BvhEnd::EndSite(n) => motion
+                .names
+                .iter()
+                .position(|m| m.strip_suffix("_end") == Some(n))
+                .ok_or_else(|| fail(format!("joint {n} has no End Site")))?,
         };
         let d0 = rv(b.rest_to) - rv(b.rest_from);
         let d0 = Unit::try_new(d0, 1e-9).ok_or_else(|| {
@@ -127,30 +188,31 @@ pub fn retarget_bvh_shaped(
     }
     let (lhip, rhip, chest) = (find("LeftUpLeg")?, find("RightUpLeg")?, find("Spine1")?);
 
-    // leg-length scale from the BVH's rest offsets and the body's rest joints
-    let off = |n: &str| find(n).map(|i| Vector3::from(bvh.joints[i].offset).norm());
-    let bvh_leg = 0.5 * (off("LeftLeg")? + off("LeftFoot")? + off("RightLeg")? + off("RightFoot")?);
+    // leg-length scale from the source's legs and the body's rest joints
     let body_leg = 0.5
         * ((rv(4) - rv(1)).norm()
             + (rv(7) - rv(4)).norm()
             + (rv(5) - rv(2)).norm()
             + (rv(8) - rv(5)).norm());
-    if bvh_leg <= 1e-9 {
-        return Err(fail(
-            "the legs (LeftLeg, LeftFoot, RightLeg, RightFoot) have zero length".into(),
-        ));
+    if !motion.leg_length.is_finite() || motion.leg_length <= 1e-9 {
+        return Err(fail(format!("the legs have no length ({})", motion.leg_length)));
     }
-    let scale = body_leg / bvh_leg;
+    let scale = body_leg / motion.leg_length;
     let rest_mid = 0.5 * (rv(1) + rv(2));
     let rest_frame = frame(rv(1) - rv(2), rv(9) - rest_mid)
         .ok_or_else(|| fail("body rest hips/spine frame is degenerate".into()))?;
 
-    let mut poses = Vec::with_capacity(bvh.frames.len());
-    let mut trans = Vec::with_capacity(bvh.frames.len());
-    for f in 0..bvh.frames.len() {
-        // `f` is in range, so FK succeeds
-        let Some(p) = bvh.pose(f) else { break };
-        let pv = |i: usize| Vector3::from(p.positions[i]);
+    let mut poses = Vec::with_capacity(motion.frames.len());
+    let mut trans = Vec::with_capacity(motion.frames.len());
+    for (f, row) in motion.frames.iter().enumerate() {
+        if row.len() != motion.names.len() {
+            return Err(fail(format!(
+                "frame {f} has {} positions for {} joints",
+                row.len(),
+                motion.names.len()
+            )));
+        }
+        let pv = |i: usize| Vector3::from(row[i]);
         let mid = 0.5 * (pv(lhip) + pv(rhip));
         let root = frame(pv(lhip) - pv(rhip), pv(chest) - mid)
             .map(|fb| fb * rest_frame.transpose())
@@ -168,7 +230,7 @@ pub fn retarget_bvh_shaped(
                 next += 1;
             }
             if let Some(&(_, d0, from, to)) = bones.get(next).filter(|b| b.0 == j) {
-                let t = end_pos(&p, to) - pv(from);
+                let t = pv(to) - pv(from);
                 if let Some(t) = Unit::try_new(gp.transpose() * t, 1e-12) {
                     r = swing(&d0, &t);
                 }
@@ -187,21 +249,7 @@ pub fn retarget_bvh_shaped(
         poses.push(pose);
         trans.push([t.x, t.y, t.z]);
     }
-    Ok(MotionClip { name: clip_name(&bvh.name), fps: bvh.fps(), poses, trans })
-}
-
-#[derive(Clone, Copy)]
-enum End {
-    Joint(usize),
-    Site(usize),
-}
-
-fn end_pos(p: &BvhPose, e: End) -> Vector3<f64> {
-    match e {
-        End::Joint(i) => Vector3::from(p.positions[i]),
-        // checked at resolution time that this joint has an End Site
-        End::Site(i) => Vector3::from(p.end_sites[i].unwrap_or(p.positions[i])),
-    }
+    Ok(MotionClip { name: clip_name(&motion.name), fps: motion.fps, poses, trans })
 }
 
 /// Orthonormal frame (columns x, y, z) with x along `lateral` and y along `up` made orthogonal.
@@ -286,11 +334,40 @@ pub fn cmu_walk_cycle(
     let (file, start, end) = CMU_WALK;
     let bvh = Bvh::load(dir.as_ref().join(file))?;
     let clip = retarget_bvh_shaped(&bvh, model, betas)?;
+    walk_cycle(&clip, start, end, model, betas)
+}
+
+/// The DeepMimic clip that holds steady walking, and its span (seconds).
+pub const DEEPMIMIC_WALK: (&str, f64, f64) = ("humanoid3d_walk.txt", 0.0, 1.2);
+
+/// The looping walk of the DeepMimic walk clip in `dir` (the `pybullet` wheel's
+/// `pybullet_data/data/motions`), retargeted to `model`; see [`cmu_walk_cycle`].
+pub fn deepmimic_walk_cycle(
+    dir: impl AsRef<std::path::Path>,
+    model: &BodyModel,
+    betas: &[f64],
+) -> Result<WalkCycle, BvhError> {
+    let (file, start, end) = DEEPMIMIC_WALK;
+    let dm = crate::deepmimic::DeepMimicClip::load(dir.as_ref().join(file))?;
+    let clip = retarget_named(&dm.named_motion(), model, betas)?;
+    walk_cycle(&clip, start, end, model, betas)
+}
+
+/// Cuts the best-closing gait cycle (0.8–1.4 s) out of `start..end` of a retarget walk,
+/// in place (facing +Z over the origin), closed and grounded, with the speed that keeps the
+/// feet from sliding.
+pub fn walk_cycle(
+    clip: &MotionClip,
+    start: f64,
+    end: f64,
+    model: &BodyModel,
+    betas: &[f64],
+) -> Result<WalkCycle, BvhError> {
     let span = clip.subclip(start, end + 0.5);
     let moved = span.in_place(0.25);
     let (a, b, loop_cost) =
         moved.clip.best_loop(0.25, end - start, 0.8, 1.4).ok_or_else(|| BvhError::Retarget {
-            file: bvh.name.clone(),
+            file: clip.name.clone(),
             reason: format!("no walk loop in {start}-{end} s"),
         })?;
     let mut cycle = moved.clip.subclip(a, b);
@@ -321,6 +398,10 @@ pub struct MotionLibrary {
     pub turn_left: MotionClip,
     /// The mirror image of `turn_left`: a half turn to the right.
     pub turn_right: MotionClip,
+    /// The DeepMimic clips (walk, run, jump, get-ups, kick, punch, ...), canonical and
+    /// grounded, named by their file stem without `humanoid3d_`; empty until
+    /// [`MotionLibrary::add_deepmimic`].
+    pub deepmimic: Vec<MotionClip>,
 }
 
 impl MotionLibrary {
@@ -349,6 +430,35 @@ impl MotionLibrary {
             .mirrored()
             .map_err(|e| BvhError::Body { file: turn_left.name.clone(), source: Box::new(e) })?;
         turn_right.name = turn_left.name.replace("turn left", "turn right");
-        Ok(Self { walk, stand, turn_right, turn_left })
+        Ok(Self { walk, stand, turn_right, turn_left, deepmimic: Vec::new() })
+    }
+
+    /// Adds the 15 DeepMimic clips of `dir` ([`crate::deepmimic::CLIPS`]), retargeted to
+    /// `model`, canonical (facing +Z over the origin at their first frame) and grounded.
+    pub fn add_deepmimic(
+        &mut self,
+        dir: impl AsRef<std::path::Path>,
+        model: &BodyModel,
+        betas: &[f64],
+    ) -> Result<(), BvhError> {
+        let dir = dir.as_ref();
+        let rest = model
+            .shaped_joints(betas)
+            .map_err(|e| BvhError::Body { file: dir.display().to_string(), source: Box::new(e) })?;
+        let mut clips = Vec::with_capacity(crate::deepmimic::CLIPS.len());
+        for stem in crate::deepmimic::CLIPS {
+            let dm = crate::deepmimic::DeepMimicClip::load(dir.join(format!("{stem}.txt")))?;
+            let mut c = retarget_named(&dm.named_motion(), model, betas)?.canonical(rest[0]);
+            c.name = stem.trim_start_matches("humanoid3d_").to_string();
+            c.ground(model, betas, 4)?;
+            clips.push(c);
+        }
+        self.deepmimic = clips;
+        Ok(())
+    }
+
+    /// A DeepMimic clip of the library by name (`walk`, `getup_faceup`, ...).
+    pub fn deepmimic_clip(&self, name: &str) -> Option<&MotionClip> {
+        self.deepmimic.iter().find(|c| c.name == name)
     }
 }
