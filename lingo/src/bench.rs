@@ -17,7 +17,9 @@ use crate::machine::Machine;
 /// `body.skin_full_mesh_dense_correctives`, and `capture.*` (100 markers at 2,000 Hz plus a
 /// 90 Hz headset through the real recorder into a scratch take, at the default 50 ms flush
 /// interval and at 1 ms), and `vicon.*` (with `--features vicon`: real-SDK throughput into the
-/// recorder and the latency the SDK path adds at 2,000 Hz, against our DataStream emulator).
+/// recorder and the latency the SDK path adds at 2,000 Hz, against our DataStream emulator),
+/// and `fit.*` (SMPL-X fitting of the real `ThomasFechten.csm` capture, 43 markers, with the
+/// built-in body: tracking frames per second and calibration time per actor).
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
     /// Run only the benchmarks whose name contains this text (e.g. `capture`, `scene`, `body`).
@@ -196,6 +198,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     if wanted("capture") {
         bench_capture(&machine, args)?;
     }
+    if wanted("fit.frames_per_second") || wanted("fit.calibration_per_actor") {
+        bench_fit(&machine, budget, &wanted)?;
+    }
     if wanted("vicon") {
         #[cfg(feature = "vicon")]
         crate::bench_vicon::run(&machine, args)?;
@@ -203,6 +208,95 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         eprintln!(
             "bench vicon: skipped (needs a build with --features vicon; see scripts/build-vicon-sdk)"
         );
+    }
+    Ok(())
+}
+
+/// The fitting benchmark (DESIGN.md §6: a 40–60 marker set at ≥ 120 frames/s on one core):
+/// calibration of the actor on `ThomasFechten.csm`, then tracking all 2,439 frames, repeated
+/// for about `budget`. Skipped with a message when the file is missing.
+fn bench_fit(machine: &Machine, budget: Duration, wanted: &dyn Fn(&str) -> bool) -> Result<()> {
+    use lingo_postprocess::fit::{FitConfig, Fitter, MarkerObs};
+    let path = std::path::Path::new("/usr/share/assimp/models/CSM/ThomasFechten.csm");
+    if !path.exists() {
+        eprintln!(
+            "bench fit: skipped ({} is missing: apt-get install assimp-testmodels)",
+            path.display()
+        );
+        return Ok(());
+    }
+    let csm = lingo_capture::source::csm::CsmFile::load(path)?;
+    let table = &csm.table;
+    let nm = table.marker_names.len();
+    // VICON (Z up, mm) to the canonical world (Y up, m)
+    let frames: Vec<MarkerObs> = table
+        .positions
+        .chunks(nm)
+        .map(|row| row.iter().map(|p| p.map(|[x, y, z]| [x / 1e3, z / 1e3, -y / 1e3])).collect())
+        .collect();
+    let model = lingo_body::BodyModel::builtin();
+    let layout = lingo_body::MarkerLayout::builtin();
+    anyhow::ensure!(
+        layout.names() == table.marker_names,
+        "{}: marker order differs from the built-in layout",
+        path.display()
+    );
+    let mut fitter = Fitter::new(model, layout, FitConfig::default())?;
+    let cal = Samples::measure(budget, || {
+        black_box(fitter.calibrate(&frames).ok());
+    });
+    if wanted("fit.calibration_per_actor") {
+        let calibration_frames = fitter.actor().map_or(0, |a| a.calibration_frames.len());
+        let s = Samples(cal.0.iter().map(|ms| ms / 1e3).collect());
+        let fig = Figure {
+            bench: "fit.calibration_per_actor",
+            value: s.quantile(0.5),
+            unit: "s",
+            stat: "median",
+            target: None,
+            met: None,
+            samples: s.0.len(),
+            detail: Some(serde_json::json!({
+                "calibration_frames": calibration_frames,
+                "markers": nm,
+                "model": "built-in",
+                "take": "ThomasFechten.csm",
+            })),
+            machine,
+        };
+        println!("{}", serde_json::to_string(&fig).unwrap_or_default());
+    }
+    if wanted("fit.frames_per_second") {
+        let mut iterations = 0u64;
+        let mut runs = 0u64;
+        let s = Samples::measure(budget, || {
+            if let Ok(fits) = fitter.fit_sequence(black_box(&frames)) {
+                iterations += fits.iter().map(|f| u64::from(f.iterations)).sum::<u64>();
+                runs += 1;
+            }
+        });
+        let n = frames.len() as f64;
+        let fps = n / (s.quantile(0.5) / 1e3);
+        let fig = Figure {
+            bench: "fit.frames_per_second",
+            value: fps,
+            unit: "frames/s",
+            stat: "median over whole-take runs",
+            target: Some(120.0),
+            met: Some(fps >= 120.0),
+            samples: s.0.len(),
+            detail: Some(serde_json::json!({
+                "ms_per_frame": s.quantile(0.5) / n,
+                "frames": frames.len(),
+                "markers": nm,
+                "mean_iterations": iterations as f64 / (n * runs.max(1) as f64),
+                "model": "built-in",
+                "pose_correctives": false,
+                "take": "ThomasFechten.csm",
+            })),
+            machine,
+        };
+        println!("{}", serde_json::to_string(&fig).unwrap_or_default());
     }
     Ok(())
 }
