@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use lingo_body::{BodyModel, MarkerLayout};
 use lingo_scene::spec::Mobility;
-use lingo_schemas::{ClipRow, FrameRow, Hand, Record};
+use lingo_schemas::{ClipRow, FrameRow, Record};
 use serde::Serialize;
 use sha2::{Digest, Sha256};
 
@@ -635,9 +635,4 @@ impl<'a> Pipeline<'a> {
         write_take(&self.paths, &out).map_err(|e| e.to_string())?;
         Ok(TakeStatus::Processed)
     }
-}
-
-/// The hand a clip or binding names, as text (for reports).
-pub fn hand_name(h: Option<Hand>) -> &'static str {
-    h.map_or("-", Hand::as_str)
 }
