@@ -69,8 +69,11 @@ pub fn draw(frames: &[(&MarkerObs, &FrameFit)], parents: &[Option<usize>]) -> Im
     let mut img = Image::new(cols * PANEL_W, 2 * PANEL_H, [40, 40, 44]);
     for (c, (obs, fit)) in frames.iter().enumerate() {
         let Some(pelvis) = fit.joints.first().map(|&p| Vector3::from(p)) else { continue };
-        let r0 =
-            lingo_body::kinematics::axis_angle_to_matrix([fit.pose[0], fit.pose[1], fit.pose[2]]);
+        let root = match fit.pose.get(..3) {
+            Some(r) => [r[0], r[1], r[2]],
+            None => [0.0; 3],
+        };
+        let r0 = lingo_body::kinematics::axis_angle_to_matrix(root);
         let mut fwd = r0 * Vector3::z();
         fwd.y = 0.0;
         let fwd = if fwd.norm() > 1e-6 { fwd.normalize() } else { Vector3::z() };
@@ -130,4 +133,55 @@ pub fn write_png(path: &Path, img: &Image) -> Result<(), SheetError> {
     w.write_image_data(&img.rgb).map_err(enc_err)?;
     w.finish().map_err(enc_err)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn markers_land_where_the_views_put_them() {
+        // actor facing +Z with the pelvis at 1 m; one marker 0.3 m to its left (+X) and
+        // 0.15 m in front (+Z), 0.3 m up
+        let mut joints = vec![[0.0, 1.0, 0.0]; 55];
+        joints[3] = [0.0, 1.1, 0.0];
+        let fit = FrameFit {
+            pose: vec![0.0; 165],
+            trans: [0.0; 3],
+            marker_rms_m: 0.0,
+            marker_residual_m: vec![Some(0.0)],
+            iterations: 1,
+            fitted: true,
+            joints,
+            model_markers: vec![[0.3, 1.3, 0.15]],
+        };
+        let obs: MarkerObs = vec![Some([0.3, 1.3, 0.15])];
+        let parents = lingo_body::BodyModel::builtin().parents().to_vec();
+        let img = draw(&[(&obs, &fit)], &parents);
+        assert_eq!((img.width, img.height), (PANEL_W, 2 * PANEL_H));
+        let red = [230, 50, 50];
+        let cx = PANEL_W as f64 / 2.0;
+        let cy = PANEL_H as f64 * 0.42;
+        let up = (0.3 / M_PER_PX).round();
+        // front view: left of the actor is right in the image
+        let (x, y) = ((cx + (0.3 / M_PER_PX).round()) as usize, (cy - up) as usize);
+        let near = |img: &Image, x: usize, y: usize| {
+            (x - 2..=x + 2).any(|xx| (y - 2..=y + 2).any(|yy| img.pixel(xx, yy) == Some(red)))
+        };
+        assert!(near(&img, x, y), "front view marker not at ({x}, {y})");
+        // side view: forward is right in the image
+        let (x, y) =
+            ((cx + (0.15 / M_PER_PX).round()) as usize, (PANEL_H as f64 + cy - up) as usize);
+        assert!(near(&img, x, y), "side view marker not at ({x}, {y})");
+        // and the pelvis is drawn white at the panel centre
+        assert_eq!(img.pixel(cx as usize, cy as usize), Some([255, 255, 255]));
+    }
+
+    #[test]
+    fn writing_to_a_missing_directory_names_the_file() {
+        let img = Image::new(4, 4, [0, 0, 0]);
+        let path = std::path::Path::new("/nonexistent-dir-for-lingo/sheet.png");
+        let err = write_png(path, &img).unwrap_err().to_string();
+        assert!(err.contains("/nonexistent-dir-for-lingo/sheet.png"), "{err}");
+    }
 }
