@@ -97,3 +97,39 @@ pub fn take_events(events: &[SessionEvent]) -> TakeEvents {
     out.marks.sort_by_key(|m| m.host_ns);
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ev(id: u64, host_ns: i64, kind: EventKind) -> SessionEvent {
+        SessionEvent { id, host_ns, origin: "assistant".into(), kind }
+    }
+
+    fn grasp(hand: Hand, object: &str) -> EventKind {
+        EventKind::Grasp { hand, object_id: object.into() }
+    }
+
+    #[test]
+    fn corrections_undo_retime_and_reassign_marks() {
+        let fix = |corrects, action| EventKind::Correction { corrects, action };
+        let events = vec![
+            ev(1, 100, grasp(Hand::Left, "cup")),
+            ev(2, 200, grasp(Hand::Left, "phone")),
+            ev(3, 300, EventKind::Release { hand: Hand::Left, object_id: "cup".into() }),
+            ev(4, 400, fix(2, CorrectionAction::Undo)),
+            ev(5, 500, fix(1, CorrectionAction::SetHand { hand: Hand::Right })),
+            ev(6, 600, fix(3, CorrectionAction::Retime { host_ns: 50 })),
+            ev(7, 700, fix(3, CorrectionAction::SetHand { hand: Hand::Right })),
+            ev(8, 800, fix(1, CorrectionAction::SetObject { object_id: "mug".into() })),
+            ev(9, 900, fix(42, CorrectionAction::Undo)),
+        ];
+        let t = take_events(&events);
+        let marks: Vec<(i64, bool, Hand, &str)> =
+            t.marks.iter().map(|m| (m.host_ns, m.grasp, m.hand, m.object_id.as_str())).collect();
+        // the release was retimed before the grasp: time order follows the corrected stamps
+        assert_eq!(marks, vec![(50, false, Hand::Right, "cup"), (100, true, Hand::Right, "mug")]);
+        assert_eq!(t.warnings.len(), 1, "{:?}", t.warnings);
+        assert!(t.warnings[0].contains("unknown event 42"));
+    }
+}

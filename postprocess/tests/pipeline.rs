@@ -346,3 +346,20 @@ fn real_fitter_end_to_end() {
     println!("real fitter: marker RMS {rms:.2} mm, mean body-joint error {:.1} mm", mean * 1000.0);
     assert!(mean < 0.03, "mean joint error {mean} m");
 }
+
+#[test]
+fn a_body_model_file_is_loaded_and_part_of_the_settings() {
+    use lingo_postprocess::pipeline::BodySolver;
+    let dir = tempfile::tempdir().unwrap();
+    let npz = dir.path().join("body.npz");
+    BodyModel::builtin().write_npz(&npz).unwrap();
+    let layout = MarkerLayout::builtin().clone();
+    let builtin = MarkerFitter::new(None, layout.clone(), Default::default()).unwrap();
+    let file = MarkerFitter::new(Some(&npz), layout.clone(), Default::default()).unwrap();
+    assert_eq!(file.model().num_vertices(), builtin.model().num_vertices());
+    assert_ne!(file.id(), builtin.id(), "the model file is part of the settings hash");
+    let bad = dir.path().join("bad.npz");
+    std::fs::write(&bad, b"not a zip").unwrap();
+    let e = MarkerFitter::new(Some(&bad), layout, Default::default()).unwrap_err();
+    assert!(e.contains("bad.npz"), "{e}");
+}
