@@ -47,9 +47,12 @@ pub struct FitConfig {
     pub robust_scale_m: f64,
     /// Pose prior σ of each body-joint axis-angle component (towards the rest pose).
     pub pose_prior_rad: f64,
-    /// Smoothness σ of body-joint angles about the constant-velocity prediction.
+    /// Smoothness σ of body-joint angles about the constant-velocity prediction (per frame
+    /// at the rate being fitted: an acceleration bound of σ·rate² rad/s²; the default is
+    /// loose enough for 30 fps, where ThomasFechten fits within 1 mm RMS of 120 Hz).
     pub smooth_rad: f64,
-    /// Smoothness σ of the root translation about its prediction.
+    /// Smoothness σ of the root translation about its prediction (per frame, like
+    /// [`FitConfig::smooth_rad`]).
     pub smooth_trans_m: f64,
     /// Levenberg–Marquardt iterations per tracked frame.
     pub max_iterations: u32,
