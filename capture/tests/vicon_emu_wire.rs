@@ -42,6 +42,17 @@ fn read_blocks(s: &mut TcpStream) -> Vec<(u32, Vec<u8>)> {
     out
 }
 
+/// The next packet that holds any object (the server sends empty heartbeat packets while
+/// no frames flow).
+fn read_objects(s: &mut TcpStream) -> Vec<(u32, Vec<u8>)> {
+    loop {
+        let b = read_blocks(s);
+        if !b.is_empty() {
+            return b;
+        }
+    }
+}
+
 fn send(s: &mut TcpStream, blocks: &[(u32, Vec<u8>)]) {
     let len: usize = blocks.iter().map(|(_, b)| 8 + b.len()).sum();
     let mut p = Vec::new();
@@ -147,7 +158,7 @@ fn hand_rolled_client_pulls_and_streams_the_file() {
     // 2. Ask for objects: the server answers with the static objects at once.
     let want = [ids::STREAM_INFO, ids::SUBJECT_INFO, ids::FRAME_INFO, ids::LABELED_RECONS];
     send(&mut s, &[(ids::OBJECT_ENUMS, enums(&want))]);
-    let statics = read_blocks(&mut s);
+    let statics = read_objects(&mut s);
     let period = statics.iter().find(|(t, _)| *t == ids::STREAM_INFO).expect("stream info");
     assert_eq!(
         i64::from_le_bytes(period.1[..8].try_into().unwrap()),
@@ -161,7 +172,7 @@ fn hand_rolled_client_pulls_and_streams_the_file() {
     // 3. ClientPull: one RequestFrame(false) gives frame id 0, the next gives 1.
     for expect_id in 0..2u32 {
         send(&mut s, &[(ids::REQUEST_FRAME, vec![0])]);
-        let frame = read_blocks(&mut s);
+        let frame = read_objects(&mut s);
         let id = frame.iter().find(|(t, _)| *t == ids::FRAME_INFO).unwrap();
         assert_eq!(u32_at(&id.1, 0), expect_id);
         assert!(

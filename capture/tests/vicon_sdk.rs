@@ -258,6 +258,76 @@ mod real_sdk {
         emu.stop();
     }
 
+    /// A provider whose subject renames its markers from frame 101 on (same count) and loses
+    /// one from frame 151 on.
+    struct Relabel {
+        inner: CsmMarkerSource,
+        served: u64,
+    }
+
+    impl MarkerSource for Relabel {
+        fn info(&self) -> lingo_schemas::SourceInfo {
+            self.inner.info()
+        }
+        fn connect(&mut self, clock: &HostClock) -> Result<(), SourceError> {
+            self.inner.connect(clock)
+        }
+        fn next_frame(&mut self, clock: &HostClock) -> Result<Option<ViconFrame>, SourceError> {
+            let mut f = self.inner.next_frame(clock)?;
+            self.served += 1;
+            if self.served > 100
+                && let Some(f) = f.as_mut()
+            {
+                let s = &mut f.subjects[0];
+                if self.served > 150 {
+                    s.markers.pop();
+                }
+                for m in &mut s.markers {
+                    m.name = format!("{}_v2", m.name);
+                }
+            }
+            Ok(f)
+        }
+    }
+
+    #[test]
+    fn renamed_markers_refresh_the_name_cache() {
+        let Some(file) = csm() else { return };
+        let clock = HostClock::new();
+        let provider =
+            Relabel { inner: CsmMarkerSource::from_file(file.clone(), false), served: 0 };
+        let cfg = EmulatorConfig {
+            rate_hz: Some(1000.0),
+            loop_playback: false,
+            ..EmulatorConfig::default()
+        };
+        let emu = Emulator::start("127.0.0.1:0", Box::new(provider), cfg, clock.clone()).unwrap();
+        let mut src = ViconMarkerSource::new(ViconConfig::new(&emu.local_addr().to_string()));
+        src.connect(&clock).unwrap();
+        let mut numbers = Vec::new();
+        for _ in 0..200 {
+            let f = src.next_frame(&clock).unwrap().unwrap();
+            numbers.push(f.frame_number);
+            let s = &f.subjects[0];
+            let row = file.table.row(f.frame_number as usize - 1).unwrap();
+            if f.frame_number <= 100 {
+                assert_eq!(s.markers.len(), 43, "frame {}", f.frame_number);
+                assert_eq!(s.markers[0].name, file.table.marker_names[0]);
+            } else {
+                let n = if f.frame_number > 150 { 42 } else { 43 };
+                assert_eq!(s.markers.len(), n, "frame {}: the new layout", f.frame_number);
+                assert_eq!(s.markers[0].name, format!("{}_v2", file.table.marker_names[0]));
+            }
+            for (m, e) in s.markers.iter().zip(row) {
+                if let Some(e) = e {
+                    assert!(!m.occluded && (0..3).all(|k| (m.xyz[k] - e[k]).abs() <= 1e-6));
+                }
+            }
+        }
+        assert_eq!(numbers, (1..=200).collect::<Vec<u32>>(), "no frame lost to a layout change");
+        emu.stop();
+    }
+
     #[test]
     fn closed_port_is_a_clear_connection_error() {
         let port = {

@@ -9,7 +9,7 @@ use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use lingo_schemas::ViconFrame;
 
@@ -46,7 +46,7 @@ impl Default for EmulatorConfig {
         EmulatorConfig {
             rate_hz: None,
             faults: Faults::default(),
-            start_delay: Duration::from_millis(50),
+            start_delay: Duration::from_millis(100),
             loop_playback: true,
             max_frames: None,
             queue_frames: 4096,
@@ -121,6 +121,9 @@ struct State {
 }
 
 const LOG_SLOTS: usize = 1 << 16;
+
+/// Longest silence on a connection: an empty packet is sent after it.
+const HEARTBEAT: Duration = Duration::from_millis(10);
 
 struct Shared {
     stop: AtomicBool,
@@ -526,10 +529,14 @@ fn serve_conn(stream: &TcpStream, conn: &Arc<Conn>, shared: &Arc<Shared>) -> std
             .spawn(move || read_client(s, c, sh))?
     };
     let mut sent_layout: Option<Arc<Layout>> = None;
+    let mut last_write = Instant::now();
     let result = loop {
         let (wanted, send_static, frames, pings, closing) = {
             let mut cs = lock(&conn.st);
             loop {
+                // The SDK's reader thread sends its pending object requests only after it
+                // reads a packet; a heartbeat lets them out while no frames flow.
+                let heartbeat = last_write.elapsed() >= HEARTBEAT;
                 let pull_ready = cs.pulls > 0 && !cs.queue.is_empty();
                 if cs.enums_changed
                     || pull_ready
@@ -537,13 +544,14 @@ fn serve_conn(stream: &TcpStream, conn: &Arc<Conn>, shared: &Arc<Shared>) -> std
                     || !cs.pings.is_empty()
                     || cs.closed
                     || cs.kill
+                    || heartbeat
                     || shared.stop.load(Ordering::Relaxed)
                 {
                     break;
                 }
                 cs = conn
                     .cv
-                    .wait_timeout(cs, Duration::from_millis(20))
+                    .wait_timeout(cs, HEARTBEAT)
                     .map(|(g, _)| g)
                     .unwrap_or_else(|p| p.into_inner().0);
             }
@@ -596,6 +604,7 @@ fn serve_conn(stream: &TcpStream, conn: &Arc<Conn>, shared: &Arc<Shared>) -> std
         if let Err(e) = std::io::Write::write_all(&mut out, w.bytes()) {
             break Err(e);
         }
+        last_write = Instant::now();
         if closing {
             break Ok(());
         }

@@ -169,11 +169,31 @@ impl Reader {
         Ok(())
     }
 
-    /// Reads the current frame out of the SDK.
+    /// Reads the current frame out of the SDK, refreshing the name cache first when the
+    /// subject list or a count changed, and again (once) when a cached name is refused (a
+    /// rename that kept the counts).
     fn frame(&mut self, host_receive_ns: i64) -> Result<ViconFrame, ViconError> {
         if !self.names_current()? {
             self.refresh_names()?;
         }
+        match self.read(host_receive_ns) {
+            Err(ViconError::Sdk {
+                code:
+                    ResultCode::InvalidSubjectName
+                    | ResultCode::InvalidMarkerName
+                    | ResultCode::InvalidSegmentName
+                    | ResultCode::InvalidIndex,
+                ..
+            }) => {
+                self.refresh_names()?;
+                self.read(host_receive_ns)
+            }
+            other => other,
+        }
+    }
+
+    /// Reads the current frame with the cached names.
+    fn read(&self, host_receive_ns: i64) -> Result<ViconFrame, ViconError> {
         let cl = &self.client;
         let frame_number = cl.frame_number()?;
         let latency_s = cl.latency_total()?;
