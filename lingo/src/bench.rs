@@ -19,7 +19,9 @@ use crate::machine::Machine;
 /// interval and at 1 ms), and `vicon.*` (with `--features vicon`: real-SDK throughput into the
 /// recorder and the latency the SDK path adds at 2,000 Hz, against our DataStream emulator),
 /// and `fit.*` (SMPL-X fitting of the real `ThomasFechten.csm` capture, 43 markers, with the
-/// built-in body: tracking frames per second and calibration time per actor).
+/// built-in body: tracking frames per second and calibration time per actor), and
+/// `consoles.*` (a console message's ack round trip through a real daemon, and one software
+/// render of a console frame).
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
     /// Run only the benchmarks whose name contains this text (e.g. `capture`, `scene`, `body`).
@@ -208,6 +210,72 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         eprintln!(
             "bench vicon: skipped (needs a build with --features vicon; see scripts/build-vicon-sdk)"
         );
+    }
+    if wanted("consoles") {
+        bench_consoles(&machine, budget, &wanted)?;
+    }
+    Ok(())
+}
+
+/// The consoles: `consoles.ack_round_trip` (a console message through a real daemon until its
+/// ack is back, against one 60 Hz frame, the "within one frame") and
+/// `consoles.render_frame` (one 1280×720 controller frame by the software renderer that makes
+/// the screenshots; no target).
+fn bench_consoles(
+    machine: &Machine,
+    budget: Duration,
+    wanted: &dyn Fn(&str) -> bool,
+) -> Result<()> {
+    use lingo_consoles::client::{Client, ClientConfig, TokenSource};
+    if wanted("consoles.ack_round_trip") {
+        let scratch = tempfile::tempdir()?;
+        let rt =
+            tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
+        let cfg = lingo_capture::daemon::DaemonConfig {
+            takes_dir: scratch.path().to_path_buf(),
+            markers: "synthetic:240".into(),
+            headset: "synthetic".into(),
+            ..Default::default()
+        };
+        let daemon = rt.block_on(lingo_capture::daemon::Daemon::start(cfg))?;
+        let url = format!("ws://{}", daemon.addr());
+        let token = daemon.tokens().controller.clone();
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let task = rt.spawn(daemon.run(async {
+            let _ = stopped.await;
+        }));
+        let client = Client::start(ClientConfig::new(
+            url,
+            TokenSource::Literal(token),
+            lingo_schemas::Role::Controller,
+        ))?;
+        let since = Instant::now();
+        while !client.connection().is_connected() {
+            anyhow::ensure!(since.elapsed() < Duration::from_secs(10), "console never connected");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let s = Samples::measure(budget, || {
+            client.send(lingo_schemas::ClientBody::Ping);
+            while client.unacknowledged() > 0 {
+                std::thread::yield_now();
+            }
+        });
+        drop(client);
+        let _ = stop.send(());
+        let _ = rt.block_on(task);
+        let extra = serde_json::json!({"sources": "synthetic 240 Hz markers + 90 Hz headset"});
+        report(machine, "consoles.ack_round_trip", &s, Some(1000.0 / 60.0), extra);
+    }
+    if wanted("consoles.render_frame") {
+        let spec = lingo_scene::builtin::spec(lingo_scene::builtin::DEFAULT)?;
+        let mut c =
+            lingo_consoles::screenshot::sample_console(lingo_schemas::Role::Controller, &spec);
+        let size = lingo_consoles::screenshot::DEFAULT_SIZE;
+        let s = Samples::measure(budget, || {
+            black_box(lingo_consoles::screenshot::render_console(&mut c, size));
+        });
+        let extra = serde_json::json!({"pixels": [size[0], size[1]], "passes_per_frame": 4});
+        report(machine, "consoles.render_frame", &s, None, extra);
     }
     Ok(())
 }
