@@ -178,8 +178,8 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     let store = out.join("store");
     postprocess_demo(&takes, &store)?;
     written.push((
-        store,
-        "the Parquet store (frames and clips, Hive layout; see postprocess/STORE.md)",
+        store.join("manifest.json"),
+        "the Parquet store's manifest (frames/ and clips/ beside it; postprocess/STORE.md)",
     ));
 
     println!("\nOutputs in {}:", out.display());
