@@ -694,3 +694,90 @@ pub fn pairs_from_take(
     }
     Ok((pairs, format!("{subject}/{seg}")))
 }
+
+/// Picks the headset's rigid body in a live frame: the segment named `want` (`SEGMENT` or
+/// `SUBJECT/SEGMENT`), else the only segment, else the only one whose name contains
+/// `headset` or `hmd` (any case).
+fn live_segment<'a>(
+    frame: &'a ViconFrame,
+    want: Option<&str>,
+) -> Option<&'a lingo_schemas::SegmentPose> {
+    let all: Vec<(&str, &lingo_schemas::SegmentPose)> = frame
+        .subjects
+        .iter()
+        .flat_map(|s| s.segments.iter().map(move |g| (s.name.as_str(), g)))
+        .collect();
+    if let Some(want) = want {
+        return all
+            .iter()
+            .find(|(s, g)| {
+                want == g.name
+                    || want.split_once('/').is_some_and(|(ws, wg)| ws == *s && wg == g.name)
+            })
+            .map(|(_, g)| *g);
+    }
+    if all.len() == 1 {
+        return Some(all[0].1);
+    }
+    let named: Vec<_> = all
+        .iter()
+        .filter(|(_, g)| {
+            let n = g.name.to_ascii_lowercase();
+            n.contains("headset") || n.contains("hmd")
+        })
+        .collect();
+    (named.len() == 1).then(|| named[0].1)
+}
+
+/// Starts a thread that calibrates continuously from live aligned frames (VICON frames with
+/// the headset pose at their capture time): the rigid body is `segment` (see
+/// [`pairs_from_take`]; `None`: the only segment, or the one named like `headset`/`hmd`),
+/// VICON lengths are multiplied by `vicon_to_m` (0.001 for mm), and `on_estimate` gets each
+/// new estimate (the daemon records it as an event in the running take). The thread ends when
+/// the frame channel closes.
+pub fn spawn_live_calibration(
+    mut frames: tokio::sync::broadcast::Receiver<std::sync::Arc<crate::live::LiveFrame>>,
+    segment: Option<String>,
+    vicon_to_m: f64,
+    cfg: CalibratorConfig,
+    mut on_estimate: impl FnMut(&CalibrationEstimate) + Send + 'static,
+) -> std::io::Result<std::thread::JoinHandle<()>> {
+    std::thread::Builder::new().name("live-calibration".into()).spawn(move || {
+        use tokio::sync::broadcast::error::RecvError;
+        let mut cal = Calibrator::new(cfg);
+        let mut last_error: Option<String> = None;
+        loop {
+            let live = match frames.blocking_recv() {
+                Ok(f) => f,
+                Err(RecvError::Lagged(_)) => continue,
+                Err(RecvError::Closed) => return,
+            };
+            let (Some(h), Some(g)) = (&live.headset, live_segment(&live.frame, segment.as_deref()))
+            else {
+                continue;
+            };
+            let qn: f64 = g.rotation_xyzw.iter().map(|c| c * c).sum();
+            if g.occluded || (qn - 1.0).abs() > 1e-3 || !g.translation.iter().all(|c| c.is_finite())
+            {
+                continue;
+            }
+            let headset = pose_of(h.orientation_xyzw, h.position);
+            let body = pose_of(g.rotation_xyzw, g.translation.map(|c| c * vicon_to_m));
+            let pair = PosePair { host_ns: live.frame.est_capture_ns, headset, body };
+            match cal.push(pair) {
+                Some(Ok(est)) => {
+                    last_error = None;
+                    on_estimate(&est);
+                }
+                Some(Err(e)) => {
+                    let text = e.to_string();
+                    if last_error.as_deref() != Some(text.as_str()) {
+                        tracing::warn!("live calibration: {text}");
+                        last_error = Some(text);
+                    }
+                }
+                None => {}
+            }
+        }
+    })
+}

@@ -608,6 +608,7 @@ impl Daemon {
         tokens.write_file(&token_file)?;
 
         let marker_frame = markers.info().frame;
+        let marker_units = markers.info().units;
         let mut infos: Vec<SourceInfo> = vec![markers.info()];
         if let Some(h) = &headset {
             infos.push(h.info());
@@ -632,6 +633,30 @@ impl Daemon {
         )));
         if let Some(name) = &cfg.auto_take {
             lock(&session).start_take(name, crate::session::DAEMON_ORIGIN)?;
+        }
+
+        // VR-to-VICON calibration, re-estimated continuously while a headset and markers run;
+        // each estimate is recorded in the running take as a `calibration {json}` note.
+        if headset.is_some() {
+            let frames = crate::live::spawn_live_aligner(
+                lock(&session).route().hub().subscribe(),
+                25_000_000,
+                1024,
+            );
+            let vicon_to_m = if marker_units == "m" { 1.0 } else { 1e-3 };
+            let route = route.clone();
+            let spawned = crate::calibrate::spawn_live_calibration(
+                frames,
+                None,
+                vicon_to_m,
+                crate::calibrate::CalibratorConfig::default(),
+                move |est| {
+                    route.record_event("calibration", crate::calibrate::estimate_event(est));
+                },
+            );
+            if let Err(err) = spawned {
+                tracing::warn!(%err, "live calibration not started");
+            }
         }
 
         let stop_sources = Arc::new(AtomicBool::new(false));

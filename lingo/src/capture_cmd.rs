@@ -56,6 +56,40 @@ pub enum CaptureCommand {
         #[arg(long)]
         json: bool,
     },
+    /// VR-to-VICON calibration of a recorded take: the stage -> VICON world transform and the
+    /// headset <-> rigid-body offset from its headset samples and the VICON segment of the
+    /// headset's rigid body (hand-eye AX = YB, RANSAC, Gauss-Newton).
+    ///
+    /// Pairs are VICON frames (at most one per --interval-ms) with the tracked VIEW pose
+    /// interpolated at their capture time. It re-estimates every --every pairs over a sliding
+    /// window of --window pairs, as the daemon does live, and prints each estimate with its
+    /// residuals: a line per estimate, or JSON lines with --json (the last is the final one).
+    ///
+    /// Example: lingo capture calibrate takes/2026-12-14-001-warmup --segment HMD
+    #[command(verbatim_doc_comment)]
+    Calibrate(CalibrateArgs),
+}
+
+/// Flags of `lingo capture calibrate`.
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    /// The take directory (takes/<take-id>).
+    pub take: PathBuf,
+    /// The headset's rigid body: SEGMENT or SUBJECT/SEGMENT [default: the only segment].
+    #[arg(long, value_name = "NAME")]
+    pub segment: Option<String>,
+    /// Fewest milliseconds between two pairs.
+    #[arg(long, default_value_t = 50, value_name = "MS")]
+    pub interval_ms: u64,
+    /// Re-estimate after this many new pairs (0: once, over all pairs).
+    #[arg(long, default_value_t = 200, value_name = "N")]
+    pub every: usize,
+    /// Pairs in the sliding window of each estimate.
+    #[arg(long, default_value_t = 1200, value_name = "N")]
+    pub window: usize,
+    /// Print JSON lines instead of text.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Flags of `lingo capture serve`; each overrides the config file.
@@ -89,7 +123,9 @@ pub struct ServeArgs {
     /// --exit-when-sources-end this records a take of exactly RATE x SECONDS frames.
     #[arg(long, value_name = "SECONDS")]
     pub synthetic_seconds: Option<f64>,
-    /// Headset source: sim (the simulated actor's head) | synthetic | replay:TAKE_DIR | none
+    /// Headset source: sim (the simulated actor's head) | synthetic | replay:TAKE_DIR |
+    /// openxr[:RATE_HZ] (an OpenXR runtime, 90 Hz by default; build with --features openxr,
+    /// the loader finds the runtime through XR_RUNTIME_JSON or active_runtime.json) | none
     /// [default: synthetic].
     #[arg(long, value_name = "SPEC")]
     pub headset: Option<String>,
@@ -136,7 +172,64 @@ pub fn run(cmd: CaptureCommand) -> anyhow::Result<()> {
         CaptureCommand::Repair { take, json } => repair(&take, json),
         CaptureCommand::Replay(args) => replay(args),
         CaptureCommand::Validate { take, json } => validate(&take, json),
+        CaptureCommand::Calibrate(args) => calibrate(&args),
     }
+}
+
+fn calibrate(args: &CalibrateArgs) -> anyhow::Result<()> {
+    use lingo_capture::calibrate::{Calibrator, CalibratorConfig, pairs_from_take};
+    let reader = TakeReader::open(&args.take)
+        .with_context(|| format!("opening take {}", args.take.display()))?;
+    let interval_ns = i64::try_from(args.interval_ms.saturating_mul(1_000_000)).unwrap_or(i64::MAX);
+    let (pairs, segment) = pairs_from_take(&reader, args.segment.as_deref(), interval_ns)?;
+    if !args.json {
+        println!("take {}: {} pose pairs of segment {segment}", args.take.display(), pairs.len());
+    }
+    let mut cal = Calibrator::new(CalibratorConfig {
+        window_pairs: if args.every == 0 { usize::MAX } else { args.window.max(1) },
+        min_interval_ns: interval_ns,
+        every_pairs: if args.every == 0 { usize::MAX } else { args.every },
+        ..CalibratorConfig::default()
+    });
+    let show = |est: &lingo_capture::calibrate::CalibrationEstimate| -> anyhow::Result<()> {
+        if args.json {
+            println!("{}", serde_json::to_string(est)?);
+        } else {
+            let t = est.stage_to_vicon_translation_m;
+            let o = est.body_in_headset_translation_m;
+            println!(
+                "  at {:.2} s: stage->vicon t [{:.4}, {:.4}, {:.4}] m q {:?}; body in headset \
+                 t [{:.4}, {:.4}, {:.4}] m; rms {:.2} mm {:.3} deg; {}/{} inliers",
+                est.host_ns as f64 * 1e-9,
+                t[0],
+                t[1],
+                t[2],
+                est.stage_to_vicon_rotation_xyzw.map(|c| (c * 1e4).round() / 1e4),
+                o[0],
+                o[1],
+                o[2],
+                est.rms_position_m * 1e3,
+                est.rms_angle_deg,
+                est.inliers,
+                est.pairs
+            );
+        }
+        Ok(())
+    };
+    for pair in pairs {
+        if let Some(result) = cal.push(pair) {
+            match result {
+                Ok(est) => show(&est)?,
+                Err(e) => eprintln!("  estimate skipped: {e}"),
+            }
+        }
+    }
+    let last =
+        cal.estimate().with_context(|| format!("calibrating take {}", args.take.display()))?;
+    if !args.json {
+        println!("final:");
+    }
+    show(&last)
 }
 
 fn serve_config(args: ServeArgs) -> anyhow::Result<DaemonConfig> {
