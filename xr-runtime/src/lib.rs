@@ -7,6 +7,7 @@
 //! `xrLocateSpace`, `XR_KHR_convert_timespec_time`, the instance/system/session lifecycle and
 //! `xrPollEvent` need; every other function is `XR_ERROR_FUNCTION_UNSUPPORTED`. Set
 //! `LINGO_XR_NO_HEADLESS=1` to hide `XR_MND_headless` (to exercise an application's fallback).
+//! `LINGO_XR_TRACE=1` prints every `xrGetInstanceProcAddr` lookup and its answer to stderr.
 //!
 //! Build: `cargo build --release -p lingo-xr-runtime` gives
 //! `target/release/liblingo_xr_runtime.so`; [`write_manifest`] writes the runtime manifest that

@@ -132,6 +132,69 @@ fn is_lost(r: xr::sys::Result) -> bool {
     )
 }
 
+/// Creates the instance (OpenXR 1.0, headless + timespec extensions) and loads its function
+/// tables. Unlike `Entry::create_instance`, a failure after the runtime created the instance
+/// destroys it again: the loader allows one instance per process, so a leaked one would make
+/// every reconnect fail with `XR_ERROR_LIMIT_REACHED`.
+fn create_instance(
+    entry: &xr::Entry,
+    exts: &xr::ExtensionSet,
+) -> Result<xr::Instance, xr::sys::Result> {
+    use xr::sys::Handle as _;
+    let names = [c"XR_MND_headless", c"XR_KHR_convert_timespec_time"];
+    let ptrs: Vec<*const std::ffi::c_char> = names.iter().map(|n| n.as_ptr()).collect();
+    let mut app = xr::sys::ApplicationInfo {
+        application_name: [0; xr::sys::MAX_APPLICATION_NAME_SIZE],
+        application_version: 1,
+        engine_name: [0; xr::sys::MAX_ENGINE_NAME_SIZE],
+        engine_version: 1,
+        api_version: xr::Version::new(1, 0, 0),
+    };
+    for (dst, src) in
+        [(&mut app.application_name[..], "lingo-capture"), (&mut app.engine_name[..], "lingo")]
+    {
+        for (d, b) in dst.iter_mut().zip(src.bytes()) {
+            *d = b as std::ffi::c_char;
+        }
+    }
+    let info = xr::sys::InstanceCreateInfo {
+        ty: xr::sys::InstanceCreateInfo::TYPE,
+        next: std::ptr::null(),
+        create_flags: xr::sys::InstanceCreateFlags::EMPTY,
+        application_info: app,
+        enabled_api_layer_count: 0,
+        enabled_api_layer_names: std::ptr::null(),
+        enabled_extension_count: ptrs.len() as u32,
+        enabled_extension_names: ptrs.as_ptr(),
+    };
+    let mut handle = xr::sys::Instance::NULL;
+    // SAFETY: `info` and the strings it points at live across the call; `handle` is writable.
+    let r = unsafe { (entry.fp().create_instance)(&info, &mut handle) };
+    if r.into_raw() < 0 {
+        return Err(r);
+    }
+    // SAFETY: `handle` is the valid instance just created with exactly `exts` enabled.
+    let loaded = unsafe {
+        xr::InstanceExtensions::load(entry, handle, exts)
+            .and_then(|e| xr::Instance::from_raw(entry.clone(), handle, e))
+    };
+    loaded.inspect_err(|_| {
+        let mut f: Option<xr::sys::pfn::VoidFunction> = None;
+        // SAFETY: the loader's xrGetInstanceProcAddr with a valid handle and a C string name.
+        let got = unsafe {
+            (entry.fp().get_instance_proc_addr)(handle, c"xrDestroyInstance".as_ptr(), &mut f)
+        };
+        if let (true, Some(f)) = (got.into_raw() >= 0, f) {
+            // SAFETY: the pointer was returned for xrDestroyInstance, so it has that signature;
+            // `handle` is valid and no object owns it (the wrapper was never built).
+            unsafe {
+                let destroy: xr::sys::pfn::DestroyInstance = std::mem::transmute(f);
+                destroy(handle);
+            }
+        }
+    })
+}
+
 impl OpenXrHeadset {
     /// A source that connects on the first [`HeadsetSource::connect`].
     pub fn new(cfg: OpenXrConfig) -> OpenXrHeadset {
@@ -206,14 +269,7 @@ impl OpenXrHeadset {
         let mut exts = xr::ExtensionSet::default();
         exts.mnd_headless = true;
         exts.khr_convert_timespec_time = true;
-        let app = xr::ApplicationInfo {
-            application_name: "lingo-capture",
-            application_version: 1,
-            engine_name: "lingo",
-            engine_version: 1,
-            api_version: xr::Version::new(1, 0, 0),
-        };
-        let instance = entry.create_instance(&app, &exts, &[], &()).map_err(|e| match e {
+        let instance = create_instance(&entry, &exts).map_err(|e| match e {
             xr::sys::Result::ERROR_RUNTIME_UNAVAILABLE | xr::sys::Result::ERROR_RUNTIME_FAILURE => {
                 self.down(format!("xrCreateInstance: {e}: {NO_RUNTIME_HELP}"))
             }
