@@ -9,8 +9,9 @@ use std::ffi::CString;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
+use std::time::Duration;
 
-use crossbeam_channel::{Receiver, Sender, bounded};
+use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, bounded};
 use lingo_schemas::{
     LabeledMarker, SegmentPose, SourceInfo, SourceKind, SubjectFrame, TimecodeStandard, ViconFrame,
     ViconTimecode,
@@ -35,6 +36,9 @@ pub struct ViconConfig {
     pub segments: bool,
     /// Ask for unlabeled markers.
     pub unlabeled: bool,
+    /// A server silent this long counts as lost: the source reports it down and the runner
+    /// reconnects (and can stop, which a source blocked forever would not let it do).
+    pub silence_timeout: Duration,
 }
 
 impl ViconConfig {
@@ -47,6 +51,7 @@ impl ViconConfig {
             sdk_buffer_frames: 64,
             segments: true,
             unlabeled: true,
+            silence_timeout: Duration::from_secs(2),
         }
     }
 
@@ -387,7 +392,7 @@ impl MarkerSource for ViconMarkerSource {
         let Some(rx) = &self.rx else {
             return Err(self.lost("not connected".into()));
         };
-        match rx.recv() {
+        match rx.recv_timeout(self.cfg.silence_timeout) {
             Ok(Msg::Frame(f)) => {
                 if f.frame_rate_hz > 0.0 {
                     self.rate_hz = Some(f.frame_rate_hz);
@@ -398,7 +403,12 @@ impl MarkerSource for ViconMarkerSource {
                 self.close();
                 Err(self.lost(reason))
             }
-            Err(_) => {
+            Err(RecvTimeoutError::Timeout) => {
+                let secs = self.cfg.silence_timeout.as_secs_f64();
+                self.close();
+                Err(self.lost(format!("no frame for {secs:.1} s")))
+            }
+            Err(RecvTimeoutError::Disconnected) => {
                 self.close();
                 Err(self.lost("SDK thread ended".into()))
             }
