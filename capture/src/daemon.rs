@@ -280,6 +280,10 @@ pub struct DaemonConfig {
     pub sim_seed: u64,
     /// Stream settings of the simulated actor (rates, noise, occlusion, swaps, dropouts).
     pub sim: crate::sim::SimSettings,
+    /// With `sim` sources: advance the instructions on the actor's own schedule, each stamped
+    /// with the capture time of the marker frame at which it starts (so unpaced sessions are
+    /// timed right too), instead of waiting for a controller console.
+    pub sim_auto_advance: bool,
 }
 
 impl Default for DaemonConfig {
@@ -303,6 +307,7 @@ impl Default for DaemonConfig {
             reconnect_initial_ms: 100,
             sim_seed: 0,
             sim: crate::sim::SimSettings::default(),
+            sim_auto_advance: false,
         }
     }
 }
@@ -455,6 +460,39 @@ fn open_sim_actor(
     });
     let actor = crate::sim::SimActor::new(&loaded, sim_cfg).map_err(|e| fail(e.to_string()))?;
     Ok(Some(Arc::new(actor)))
+}
+
+/// Advances `session` whenever the simulated actor's marker stream reaches the start of its
+/// next instruction, stamping the advance with that frame's estimated capture time (the
+/// instant the actor starts it, on the clock every stream's capture times share).
+fn spawn_sim_controller(
+    actor: Arc<crate::sim::SimActor>,
+    mut frames: broadcast::Receiver<Arc<SourceOutput>>,
+    session: Arc<Mutex<Session>>,
+) {
+    let starts: Vec<f64> = actor.schedule().iter().map(|s| s.0).collect();
+    let rate = actor.config().marker_rate_hz.max(1e-9);
+    tokio::spawn(async move {
+        let mut next = 0;
+        while next < starts.len() {
+            match frames.recv().await {
+                Ok(item) => {
+                    let SourceOutput::Vicon(f) = item.as_ref() else { continue };
+                    // Frame n of the simulated stream is the actor at (n - 1) / rate.
+                    let t = f64::from(f.frame_number.saturating_sub(1)) / rate;
+                    while next < starts.len() && starts[next] <= t + 1e-9 {
+                        lock(&session).advance(f.est_capture_ns, "sim-controller");
+                        next += 1;
+                    }
+                }
+                // Behind the stream: the next frame received stamps what is due.
+                Err(broadcast::error::RecvError::Lagged(n)) => {
+                    tracing::warn!(skipped = n, "the simulated controller fell behind the stream");
+                }
+                Err(broadcast::error::RecvError::Closed) => break,
+            }
+        }
+    });
 }
 
 fn open_marker_source(
@@ -619,7 +657,14 @@ impl Daemon {
             takes_dir: cfg.takes_dir.clone(),
             scene_id: sim.as_ref().map_or_else(|| cfg.scene_id.clone(), |a| a.scene_id().into()),
             actor_id: cfg.actor_id.clone(),
-            marker_layout: cfg.marker_layout.clone(),
+            // The simulated actor wears the built-in layout, whatever the default says.
+            marker_layout: if sim.is_some()
+                && cfg.marker_layout == DaemonConfig::default().marker_layout
+            {
+                lingo_body::MarkerLayout::builtin().name.clone()
+            } else {
+                cfg.marker_layout.clone()
+            },
             sources: infos,
             planner_seed: if sim.is_some() { cfg.sim_seed } else { 0 },
             recorder: cfg.recorder.to_recorder_config(),
@@ -657,6 +702,17 @@ impl Daemon {
             if let Err(err) = spawned {
                 tracing::warn!(%err, "live calibration not started");
             }
+        }
+
+        // The simulated actor's controller (before the sources start, so it sees frame 1).
+        if cfg.sim_auto_advance
+            && let Some(actor) = &sim
+        {
+            spawn_sim_controller(
+                actor.clone(),
+                lock(&session).route().hub().subscribe(),
+                session.clone(),
+            );
         }
 
         let stop_sources = Arc::new(AtomicBool::new(false));
@@ -966,7 +1022,7 @@ mod tests {
         assert_eq!("replay:t".parse::<MarkerSpec>().unwrap(), MarkerSpec::Replay("t".into()));
         let err = "synthetic:-3".parse::<MarkerSpec>().unwrap_err().to_string();
         assert!(err.contains("synthetic[:RATE_HZ]"), "{err}");
-        assert!("vicon:x".parse::<MarkerSpec>().is_err());
+        assert!("teleport:x".parse::<MarkerSpec>().is_err());
         assert_eq!("sim".parse::<MarkerSpec>().unwrap(), MarkerSpec::Sim { scene: None });
         assert_eq!(
             "sim:bedroom".parse::<MarkerSpec>().unwrap(),
@@ -975,7 +1031,7 @@ mod tests {
         assert_eq!("sim".parse::<HeadsetSpec>().unwrap(), HeadsetSpec::Sim);
         assert_eq!("none".parse::<HeadsetSpec>().unwrap(), HeadsetSpec::None);
         assert_eq!("replay:t".parse::<HeadsetSpec>().unwrap(), HeadsetSpec::Replay("t".into()));
-        assert!("openxr".parse::<HeadsetSpec>().is_err());
+        assert!("hologram".parse::<HeadsetSpec>().is_err());
         assert_eq!(parse_speed("max").unwrap(), ReplaySpeed::Max);
         assert_eq!(parse_speed("4").unwrap(), ReplaySpeed::Factor(4.0));
         assert!(parse_speed("0").is_err());

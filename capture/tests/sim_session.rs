@@ -248,3 +248,128 @@ fn dropouts_leave_frame_gaps_and_noise_is_seeded() {
     let long = |seed| actor(SimConfig { seed, duration_s: 30.0, ..SimConfig::default() });
     assert_ne!(long(3).instructions(), long(4).instructions(), "seeds give different plans");
 }
+
+/// Stated bound on penetration over many seeds, m (each seed: 60 s at 5 Hz, every 8th
+/// vertex). Measured over seeds 1-40 (`LINGO_SIM_SEEDS=40`): seeds 1-29 stay under 5 cm;
+/// getting onto the bed reaches 6.4 cm (seed 30). CI runs the first 16 seeds.
+const MAX_PENETRATION_ANY_SEED_M: f64 = 0.07;
+
+#[test]
+fn penetration_stays_bounded_over_many_seeds() {
+    let scene = lingo_scene::builtin::resolve("living_room").unwrap();
+    // The measure: the scene's own signed distance, on the fully skinned mesh (evaluated where
+    // it can be negative: inside a mesh or outside the bounds).
+    let query = scene.query().unwrap();
+    let bounds = query.bounds();
+    let mut worst_all = (0.0f64, 0u64, 0.0f64, String::new());
+    let seeds: u64 =
+        std::env::var("LINGO_SIM_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(16);
+    for seed in 1..=seeds {
+        let a = SimActor::new(
+            &scene,
+            SimConfig { seed, duration_s: 60.0, pace: false, ..SimConfig::default() },
+        )
+        .unwrap();
+        let mut ws = a.model().workspace();
+        let mut t = 0.0;
+        while t < 60.0 {
+            let (pose, trans) = a.pose_at(t, &mut ws);
+            a.model()
+                .skin_into(&lingo_body::BodyParams { betas: &[], pose: &pose, trans }, &mut ws)
+                .unwrap();
+            for v in ws.vertices().iter().step_by(8) {
+                let p = [v[0] as f32, v[1] as f32, v[2] as f32];
+                if bounds.contains(p) && !query.inside_meshes(p) {
+                    continue;
+                }
+                let d = -f64::from(query.signed_distance(p));
+                if d > worst_all.0 {
+                    let i = a.instruction_at(t).unwrap_or(0);
+                    let text = a
+                        .instructions()
+                        .into_iter()
+                        .find(|x| x.index == i)
+                        .map_or(String::new(), |x| x.text);
+                    worst_all = (d, seed, t, text);
+                }
+            }
+            t += 0.2;
+        }
+    }
+    let (d, seed, t, text) = &worst_all;
+    eprintln!(
+        "worst penetration over seeds 1-{seeds}: {d:.4} m (seed {seed}, t {t:.1} s, '{text}')"
+    );
+    assert!(*d <= MAX_PENETRATION_ANY_SEED_M, "{d} m at seed {seed}, t {t} s during '{text}'");
+}
+
+#[test]
+fn without_the_cmu_clips_the_deepmimic_walk_drives_the_gait() {
+    let Some(dir) = lingo_capture::sim::default_deepmimic_dir() else {
+        assert!(std::env::var_os("CI").is_none(), "CI must have the DeepMimic clips");
+        eprintln!("skipping: no DeepMimic clips (run scripts/fetch-test-data)");
+        return;
+    };
+    let cfg = |deepmimic_dir| SimConfig {
+        seed: 2,
+        duration_s: 10.0,
+        pace: false,
+        motion_dir: None,
+        deepmimic_dir,
+        ..SimConfig::default()
+    };
+    assert!(actor(cfg(Some(dir))).uses_captured_gait());
+    assert!(!actor(cfg(None)).uses_captured_gait(), "no clips at all: the procedural gait");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_simulated_controller_advances_each_instruction_when_the_actor_starts_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let seconds = 20.0;
+    let cfg = DaemonConfig {
+        takes_dir: dir.path().to_path_buf(),
+        markers: "sim:living_room".into(),
+        headset: "sim".into(),
+        replay_speed: "max".into(),
+        synthetic_seconds: Some(seconds),
+        sim_seed: 5,
+        auto_take: Some("auto".into()),
+        exit_when_sources_end: true,
+        sim_auto_advance: true,
+        ..DaemonConfig::default()
+    };
+    let report = Daemon::start(cfg).await.unwrap().run(std::future::pending()).await.unwrap();
+    let reader = TakeReader::open(&report.takes[0].dir).unwrap();
+    assert_eq!(reader.manifest().marker_layout, lingo_body::MarkerLayout::builtin().name);
+    let frames = reader.vicon_frames().unwrap();
+    let advances: Vec<_> = reader
+        .events()
+        .unwrap()
+        .into_iter()
+        .filter_map(|e| match e.kind {
+            EventKind::InstructionAdvanced(i) => Some((e.host_ns, i)),
+            _ => None,
+        })
+        .collect();
+    let reference =
+        actor(SimConfig { seed: 5, duration_s: seconds, pace: false, ..SimConfig::default() });
+    let schedule = reference.schedule();
+    let plan = reference.instructions();
+    let rate = reference.config().marker_rate_hz;
+    // Every instruction that starts within the stream is advanced once, in order, at the
+    // capture time of the first frame at or after its start.
+    let due: Vec<usize> =
+        (0..plan.len()).filter(|&k| schedule[k].0 <= (frames.len() - 1) as f64 / rate).collect();
+    assert_eq!(advances.len(), due.len(), "{advances:?}");
+    for (&k, (host_ns, instr)) in due.iter().zip(&advances) {
+        assert_eq!(instr.index, plan[k].index);
+        let f =
+            frames.iter().find(|f| f.est_capture_ns == *host_ns).expect("a frame at the advance");
+        let t = f64::from(f.frame_number - 1) / rate;
+        assert!(
+            t >= schedule[k].0 - 1e-9 && t < schedule[k].0 + 1.0 / rate + 1e-9,
+            "{k}: {t} vs {:?}",
+            schedule[k]
+        );
+    }
+}

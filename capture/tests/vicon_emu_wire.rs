@@ -2,6 +2,7 @@
 //! format as the SDK's readers define it (tag, length, body; little-endian; counted strings)
 //! negotiates objects, pulls and streams frames, and checks them against the CSM file, and
 //! the wire helpers reject truncated or mistagged input with errors, never panics.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeSet;
 use std::io::{Read, Write};

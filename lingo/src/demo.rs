@@ -187,8 +187,8 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         println!("  {:<40} {what}", display_rel(path, out));
     }
     println!(
-        "\nNot built yet (later work): VICON/OpenXR bridges, consoles, \
-         training, synthesis."
+        "\nNext: `lingo console session` runs the daemon with the simulated actor and the three \
+         consoles; `lingo vicon-emu` serves a VICON DataStream. Not built yet: training, synthesis."
     );
     Ok(())
 }
@@ -362,9 +362,9 @@ fn write_seated_body(
 }
 
 /// Runs the capture daemon on the simulated actor (markers and headset, unpaced) for ten
-/// seconds of the seed-7 plan in `scene`, with one automatic take through which the
-/// controller advances every instruction; returns the take's directory and how many
-/// instructions were shown.
+/// seconds of the seed-7 plan in `scene`, with one automatic take in which the simulated
+/// controller advances each instruction when the actor starts it; returns the take's
+/// directory and how many instructions were shown.
 fn record_demo_take(takes: &Path, scene: &str) -> Result<(PathBuf, usize)> {
     let cfg = lingo_capture::daemon::DaemonConfig {
         takes_dir: takes.to_path_buf(),
@@ -375,6 +375,7 @@ fn record_demo_take(takes: &Path, scene: &str) -> Result<(PathBuf, usize)> {
         sim_seed: 7,
         auto_take: Some("demo".into()),
         exit_when_sources_end: true,
+        sim_auto_advance: true,
         ..Default::default()
     };
     let runtime = tokio::runtime::Builder::new_multi_thread()
@@ -382,23 +383,21 @@ fn record_demo_take(takes: &Path, scene: &str) -> Result<(PathBuf, usize)> {
         .enable_all()
         .build()
         .context("starting the async runtime")?;
-    let (report, shown) = runtime.block_on(async {
+    let report = runtime.block_on(async {
         let daemon = lingo_capture::daemon::Daemon::start(cfg).await?;
-        let shown = {
-            let session = daemon.session();
-            let mut s = session.lock().unwrap_or_else(|p| p.into_inner());
-            let mut n = 0;
-            while s.advance(daemon.clock().now_ns(), "demo").is_some() {
-                n += 1;
-            }
-            n
-        };
-        daemon.run(std::future::pending::<()>()).await.map(|r| (r, shown))
+        daemon.run(std::future::pending::<()>()).await
     })?;
     let take = report
         .takes
         .last()
         .map(|t| t.dir.clone())
         .context("the capture daemon finished without recording a take")?;
+    let events = lingo_capture::take::TakeReader::open(&take)
+        .and_then(|r| r.events())
+        .with_context(|| format!("reading the events of {}", take.display()))?;
+    let shown = events
+        .iter()
+        .filter(|e| matches!(e.kind, lingo_schemas::EventKind::InstructionShown(_)))
+        .count();
     Ok((take, shown))
 }

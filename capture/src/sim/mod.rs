@@ -109,6 +109,19 @@ pub struct SimConfig {
     /// Directory of the CMU BVH clips the walk cycle is retargeted from (`None`, or clips
     /// missing: the procedural gait).
     pub motion_dir: Option<std::path::PathBuf>,
+    /// Directory of the DeepMimic clips (`humanoid3d_walk.txt`, ...), whose walk stands in
+    /// when the CMU clips are missing (`None`, or missing too: the procedural gait).
+    pub deepmimic_dir: Option<std::path::PathBuf>,
+}
+
+/// Where `scripts/fetch-test-data` unpacks the DeepMimic clips: `LINGO_DEEPMIMIC_DIR`, else
+/// `~/.cache/lingo/data/deepmimic` when it exists.
+pub fn default_deepmimic_dir() -> Option<std::path::PathBuf> {
+    if let Some(d) = std::env::var_os("LINGO_DEEPMIMIC_DIR") {
+        return Some(d.into());
+    }
+    let d = std::path::PathBuf::from(std::env::var_os("HOME")?).join(".cache/lingo/data/deepmimic");
+    d.is_dir().then_some(d)
 }
 
 impl Default for SimConfig {
@@ -127,6 +140,7 @@ impl Default for SimConfig {
             walk_speed_mps: 1.0,
             subject: "actor".into(),
             motion_dir: Some(lingo_body::bvh::CMU_BVH_DIR.into()),
+            deepmimic_dir: default_deepmimic_dir(),
         }
     }
 }
@@ -202,6 +216,24 @@ struct Performed {
     /// Horizontal shift (x, z) of the root at the start / end of the step that keeps the
     /// body out of nearby furniture and walls (see [`SimActor::clear_furniture`]), m.
     shift: [[f64; 2]; 2],
+    /// In-step clearance: root offset (x, lift, z) at evenly spaced knots over an in-place
+    /// step, zero at both ends, linear between (see [`SimActor::clear_transition`]), m.
+    bump: [[f64; 3]; BUMP_KNOTS],
+}
+
+/// The most the body is raised to climb out of a seat or bed it sank into, m.
+const MAX_SEAT_CLIMB_M: f64 = 0.8;
+
+/// Knots of the in-step clearance track (both end knots stay zero).
+const BUMP_KNOTS: usize = 13;
+
+/// The in-step clearance offset at fraction `x` of the step.
+fn bump_at(bump: &[[f64; 3]; BUMP_KNOTS], x: f64) -> [f64; 3] {
+    let f = x.clamp(0.0, 1.0) * (BUMP_KNOTS - 1) as f64;
+    let i = (f.floor() as usize).min(BUMP_KNOTS - 2);
+    let w = f - i as f64;
+    let (a, b) = (bump[i], bump[i + 1]);
+    [a[0] + (b[0] - a[0]) * w, a[1] + (b[1] - a[1]) * w, a[2] + (b[2] - a[2]) * w]
 }
 
 /// The simulated actor: a seeded plan laid on a timeline, posable at any time.
@@ -308,13 +340,16 @@ fn blend_pose(a: &[f64], b: &[f64], w: f64, out: &mut [f64]) {
 
 /// Root orientation of a posture at a heading (radians about +Y, 0 = facing +Z).
 fn root_orientation(p: Posture, heading: f64) -> UnitQuaternion<f64> {
-    let yaw = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), heading);
+    let yaw = |h: f64| UnitQuaternion::from_axis_angle(&Vector3::y_axis(), h);
     match p {
-        // On the back: the body's up turned to the heading's backward direction, face up.
+        // On the back, face up, head towards the heading (a lie anchor's heading points to
+        // the head end of the bed): the body's up goes to -Z, its front to +Y, and the yaw
+        // by heading + 180° turns -Z onto the heading.
         Posture::Lying => {
-            yaw * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -std::f64::consts::FRAC_PI_2)
+            yaw(heading + std::f64::consts::PI)
+                * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -std::f64::consts::FRAC_PI_2)
         }
-        _ => yaw,
+        _ => yaw(heading),
     }
 }
 
@@ -333,16 +368,29 @@ impl SimActor {
         let mut planner = MarkovPlanner::new(ctx.clone(), &PlanConfig::with_seed(cfg.seed))
             .map_err(|e| fail(e.to_string()))?;
 
-        let walk = cfg.motion_dir.as_ref().and_then(
-            |dir| match lingo_body::retarget::cmu_walk_cycle(dir, model, &[]) {
-                Ok(w) if w.speed_m_s > 0.2 && w.clip.duration_s() > 0.0 => Some(w),
-                Ok(_) => None,
+        let usable = |w: lingo_body::retarget::WalkCycle| {
+            (w.speed_m_s > 0.2 && w.clip.duration_s() > 0.0).then_some(w)
+        };
+        let cmu =
+            cfg.motion_dir.as_ref().and_then(|dir| {
+                match lingo_body::retarget::cmu_walk_cycle(dir, model, &[]) {
+                    Ok(w) => usable(w),
+                    Err(e) => {
+                        tracing::warn!(error = %e, "no CMU walk cycle; trying the DeepMimic walk");
+                        None
+                    }
+                }
+            });
+        let walk = cmu.or_else(|| {
+            let dir = cfg.deepmimic_dir.as_ref()?;
+            match lingo_body::retarget::deepmimic_walk_cycle(dir, model, &[]) {
+                Ok(w) => usable(w),
                 Err(e) => {
                     tracing::warn!(error = %e, "no captured walk cycle; using the procedural gait");
                     None
                 }
-            },
-        );
+            }
+        });
         let walk_speed = walk.as_ref().map_or(cfg.walk_speed_mps.max(0.1), |w| w.speed_m_s);
         let mut actor = SimActor {
             walk,
@@ -396,6 +444,7 @@ impl SimActor {
                 walk_s,
                 lift: [prev_lift, 0.0],
                 shift: if is_walk { [[0.0; 2]; 2] } else { [prev_shift; 2] },
+                bump: [[0.0; 3]; BUMP_KNOTS],
             };
             p.lift[1] = actor.seat_lift(&p, &mut ws)?;
             prev_lift = p.lift[1];
@@ -404,6 +453,7 @@ impl SimActor {
             if !is_walk {
                 actor.clear_furniture(&mut ws)?;
             }
+            actor.clear_transition(&mut ws)?;
             prev_shift = actor.steps.last().map_or([0.0; 2], |p| p.shift[1]);
         }
         Ok(actor)
@@ -601,8 +651,10 @@ impl SimActor {
         let y1 = self.pelvis_height(a, p.lift[1]).unwrap_or(floor_y);
         // Never below the floor: sitting down, the feet stay on it while the pelvis sinks.
         let y = (y0 + (y1 - y0) * w).max(floor_y);
+        // In-step clearance (zero on walks and at both ends of every step).
+        let bump = bump_at(&p.bump, u / span);
         // Root translation: the pelvis joint sits at `trans + rest pelvis`.
-        let trans = [xz[0] - rest[0], y - rest[1], xz[1] - rest[2]];
+        let trans = [xz[0] + bump[0] - rest[0], y + bump[1] - rest[1], xz[1] + bump[2] - rest[2]];
 
         // Reaching: point the arm at the hand target, in and out over the step.
         if let (Some(hand), Some(goal)) = (p.step.hand, p.step.instruction.goal)
@@ -653,26 +705,18 @@ impl SimActor {
                 let t = start + (end - start) * frac - 1e-6;
                 let (pose, trans) = self.pose_at(t, ws);
                 self.model.skin_into(&BodyParams { betas: &[], pose: &pose, trans }, ws)?;
-                for v in ws.vertices().iter().step_by(4) {
-                    let q = [v[0] as f32, v[1] as f32, v[2] as f32];
-                    let depth = -f64::from(self.query.signed_distance(q));
-                    if depth <= worst.0 {
-                        continue;
-                    }
-                    let Some(c) = self.query.closest_point(q) else { continue };
-                    // The floor is the floor clamp's business.
-                    if c.point[1] < 0.02 {
-                        continue;
-                    }
-                    let d = [f64::from(c.point[0]) - v[0], f64::from(c.point[2]) - v[2]];
-                    let n = (d[0] * d[0] + d[1] * d[1]).sqrt();
-                    if n > 0.3 * depth && n > 1e-6 {
-                        worst = (depth, [d[0] / n, d[1] / n]);
-                    } else if !matches!(last_location, Location::Seat { .. }) {
-                        // Into a surface from above or below (bending over a table): step
-                        // back, against the facing direction.
-                        worst = (depth, [-back_heading.sin(), -back_heading.cos()]);
-                    }
+                let Some((depth, v, c)) = self.deepest(ws.vertices(), 4) else { continue };
+                if depth <= worst.0 {
+                    continue;
+                }
+                let d = [c[0] - v[0], c[2] - v[2]];
+                let n = (d[0] * d[0] + d[1] * d[1]).sqrt();
+                if n > 0.3 * depth && n > 1e-6 {
+                    worst = (depth, [d[0] / n, d[1] / n]);
+                } else if !matches!(last_location, Location::Seat { .. }) {
+                    // Into a surface from above or below (bending over a table): step
+                    // back, against the facing direction.
+                    worst = (depth, [-back_heading.sin(), -back_heading.cos()]);
                 }
             }
             if worst.0 <= 0.01 {
@@ -683,7 +727,137 @@ impl SimActor {
                 p.shift[1] = [p.shift[1][0] + worst.1[0] * k, p.shift[1][1] + worst.1[1] * k];
             }
         }
+        // Wedged between two pieces of furniture, the pushes undo each other: look for the
+        // nearest free spot around instead, as an actor would step aside.
+        if self.end_depth(ws)? > 0.02 {
+            let Some(base) = self.steps.last().map(|p| p.shift[1]) else { return Ok(()) };
+            for r in [0.1, 0.2, 0.3, 0.45, 0.6] {
+                for k in 0..16 {
+                    let a = std::f64::consts::TAU * f64::from(k) / 16.0;
+                    let cand = [base[0] + r * a.cos(), base[1] + r * a.sin()];
+                    if let Some(p) = self.steps.last_mut() {
+                        p.shift[1] = cand;
+                    }
+                    if self.end_depth(ws)? <= 0.01 {
+                        return Ok(());
+                    }
+                }
+            }
+            // Nowhere free within reach: keep the greedy result.
+            if let Some(p) = self.steps.last_mut() {
+                p.shift[1] = base;
+            }
+        }
         Ok(())
+    }
+
+    /// The deepest penetration (every 4th vertex) at the middle and the end of the last step.
+    fn end_depth(&self, ws: &mut SkinWorkspace) -> Result<f64, SimError> {
+        let Some(p) = self.steps.last() else { return Ok(0.0) };
+        let mut worst: f64 = 0.0;
+        for frac in [0.5, 1.0] {
+            let t = p.start + (p.end - p.start) * frac - 1e-6;
+            let (pose, trans) = self.pose_at(t, ws);
+            self.model.skin_into(&BodyParams { betas: &[], pose: &pose, trans }, ws)?;
+            worst = worst.max(self.deepest(ws.vertices(), 4).map_or(0.0, |d| d.0));
+        }
+        Ok(worst)
+    }
+
+    /// Keeps the body out of the furniture *during* the last step (a posture change passes
+    /// through poses its end points do not: legs swinging onto a bed, a bend over a table):
+    /// at each interior knot the deepest vertex pushes the root out, up when the surface is
+    /// above it (sinking into a seat), sideways along the surface, or back against the facing
+    /// direction when bending onto a surface below; a few rounds, then the track stays.
+    fn clear_transition(&mut self, ws: &mut SkinWorkspace) -> Result<(), SimError> {
+        for _ in 0..4 {
+            let Some(p) = self.steps.last() else { return Ok(()) };
+            let (start, end) = (p.start, p.end);
+            let back_heading = f64::from(p.step.after.heading_deg).to_radians();
+            let on_seat = p.path.is_empty()
+                && (matches!(p.step.before.location, Location::Seat { .. })
+                    || matches!(p.step.after.location, Location::Seat { .. }));
+            let mut pushes = [[0.0f64; 3]; BUMP_KNOTS];
+            let mut any = false;
+            for (k, push) in pushes.iter_mut().enumerate().take(BUMP_KNOTS - 1).skip(1) {
+                let t = start + (end - start) * k as f64 / (BUMP_KNOTS - 1) as f64;
+                let (pose, trans) = self.pose_at(t, ws);
+                self.model.skin_into(&BodyParams { betas: &[], pose: &pose, trans }, ws)?;
+                let Some((depth, v, c)) = self.deepest(ws.vertices(), 4) else { continue };
+                if depth <= 0.01 {
+                    continue;
+                }
+                let k_ = depth + 0.01;
+                let d = [c[0] - v[0], c[1] - v[1], c[2] - v[2]];
+                let n = (d[0] * d[0] + d[2] * d[2]).sqrt();
+                let climb = if on_seat { self.sink_depth(ws.vertices(), 4) } else { 0.0 };
+                *push = if climb > 0.0 {
+                    // Getting onto or off a seat or bed: climb over it (its top surface, not
+                    // the nearest one, which for a thick mattress may be its underside).
+                    [0.0, climb + 0.01, 0.0]
+                } else if n > 0.3 * depth && n > 1e-6 {
+                    [d[0] / n * k_, 0.0, d[2] / n * k_]
+                } else if !p.path.is_empty() {
+                    // A walk does not leave the floor.
+                    continue;
+                } else {
+                    [-back_heading.sin() * k_, 0.0, -back_heading.cos() * k_]
+                };
+                any = true;
+            }
+            if !any {
+                break;
+            }
+            if let Some(p) = self.steps.last_mut() {
+                for (b, d) in p.bump.iter_mut().zip(pushes) {
+                    for c in 0..3 {
+                        b[c] += d[c];
+                    }
+                }
+            }
+        }
+        // A climb onto a bed starts between knots, where the interpolated lift is still low:
+        // hold each interior knot's lift at the most of it and its neighbours.
+        if let Some(p) = self.steps.last_mut() {
+            let lift: Vec<f64> = p.bump.iter().map(|b| b[1]).collect();
+            for k in 1..BUMP_KNOTS - 1 {
+                p.bump[k][1] = lift[k - 1].max(lift[k]).max(lift[k + 1]);
+            }
+        }
+        Ok(())
+    }
+
+    /// The deepest of every `stride`-th vertex inside the scene's occupied set: its depth
+    /// (m), the vertex and the closest free-space boundary point (a mesh surface, or the
+    /// scene bounds). Cheap in free space: only vertices inside a solid get a distance.
+    fn deepest(&self, vertices: &[[f64; 3]], stride: usize) -> Option<(f64, [f64; 3], [f64; 3])> {
+        let bounds = self.query.bounds();
+        let mut best: Option<(f64, [f64; 3], [f64; 3])> = None;
+        for v in vertices.iter().step_by(stride.max(1)) {
+            let q = [v[0] as f32, v[1] as f32, v[2] as f32];
+            let (depth, c) = if !bounds.contains(q) {
+                // Outside the bounds: the way back in is the clamp onto the box.
+                let c: [f64; 3] = std::array::from_fn(|i| {
+                    v[i].clamp(f64::from(bounds.min[i]), f64::from(bounds.max[i]))
+                });
+                let d =
+                    ((c[0] - v[0]).powi(2) + (c[1] - v[1]).powi(2) + (c[2] - v[2]).powi(2)).sqrt();
+                (d, c)
+            } else if self.query.inside_meshes(q) {
+                let Some(c) = self.query.closest_point(q) else { continue };
+                // The floor is the floor clamp's business.
+                if c.point[1] < 0.02 {
+                    continue;
+                }
+                (f64::from(c.distance), c.point.map(f64::from))
+            } else {
+                continue;
+            };
+            if best.is_none_or(|b| depth > b.0) {
+                best = Some((depth, *v, c));
+            }
+        }
+        best
     }
 
     /// Raise of the pelvis above the seat anchor so the step's final seated or lying pose
@@ -703,8 +877,37 @@ impl SimActor {
         let trans = [f64::from(a.pos[0]) - rest[0], y - rest[1], f64::from(a.pos[1]) - rest[2]];
         let params = BodyParams { betas: &[], pose: &pose, trans };
         self.model.skin_into(&params, ws)?;
-        let depth = self.max_penetration(ws.vertices(), 4);
+        let depth = self.sink_depth(ws.vertices(), 4);
         Ok(if depth > 0.0 { depth + 0.01 } else { 0.0 })
+    }
+
+    /// How far the body must rise for every `stride`-th vertex inside a solid to come out
+    /// of its top surface (m, ≥ 0): the upward ray's exit, not the nearest surface, which for
+    /// a thick mattress may be its underside.
+    fn sink_depth(&self, vertices: &[[f64; 3]], stride: usize) -> f64 {
+        let mut worst: f64 = 0.0;
+        for v in vertices.iter().step_by(stride.max(1)) {
+            let q = [v[0] as f32, v[1] as f32, v[2] as f32];
+            if q[1] < 0.02 || !self.query.inside_meshes(q) {
+                continue;
+            }
+            // Up through stacked solids (a mattress on a frame) to the first free point.
+            let mut p = q;
+            for _ in 0..8 {
+                let Some((t, _)) = self.query.cast_ray(p, [0.0, 1.0, 0.0], 2.0) else { break };
+                p[1] += t + 0.002;
+                if !self.query.inside_meshes(p) {
+                    break;
+                }
+            }
+            // A climb past a seat's height is no seat (a wall unit, a stack to the ceiling):
+            // leave that vertex to the horizontal clearance.
+            let climb = f64::from(p[1] - q[1]);
+            if climb <= MAX_SEAT_CLIMB_M {
+                worst = worst.max(climb);
+            }
+        }
+        worst
     }
 
     /// Deepest penetration (m, ≥ 0) of every `stride`-th vertex into the scene's occupied set,
