@@ -525,8 +525,10 @@ fn a_daemon_restart_loses_no_mark_and_doubles_none() {
 
     // Marks made while no daemon runs wait in the queue.
     wait_until(&mut [&mut asst], "connection loss shown", |h| !connected(h));
-    assert!(asst.query_by_label_contains("reconnecting").is_some()
-        || asst.query_by_label_contains("connecting (attempt").is_some());
+    assert!(
+        asst.query_by_label_contains("reconnecting").is_some()
+            || asst.query_by_label_contains("connecting (attempt").is_some()
+    );
     asst.key_press(Key::P);
     asst.key_press(Key::L);
     asst.step();
