@@ -4,7 +4,7 @@
 //! numbers continuing, ServerPush and ClientPull both work, and a closed port is a clear
 //! connection error. Without the feature every test here prints why it is skipped.
 
-#![allow(clippy::needless_range_loop)]
+#![allow(clippy::needless_range_loop, clippy::unwrap_used, clippy::expect_used)]
 
 #[cfg(not(feature = "vicon"))]
 #[test]
