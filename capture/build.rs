@@ -45,6 +45,8 @@ mod vicon {
             .default_enum_style(bindgen::EnumVariation::ModuleConsts)
             .layout_tests(true)
             .derive_default(true)
+            // The header's comments hold C# and C++ snippets that rustdoc would run as doctests.
+            .generate_comments(false)
             .generate()
             .unwrap_or_else(|e| panic!("bindgen over {}: {e}", header.display()));
         let out = PathBuf::from(std::env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
