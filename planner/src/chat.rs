@@ -145,6 +145,12 @@ pub fn request_stages(
     text: &str,
     spec: &InteractionSpec,
 ) -> Result<Vec<Stage>, ChatError> {
+    validate_reply(&complete(cfg, &prompt(text, spec))?, spec)
+}
+
+/// Sends one user message to the OpenAI-compatible chat-completions endpoint (temperature 0)
+/// and returns the reply's message content; shared by every caller of such an endpoint.
+pub fn complete(cfg: &ChatConfig, prompt: &str) -> Result<String, ChatError> {
     let url = cfg.endpoint();
     if !url.starts_with("http://") {
         return Err(ChatError::Http {
@@ -155,7 +161,7 @@ pub fn request_stages(
     let body = serde_json::json!({
         "model": cfg.model,
         "temperature": 0,
-        "messages": [{ "role": "user", "content": prompt(text, spec) }],
+        "messages": [{ "role": "user", "content": prompt }],
     })
     .to_string();
     let agent: ureq::Agent =
@@ -169,11 +175,10 @@ pub fn request_stages(
     let reply = resp.body_mut().read_to_string().map_err(http)?;
     let v: serde_json::Value = serde_json::from_str(&reply)
         .map_err(|e| ChatError::Envelope { what: format!("body is not JSON: {e}") })?;
-    let content =
-        v.pointer("/choices/0/message/content").and_then(|c| c.as_str()).ok_or_else(|| {
-            ChatError::Envelope { what: "no choices[0].message.content string".into() }
-        })?;
-    validate_reply(content, spec)
+    v.pointer("/choices/0/message/content")
+        .and_then(|c| c.as_str())
+        .map(str::to_string)
+        .ok_or_else(|| ChatError::Envelope { what: "no choices[0].message.content string".into() })
 }
 
 /// Strips one surrounding Markdown code fence (```json ... ```), if present.

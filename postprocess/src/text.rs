@@ -221,35 +221,11 @@ pub fn validate_reply(text: &str, content: &str, n: usize) -> Result<Vec<String>
 }
 
 fn request(cfg: &ChatConfig, text: &str, n: usize) -> Result<Vec<String>, ParaphraseError> {
-    let url = cfg.endpoint();
-    if !url.starts_with("http://") {
-        return Err(ParaphraseError::Http {
-            url,
-            what: "only plain http:// addresses are supported".into(),
-        });
-    }
-    let body = serde_json::json!({
-        "model": cfg.model,
-        "temperature": 0,
-        "messages": [{ "role": "user", "content": prompt(text, n) }],
-    })
-    .to_string();
-    let agent: ureq::Agent =
-        ureq::Agent::config_builder().timeout_global(Some(cfg.timeout)).build().into();
-    let mut req = agent.post(&url).header("Content-Type", "application/json");
-    if let Some(k) = &cfg.api_key {
-        req = req.header("Authorization", &format!("Bearer {k}"));
-    }
-    let http = |e: ureq::Error| ParaphraseError::Http { url: url.clone(), what: e.to_string() };
-    let mut resp = req.send(body.as_str()).map_err(http)?;
-    let reply = resp.body_mut().read_to_string().map_err(http)?;
-    let v: serde_json::Value = serde_json::from_str(&reply)
-        .map_err(|e| ParaphraseError::Reply { what: format!("body is not JSON: {e}") })?;
-    let content = v
-        .pointer("/choices/0/message/content")
-        .and_then(|c| c.as_str())
-        .ok_or_else(|| ParaphraseError::Reply { what: "no choices[0].message.content".into() })?;
-    validate_reply(text, content, n)
+    let content = lingo_planner::chat::complete(cfg, &prompt(text, n)).map_err(|e| match e {
+        lingo_planner::chat::ChatError::Http { url, what } => ParaphraseError::Http { url, what },
+        other => ParaphraseError::Reply { what: other.to_string() },
+    })?;
+    validate_reply(text, &content, n)
 }
 
 /// Paraphrases instructions with the configured source, caching endpoint answers in a JSON
