@@ -171,23 +171,6 @@ pub fn parse_estimate_note(text: &str) -> Option<CalibrationEstimate> {
     serde_json::from_str(text.strip_prefix("calibration ")?).ok()
 }
 
-/// Small deterministic generator (SplitMix64) for RANSAC's sampling.
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-}
-
 /// The per-pair residual: position (m) and rotation (rad), of `X A Y` against `B`.
 fn residual(x: &Pose, y: &Pose, p: &PosePair) -> (Vector3<f64>, Vector3<f64>) {
     let pred = x * p.headset * y;
@@ -378,14 +361,14 @@ pub fn calibrate(
             .collect()
     };
     // RANSAC over minimal sets of four pairs.
-    let mut rng = SplitMix(cfg.seed);
+    let mut rng = lingo_planner::rng::SplitMix64(cfg.seed);
     let mut best: Vec<usize> = Vec::new();
     let mut last_err: Option<CalibrationError> = None;
     for _ in 0..cfg.ransac_iterations.max(1) {
         let mut set = [0usize; 4];
         for k in 0..4 {
             loop {
-                let c = rng.below(n);
+                let c = (rng.next_u64() % n.max(1) as u64) as usize;
                 if !set[..k].contains(&c) {
                     set[k] = c;
                     break;

@@ -12,6 +12,7 @@ pub mod chat;
 pub mod context;
 pub mod decompose;
 pub mod markov;
+pub mod rng;
 pub mod scripted;
 pub mod state;
 

@@ -20,6 +20,7 @@
 //! pelvis anchor; grasps and put-downs target the hand anchor; a static interaction targets
 //! the stand spot (pelvis over the floor); hand-held interactions and postures have none.
 
+use crate::rng::SplitMix64;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
@@ -167,28 +168,6 @@ pub struct PlanStats {
     pub kl_divergence: f64,
     /// Motion ids the scene cannot offer (left out of the target).
     pub infeasible: Vec<String>,
-}
-
-/// A small deterministic generator (SplitMix64).
-#[derive(Debug, Clone)]
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [0, 1).
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-    /// Uniform index below `n` (n > 0).
-    fn below(&mut self, n: usize) -> usize {
-        ((self.unit() * n as f64) as usize).min(n.saturating_sub(1))
-    }
 }
 
 /// A surface a held object may be put down on.

@@ -6,6 +6,7 @@
 //! occlusions, label swaps and dropouts are drawn from a generator seeded by the seed and the
 //! frame index, so a frame is the same however the stream is pulled.
 
+use lingo_planner::rng::SplitMix64;
 use std::sync::Arc;
 
 use lingo_body::SkinWorkspace;
@@ -38,29 +39,6 @@ pub fn stage_to_vicon_rotation(q: [f64; 4]) -> [f64; 4] {
     [v.coords.x, v.coords.y, v.coords.z, v.coords.w]
 }
 
-/// A small deterministic generator (SplitMix64).
-#[derive(Debug, Clone)]
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Standard normal (Box–Muller).
-    fn normal(&mut self) -> f64 {
-        let u1 = self.unit().max(1e-300);
-        let u2 = self.unit();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
-}
-
 /// Marker source `sim`: the actor's markers and its headset rigid body, in VICON convention.
 pub struct SimMarkerSource {
     actor: Arc<SimActor>,
@@ -89,7 +67,7 @@ impl SimMarkerSource {
     /// Whether frame `index` is dropped.
     fn dropped(&self, index: u64) -> bool {
         let mut rng =
-            SplitMix(self.actor.config().seed ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03));
+            SplitMix64(self.actor.config().seed ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03));
         rng.unit() < self.actor.config().dropout_prob
     }
 
@@ -108,7 +86,7 @@ impl SimMarkerSource {
         self.actor.markers_at(t, &mut self.ws, &mut self.clean).map_err(bad)?;
         let (hp, hq) = self.actor.headset_at(t, &mut self.ws).map_err(bad)?;
         let mut rng =
-            SplitMix(cfg.seed.rotate_left(17) ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            SplitMix64(cfg.seed.rotate_left(17) ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let mut markers: Vec<LabeledMarker> = self
             .actor
             .marker_names()

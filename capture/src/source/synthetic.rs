@@ -12,6 +12,7 @@
 //! Both are paced on the host clock (frame `k` is due at `start + k / rate`, computed from `k`
 //! so no drift accumulates) or unpaced for benchmarks.
 
+use lingo_planner::rng::SplitMix64;
 use lingo_schemas::{
     HeadsetSample, LabeledMarker, LocationFlags, SegmentPose, SourceInfo, SourceKind, SubjectFrame,
     ViconFrame,
@@ -21,26 +22,6 @@ use crate::align::{ClockFit, ClockFitConfig, estimate_capture_ns, quat_axis_angl
 use crate::clock::HostClock;
 use crate::source::playback::Pacer;
 use crate::source::{HeadsetSource, MarkerSource, SourceError};
-
-/// A small deterministic generator (SplitMix64).
-#[derive(Debug, Clone)]
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [lo, hi).
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        let u = (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-        lo + (hi - lo) * u
-    }
-}
 
 /// Settings of a [`SyntheticMarkerSource`].
 #[derive(Debug, Clone, PartialEq)]
@@ -105,7 +86,7 @@ pub struct SyntheticMarkerSource {
 impl SyntheticMarkerSource {
     /// A source with the given settings; the layout depends only on `seed`.
     pub fn new(cfg: SyntheticConfig) -> SyntheticMarkerSource {
-        let mut rng = SplitMix(cfg.seed ^ 0x5EED_0FC0_FFEE);
+        let mut rng = SplitMix64(cfg.seed ^ 0x5EED_0FC0_FFEE);
         let motion: Vec<SubjectMotion> = (0..cfg.subjects)
             .map(|s| SubjectMotion {
                 base: [1500.0 * s as f64, 0.0, 1000.0],
@@ -304,7 +285,7 @@ pub struct SyntheticHeadsetSource {
 impl SyntheticHeadsetSource {
     /// A source with the given settings.
     pub fn new(cfg: SyntheticHeadsetConfig) -> SyntheticHeadsetSource {
-        let mut rng = SplitMix(cfg.seed ^ 0x04EA_D5E7);
+        let mut rng = SplitMix64(cfg.seed ^ 0x04EA_D5E7);
         let phase = [0, 1, 2].map(|_| rng.uniform(0.0, std::f64::consts::TAU));
         let pacer = Pacer::new(cfg.rate_hz, cfg.pace);
         let fit =
