@@ -265,6 +265,29 @@ impl OccupancyGrid {
         (self.bits[k / 64] >> (k % 64)) & 1 == 1
     }
 
+    /// The grid of the scene mirrored left/right (x negated), as the store mirrors motion:
+    /// cell `ix` of the result is cell `nx - 1 - ix` of `self`, and the cell boundaries are
+    /// mirrored too, so a point and its mirror read the same occupancy.
+    pub fn mirrored_x(&self) -> OccupancyGrid {
+        let nx = self.dims[0];
+        let mut origin = self.origin;
+        origin[0] = -(self.origin[0] + nx as f32 * self.cell);
+        let mut bounds = self.bounds;
+        bounds.min[0] = -self.bounds.max[0];
+        bounds.max[0] = -self.bounds.min[0];
+        let mut out = OccupancyGrid { origin, bounds, bits: vec![0; self.bits.len()], ..*self };
+        for iy in 0..self.dims[1] {
+            for iz in 0..self.dims[2] {
+                for ix in 0..nx {
+                    if self.is_set([ix, iy, iz]) {
+                        out.set([nx - 1 - ix, iy, iz]);
+                    }
+                }
+            }
+        }
+        out
+    }
+
     /// Number of occupied cells.
     pub fn count_occupied(&self) -> usize {
         self.bits.iter().map(|w| w.count_ones() as usize).sum()
