@@ -21,7 +21,8 @@ use crate::machine::Machine;
 /// and `fit.*` (SMPL-X fitting of the real `ThomasFechten.csm` capture, 43 markers, with the
 /// built-in body: tracking frames per second and calibration time per actor), and
 /// `consoles.*` (a console message's ack round trip through a real daemon, and one software
-/// render of a console frame).
+/// render of a console frame), and `train.*` (training steps/s of burn on the CPU for `tiny`
+/// and `paper` at batch 32, beside the same step in PyTorch from scripts/bench_torch.py).
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
     /// Run only the benchmarks whose name contains this text (e.g. `capture`, `scene`, `body`).
@@ -39,6 +40,13 @@ pub struct BenchArgs {
     /// Seconds to spend measuring each benchmark (after one warm-up call).
     #[arg(long, default_value_t = 2.0)]
     pub seconds: f64,
+    /// Training steps timed for the `paper` config in `train` (tiny times 20).
+    #[arg(long, default_value_t = 3)]
+    pub train_steps: usize,
+    /// Let `train` create the PyTorch venv of scripts/bench_torch.py if it is missing
+    /// (downloads torch from PyPI, once).
+    #[arg(long)]
+    pub torch_setup: bool,
 }
 
 /// One benchmark figure, printed as a JSON line.
@@ -213,6 +221,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     }
     if wanted("consoles") {
         bench_consoles(&machine, budget, &wanted)?;
+    }
+    let train_configs: Vec<&str> =
+        ["tiny", "paper"].into_iter().filter(|c| wanted(&format!("train.{c}"))).collect();
+    if !train_configs.is_empty() {
+        crate::bench_train::run(&machine, &train_configs, args.train_steps, args.torch_setup)?;
     }
     Ok(())
 }

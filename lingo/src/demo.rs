@@ -4,8 +4,8 @@
 //! the scene (summary, occupancy precompute, dual voxel grids for a walk and for sitting, a walk
 //! planned with A*), a Markov-chain plan, and a short simulated capture session (the
 //! simulated actor performing the planned instructions in the room) that is then validated
-//! and post-processed into a Parquet store. Later stages (training, synthesis) join as they
-//! are built.
+//! and post-processed into a Parquet store, on which a tiny model is trained for a few
+//! seconds. Synthesis joins when it is built.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -182,16 +182,55 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         "the Parquet store's manifest (frames/ and clips/ beside it; postprocess/STORE.md)",
     ));
 
+    // 8. Training: the tiny model for a few seconds on the demo's own store.
+    let run = out.join("run");
+    train_demo(&store, &run)?;
+    written.push((
+        run.join("ema.safetensors"),
+        "a tiny model trained on that store (lingo train; config, metrics, loss.png beside it)",
+    ));
+
     println!("\nOutputs in {}:", out.display());
     for (path, what) in &written {
         println!("  {:<40} {what}", display_rel(path, out));
     }
     println!(
         "\nNext: `lingo console session` runs the daemon with the simulated actor and the three \
-         consoles; `lingo vicon-emu` serves a VICON DataStream. Not built yet: training, synthesis."
+         consoles; `lingo vicon-emu` serves a VICON DataStream; `lingo train --store STORE --config paper` \
+         trains the paper's model. Not built yet: synthesis."
     );
     Ok(())
 }
+
+/// Trains the tiny model on the demo store for a few seconds (a fresh run each time).
+fn train_demo(store: &Path, run: &Path) -> Result<()> {
+    if run.exists() {
+        std::fs::remove_dir_all(run).with_context(|| format!("clearing {}", run.display()))?;
+    }
+    let args = crate::train_cmd::TrainArgs {
+        store: store.to_path_buf(),
+        config: Some("tiny".into()),
+        out: run.to_path_buf(),
+        steps: Some(DEMO_TRAIN_STEPS),
+        batch: Some(16),
+        seed: 0,
+        device: "cpu".into(),
+        resume: false,
+        require_minilm: false,
+        json: false,
+    };
+    let t = Instant::now();
+    let summary = lingo_train::train(&crate::train_cmd::options(&args, false)?)?;
+    println!(
+        "\n[train] tiny model, {DEMO_TRAIN_STEPS} steps in {:.1} s",
+        t.elapsed().as_secs_f64()
+    );
+    crate::train_cmd::print_summary(&summary);
+    Ok(())
+}
+
+/// Steps of the demo's training run.
+const DEMO_TRAIN_STEPS: usize = 60;
 
 /// Post-processes every take under `takes` into `store` and prints what the store holds.
 fn postprocess_demo(takes: &Path, store: &Path) -> Result<()> {

@@ -4,6 +4,7 @@
 //! their help, and exit with an error when run, so that nothing pretends to work.
 
 mod bench;
+mod bench_train;
 #[cfg(feature = "vicon")]
 mod bench_vicon;
 mod body_cmd;
@@ -15,6 +16,7 @@ mod machine;
 mod plan_cmd;
 mod postprocess_cmd;
 mod scene_cmd;
+mod train_cmd;
 mod vicon_emu_cmd;
 
 use std::process::ExitCode;
@@ -64,8 +66,9 @@ enum Command {
     /// Turn raw takes into the Parquet store: marker clean-up, body fit, objects, clips,
     /// paraphrases, mirroring (idempotent, resumable, sharded).
     Postprocess(postprocess_cmd::PostprocessArgs),
-    /// [not built yet] Train the motion diffusion model and scheduler from a store.
-    Train(NotBuilt),
+    /// Train the motion diffusion model and its stage scheduler from a store (CPU, or GPU
+    /// with the `vulkan` feature): checkpoints, metrics, loss plot, exact --resume.
+    Train(train_cmd::TrainArgs),
     /// [not built yet] Synthesize multi-stage motion in a scene from text and a goal.
     Synth(NotBuilt),
 }
@@ -108,7 +111,7 @@ fn main() -> ExitCode {
         Command::Plan(args) => plan_cmd::run(&args),
         Command::Console(args) => console_cmd::run(&args),
         Command::Postprocess(args) => postprocess_cmd::run(&args),
-        Command::Train(_) => not_built("train"),
+        Command::Train(args) => train_cmd::run(&args),
         Command::Synth(_) => not_built("synth"),
     };
     match result {

@@ -167,7 +167,7 @@ fn a_pkl_model_asks_for_the_npz() {
 
 #[test]
 fn jobs_not_built_yet_say_so() {
-    let o = lingo(&["train", "--store", "x"]);
+    let o = lingo(&["synth", "--text", "x"]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("not built yet"), "{}", stderr(&o));
     let help = stdout(&lingo(&["--help"]));
