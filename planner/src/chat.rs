@@ -8,9 +8,9 @@
 //!
 //! The reply's message content must be a JSON array (optionally inside one Markdown code
 //! fence) of objects with exactly the keys `step` (non-empty string), `step_id` (integer,
-//! consecutive from 1) and `category` (`locomotion`, `grasp` or `interaction`). A step that
-//! names an object the scene lacks is rejected, and a grasp must name a hand-held object of
-//! the scene.
+//! consecutive from 1) and `category` (`locomotion`, `grasp`, `interaction` or `release`). A
+//! step that names an object the scene lacks is rejected, and a grasp or a release must name a
+//! hand-held object of the scene.
 
 use std::time::Duration;
 
@@ -19,8 +19,8 @@ use lingo_scene::spec::{Affordance, AnchorKind, InteractionSpec, Mobility, Scene
 use serde::Serialize;
 
 use crate::decompose::{
-    DecomposeError, Stage, StageCategory, category_of_word, decompose_spec, named_hand,
-    named_objects, words,
+    DecomposeError, Stage, StageCategory, category_of_word, decompose_spec, first_affordance,
+    named_hand, named_objects, words,
 };
 
 /// Default request timeout, seconds.
@@ -227,9 +227,11 @@ pub fn validate_reply(content: &str, spec: &InteractionSpec) -> Result<Vec<Stage
             Some("locomotion") => StageCategory::Locomotion,
             Some("grasp") => StageCategory::Grasp,
             Some("interaction") => StageCategory::Interaction,
+            Some("release") => StageCategory::Release,
             other => {
                 return Err(bad(format!(
-                    "step {id}: category {other:?}, expected locomotion, grasp or interaction"
+                    "step {id}: category {other:?}, expected locomotion, grasp, interaction or \
+                     release"
                 )));
             }
         };
@@ -241,75 +243,79 @@ pub fn validate_reply(content: &str, spec: &InteractionSpec) -> Result<Vec<Stage
             }
         }
         let named = named_objects(step, spec);
-        if category == StageCategory::Grasp
-            && !named.iter().any(|o| o.mobility == Mobility::HandHeld)
-        {
+        let holds = matches!(category, StageCategory::Grasp | StageCategory::Release);
+        if holds && !named.iter().any(|o| o.mobility == Mobility::HandHeld) {
             return Err(bad(format!(
-                "step {id} '{step}': a grasp must name a hand-held object of the scene"
+                "step {id} '{step}': a grasp or release must name a hand-held object of the scene"
             )));
         }
         stages.push((step.to_string(), id as u32, category, named));
     }
     // Objects, hands and goals, as the rules give them.
-    let mut out = Vec::with_capacity(stages.len());
-    for (i, (step, step_id, category, named)) in stages.iter().enumerate() {
-        let object: Option<&SceneObject> = match category {
-            StageCategory::Grasp => {
-                named.iter().copied().find(|o| o.mobility == Mobility::HandHeld)
+    Ok(stages.iter().enumerate().map(|(i, s)| finish_step(s, stages.get(i + 1), spec)).collect())
+}
+
+/// A checked step of a reply: text, id, category and the scene objects it names.
+type Checked<'a> = (String, u32, StageCategory, Vec<&'a SceneObject>);
+
+/// A checked step with its object, hand, goal and affordance, as the rules give them; a walk
+/// ends next to the seat of the step after it (`next`) when that sits on the same object.
+fn finish_step(step: &Checked, next: Option<&Checked>, spec: &InteractionSpec) -> Stage {
+    let (text, step_id, category, named) = step;
+    let object: Option<&SceneObject> = match category {
+        StageCategory::Grasp | StageCategory::Release => {
+            named.iter().copied().find(|o| o.mobility == Mobility::HandHeld)
+        }
+        _ => named.first().copied(),
+    };
+    let affordance = first_affordance(text, spec);
+    let seat_aff = affordance.filter(|a| matches!(a, Affordance::Sit | Affordance::Lie));
+    let goal = object.and_then(|o| match (category, seat_aff) {
+        (StageCategory::Locomotion | StageCategory::Interaction, Some(aff)) => {
+            o.anchors(aff, AnchorKind::Pelvis).next().map(|a| a.position)
+        }
+        (StageCategory::Locomotion, None) => {
+            // Walking to where the next step sits, or to the object's first stand anchor.
+            let next_seat = next.and_then(|n| {
+                n.3.first()
+                    .filter(|no| no.id == o.id)
+                    .and_then(|no| no.anchors(Affordance::Sit, AnchorKind::Pelvis).next())
+            });
+            let stands = o
+                .interactions
+                .iter()
+                .flat_map(|x| &x.anchors)
+                .filter(|a| a.kind == AnchorKind::Stand);
+            match next_seat {
+                Some(s) => stands
+                    .min_by(|a, b| {
+                        let d = |p: [f32; 3]| {
+                            (p[0] - s.position[0]).powi(2) + (p[2] - s.position[2]).powi(2)
+                        };
+                        d(a.position).total_cmp(&d(b.position))
+                    })
+                    .map(|a| a.position),
+                None => stands.map(|a| a.position).next(),
             }
-            _ => named.first().copied(),
-        };
-        let w = words(step);
-        let seat_aff = if w.iter().any(|x| x == "lie") {
-            Some(Affordance::Lie)
-        } else if w.iter().any(|x| x == "sit") {
-            Some(Affordance::Sit)
-        } else {
-            None
-        };
-        let goal = object.and_then(|o| match (category, seat_aff) {
-            (StageCategory::Locomotion, Some(aff)) => {
-                o.anchors(aff, AnchorKind::Pelvis).next().map(|a| a.position)
-            }
-            (StageCategory::Locomotion, None) => {
-                // Walking to where the next step sits, or to the object's first stand anchor.
-                let next_seat = stages.get(i + 1).and_then(|n| {
-                    n.3.first()
-                        .filter(|no| no.id == o.id)
-                        .and_then(|no| no.anchors(Affordance::Sit, AnchorKind::Pelvis).next())
-                });
-                let stands = o
-                    .interactions
-                    .iter()
-                    .flat_map(|x| &x.anchors)
-                    .filter(|a| a.kind == AnchorKind::Stand);
-                match next_seat {
-                    Some(s) => stands
-                        .min_by(|a, b| {
-                            let d = |p: [f32; 3]| {
-                                (p[0] - s.position[0]).powi(2) + (p[2] - s.position[2]).powi(2)
-                            };
-                            d(a.position).total_cmp(&d(b.position))
-                        })
-                        .map(|a| a.position),
-                    None => stands.map(|a| a.position).next(),
-                }
-            }
-            (StageCategory::Grasp, _) => {
-                o.anchors(Affordance::PickUp, AnchorKind::Hand).next().map(|a| a.position)
-            }
-            (StageCategory::Interaction, _) => None,
-        });
-        out.push(Stage {
-            step: step.clone(),
-            step_id: *step_id,
-            category: *category,
-            hand: named_hand(step),
-            object: object.map(|o| o.id.clone()),
-            goal: goal.map(|p| [p[0] as f64, p[1] as f64, p[2] as f64]),
-        });
+        }
+        (StageCategory::Grasp, _) => {
+            o.anchors(Affordance::PickUp, AnchorKind::Hand).next().map(|a| a.position)
+        }
+        (StageCategory::Release, _) => named
+            .iter()
+            .find_map(|s| s.anchors(Affordance::PutDown, AnchorKind::Hand).next())
+            .map(|a| a.position),
+        (StageCategory::Interaction, None) => None,
+    });
+    Stage {
+        step: text.clone(),
+        step_id: *step_id,
+        category: *category,
+        hand: named_hand(text),
+        object: object.map(|o| o.id.clone()),
+        goal: goal.map(|p| [p[0] as f64, p[1] as f64, p[2] as f64]),
+        affordance,
     }
-    Ok(out)
 }
 
 /// Decomposes `text`: by the chat endpoint when `chat` is given and its answer passes

@@ -1,40 +1,58 @@
-//! Task decomposition: a complex instruction ("watch TV on the sofa", "drink from the cup on
-//! the table") becomes ordered stages of three categories, locomotion, grasp and interaction,
-//! in the shape of the LINGO paper's task-planner example:
+//! Task decomposition: an instruction ("watch TV on the sofa", "pick up the cup and sit on the
+//! sofa", "before lying on the bed, put the phone on the nightstand") becomes ordered stages
+//! of four kinds, locomotion, grasp, interaction and release, after the LINGO paper's task
+//! planner:
 //!
 //! ```text
 //! 1 walk to the sofa                locomotion
-//! 2 sit down on the sofa            locomotion
+//! 2 sit down on the sofa            interaction
 //! 3 pick up remote with left hand   grasp
 //! 4 turn on TV with left hand       interaction
 //! 5 watch TV                        interaction
 //! ```
 //!
-//! The rules find the activity by its verb, the objects by their categories (and a few
-//! synonyms) among the scene's objects, and the goals from the spec's anchors: the stand
-//! anchor for a walk, the pelvis anchor for sitting or lying down, the hand anchor for a
-//! grasp, none for an interaction. The hand is the one the text names, else the left hand
-//! (as in the paper's example).
+//! The paper's example lists sitting down as locomotion; here it is an interaction with the
+//! scene, as the catalogue (`sit_down`, a static-object interaction) and the store's clip
+//! stages (`lingo_schemas::Stage`) have it, so that a clip and the stage that asked for it
+//! agree. Putting an object down is a release, as in the store.
+//!
+//! The rules cut the text into clauses in the order they happen (commas, "and", "then",
+//! "first ... then", "before" and "after", which reorder; see `decompose/parse.rs`), find
+//! each clause's activity by the catalogue's verbs and their synonyms ("grab", "take a seat
+//! on", "head over to", "place ... on"), its objects by category, synonym or instance id
+//! among the scene's objects, and the hand it states ("with your left hand", "using the
+//! right hand", "left-handed"). The stages then follow the actor's state from clause to
+//! clause (see `decompose/build.rs`): a walk comes before a grasp or an interaction whose
+//! target is out of reach, never twice to the same place; a seated actor stands up before it
+//! walks; a held object is used with the hand that holds it. The goals come from the spec's
+//! anchors: a stand anchor for a walk, the pelvis anchor for sitting or lying down, the hand
+//! anchor for a grasp or a release, none for other interactions. A grasp uses the stated
+//! hand, else a free one, the left first (as in the paper's example).
+
+mod build;
+mod parse;
 
 use lingo_scene::scene::Scene;
 use lingo_scene::spec::{Affordance, AnchorKind, InteractionSpec, Mobility, SceneObject};
 use lingo_schemas::Hand;
 use serde::{Deserialize, Serialize};
 
-use crate::catalogue::display_name;
-use crate::context::HAND_REACH_M;
-use crate::state::hand_word;
+pub(crate) use parse::first_affordance;
 
-/// The three stage categories of the paper's task planner.
+/// The stage kinds: the paper's three (locomotion, grasp, interaction) and release, the
+/// kinds of the store's clips (`lingo_schemas::Stage`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StageCategory {
-    /// A change of the person's position (walking, sitting down, lying down).
+    /// Walking (to an object, or a move such as "turn left").
     Locomotion,
-    /// Grabbing or touching an object.
+    /// Grabbing an object with a hand.
     Grasp,
-    /// Operating an object or appliance.
+    /// Acting on the scene or a held object: sitting or lying down, standing up, operating an
+    /// appliance, using a held object.
     Interaction,
+    /// Putting a held object down.
+    Release,
 }
 
 /// One stage of a decomposed instruction.
@@ -50,19 +68,63 @@ pub struct Stage {
     pub hand: Option<Hand>,
     /// Id of the scene object it concerns.
     pub object: Option<String>,
-    /// Goal in the scene frame: stand anchor (walk), pelvis anchor (sit, lie), hand anchor
-    /// (grasp), none (interaction).
+    /// Goal in the scene frame: stand anchor (walk, standing up), pelvis anchor (sit, lie),
+    /// hand anchor (grasp, release), none (other interactions).
     pub goal: Option<[f64; 3]>,
+    /// The affordance of the object it uses (`pick_up` for a grasp, `put_down` for a release,
+    /// `sit`, `watch`, ...); none for walks and for standing up.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub affordance: Option<Affordance>,
 }
 
 /// Errors of the rule-based decomposer.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DecomposeError {
     /// No known activity verb in the text.
-    #[error("'{text}': no activity found (expected a verb such as watch, drink, sit, lie, read)")]
+    #[error(
+        "'{text}': no activity found (expected a verb such as walk to, pick up, put down, sit, \
+         lie, watch, drink, read)"
+    )]
     NotUnderstood {
         /// The instruction.
         text: String,
+    },
+    /// The text is empty, or only punctuation and words such as "please".
+    #[error("'{text}': empty instruction, nothing to decompose")]
+    Empty {
+        /// The instruction.
+        text: String,
+    },
+    /// One clause of an otherwise understood text names no activity and no object.
+    #[error(
+        "'{text}': '{clause}' names no activity (expected a verb such as walk to, pick up, \
+         put down, sit, lie, watch, drink, read)"
+    )]
+    UnknownClause {
+        /// The instruction.
+        text: String,
+        /// The clause's words.
+        clause: String,
+    },
+    /// The text names an object for an activity the object does not afford.
+    #[error("'{text}': {object} does not afford {affordance}")]
+    NotAfforded {
+        /// The instruction.
+        text: String,
+        /// Id of the object.
+        object: String,
+        /// The affordance asked for (`sit`, `pick_up`, ...).
+        affordance: String,
+    },
+    /// A grasp finds no free hand (the stated one, or either, holds something).
+    #[error("'{text}': no free hand ({hand}) to pick up {object}")]
+    NoFreeHand {
+        /// The instruction.
+        text: String,
+        /// Id of the object to pick up.
+        object: String,
+        /// `left`, `right` or `either`.
+        hand: String,
     },
     /// The scene has no object for the activity.
     #[error("'{text}': scene '{scene}' has no {what}")]
@@ -88,6 +150,7 @@ const SYNONYMS: &[(&str, &str)] = &[
     ("mug", "cup"),
     ("controller", "remote"),
     ("desk", "table"),
+    ("armchair", "chair"),
 ];
 
 /// Object nouns the decomposer knows besides the scene's own categories (to tell an unknown
@@ -170,57 +233,14 @@ pub(crate) fn named_objects<'a>(text: &str, spec: &'a InteractionSpec) -> Vec<&'
     out
 }
 
-/// The hand a text names ("left hand", "right hand"), if any.
+/// The hand a text names ("left hand", "with the right", "left-handed"), if any.
 pub(crate) fn named_hand(text: &str) -> Option<Hand> {
-    let w = words(text);
-    w.windows(2).find_map(|p| match (p[0].as_str(), p[1].as_str()) {
-        ("left", "hand") => Some(Hand::Left),
-        ("right", "hand") => Some(Hand::Right),
-        _ => None,
-    })
+    parse::stated_hand(text)
 }
 
-/// Activity verbs, first match wins (multi-word phrases first).
-const VERBS: &[(&str, Affordance)] = &[
-    ("turn on", Affordance::TurnOn),
-    ("switch on", Affordance::TurnOn),
-    ("pick up", Affordance::PickUp),
-    ("put down", Affordance::PutDown),
-    ("listen", Affordance::ListenToMusic),
-    ("watch", Affordance::Watch),
-    ("drink", Affordance::Drink),
-    ("eat", Affordance::Eat),
-    ("talk", Affordance::TalkOn),
-    ("call", Affordance::TalkOn),
-    ("photo", Affordance::TakePhoto),
-    ("picture", Affordance::TakePhoto),
-    ("read", Affordance::Read),
-    ("write", Affordance::Write),
-    ("type", Affordance::Type),
-    ("text", Affordance::Type),
-    ("brush", Affordance::BrushTeeth),
-    ("toss", Affordance::Toss),
-    ("throw", Affordance::Toss),
-    ("swing", Affordance::Swing),
-    ("wave", Affordance::Wave),
-    ("play", Affordance::Play),
-    ("wash", Affordance::Wash),
-    ("shower", Affordance::Shower),
-    ("rotate", Affordance::Rotate),
-    ("punch", Affordance::Punch),
-    ("kick", Affordance::Kick),
-    ("lie", Affordance::Lie),
-    ("sleep", Affordance::Lie),
-    ("nap", Affordance::Lie),
-    ("sit", Affordance::Sit),
-    ("grab", Affordance::PickUp),
-];
-
-/// The activity of a text: the first verb of [`VERBS`] found as whole words.
-pub(crate) fn activity(text: &str) -> Option<Affordance> {
-    let w = words(text);
-    let joined = format!(" {} ", w.join(" "));
-    VERBS.iter().find(|(v, _)| joined.contains(&format!(" {v} "))).map(|(_, a)| *a)
+/// The spec's name of an affordance (`pick_up`, `sit`).
+fn affordance_name(aff: Affordance) -> String {
+    serde_json::to_value(aff).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default()
 }
 
 /// The verb phrase of an interaction stage with an object name.
@@ -301,69 +321,6 @@ fn support<'a>(spec: &'a InteractionSpec, o: &SceneObject) -> Option<&'a SceneOb
         })
 }
 
-/// Builds the stage list, numbering as it goes.
-struct Stages(Vec<Stage>);
-
-impl Stages {
-    fn push(
-        &mut self,
-        step: String,
-        category: StageCategory,
-        hand: Option<Hand>,
-        object: Option<&SceneObject>,
-        goal: Option<[f32; 3]>,
-    ) {
-        let step_id = self.0.len() as u32 + 1;
-        self.0.push(Stage {
-            step,
-            step_id,
-            category,
-            hand,
-            object: object.map(|o| o.id.clone()),
-            goal: goal.map(f64x3),
-        });
-    }
-
-    /// Walk to a hand-held object (named by its support) and pick it up.
-    fn fetch(&mut self, spec: &InteractionSpec, o: &SceneObject, hand: Hand) {
-        let at = hand_anchor(o);
-        let place = support(spec, o);
-        let name = display_name(&place.unwrap_or(o).category);
-        let stand = o
-            .anchors(Affordance::PickUp, AnchorKind::Stand)
-            .map(|a| a.position)
-            .min_by(|a, b| hdist(*a, at).total_cmp(&hdist(*b, at)))
-            .or_else(|| place.and_then(|p| stand_near(p, at)));
-        self.push(
-            format!("walk to the {name}"),
-            StageCategory::Locomotion,
-            None,
-            place.or(Some(o)),
-            stand,
-        );
-        self.grasp(o, hand);
-    }
-
-    fn grasp(&mut self, o: &SceneObject, hand: Hand) {
-        let text = format!("pick up {} with {} hand", display_name(&o.category), hand_word(hand));
-        self.push(text, StageCategory::Grasp, Some(hand), Some(o), Some(hand_anchor(o)));
-    }
-
-    /// Walk to a seat (the pelvis anchor nearest to `near`) and sit or lie down on it.
-    fn settle(&mut self, o: &SceneObject, aff: Affordance, near: Option<[f32; 3]>) {
-        let mut seats: Vec<[f32; 3]> =
-            o.anchors(aff, AnchorKind::Pelvis).map(|a| a.position).collect();
-        if let Some(n) = near {
-            seats.sort_by(|a, b| hdist(*a, n).total_cmp(&hdist(*b, n)));
-        }
-        let seat = seats.first().copied();
-        let stand = seat.and_then(|s| stand_near(o, s));
-        let name = display_name(&o.category);
-        self.push(format!("walk to the {name}"), StageCategory::Locomotion, None, Some(o), stand);
-        self.push(phrase(aff, &name), StageCategory::Locomotion, None, Some(o), seat);
-    }
-}
-
 /// The hand anchor of a hand-held object (its pick-up anchor, else its box centre).
 fn hand_anchor(o: &SceneObject) -> [f32; 3] {
     o.anchors(Affordance::PickUp, AnchorKind::Hand)
@@ -377,232 +334,21 @@ pub fn decompose(text: &str, scene: &Scene) -> Result<Vec<Stage>, DecomposeError
     decompose_spec(text, &scene.spec)
 }
 
-/// Rule-based decomposition over an interaction spec (what [`decompose`] uses).
+/// Rule-based decomposition over an interaction spec (what [`decompose`] uses): the stages
+/// of every clause of `text`, in the order they happen, numbered from 1. Text with no
+/// activity, an empty text, a clause that names none, an object the scene lacks or one that
+/// does not afford what is asked are errors, never an empty or shortened list.
 pub fn decompose_spec(text: &str, spec: &InteractionSpec) -> Result<Vec<Stage>, DecomposeError> {
-    let aff = activity(text).ok_or_else(|| DecomposeError::NotUnderstood { text: text.into() })?;
-    let named = named_objects(text, spec);
-    let hand = named_hand(text).unwrap_or(Hand::Left);
-    let missing = |what: String| DecomposeError::NoObject {
-        text: text.into(),
-        scene: spec.scene.clone(),
-        what,
-    };
-    // The object for an affordance: a named one first, else the first in the scene.
-    let pick = |aff: Affordance, mobility: Option<Mobility>| -> Option<&SceneObject> {
-        let ok = |o: &&SceneObject| offers(o, aff) && mobility.is_none_or(|m| o.mobility == m);
-        named.iter().copied().find(ok).or_else(|| spec.objects.iter().find(ok))
-    };
-    let mut st = Stages(Vec::new());
-    let wants_standing = words(text).iter().any(|w| w == "stand" || w == "standing");
-    match aff {
-        Affordance::Watch => {
-            let device = pick(Affordance::Watch, None)
-                .ok_or_else(|| missing("object to watch (a 'watch' affordance)".into()))?;
-            let remote = spec.objects.iter().find(|o| {
-                o.mobility == Mobility::HandHeld
-                    && offers(o, Affordance::TurnOn)
-                    && o.category == "remote"
-            });
-            let dname = display_name(&device.category);
-            let named_seat = named
-                .iter()
-                .copied()
-                .find(|o| o.mobility == Mobility::Static && offers(o, Affordance::Sit));
-            let seat = named_seat
-                .or_else(|| facing_seat(spec, device, remote.map(hand_anchor)))
-                .filter(|_| !wants_standing);
-            match seat {
-                Some(seat) => {
-                    let near = remote.map(hand_anchor);
-                    let seat_pos = near.and_then(|n| {
-                        seat.anchors(Affordance::Sit, AnchorKind::Pelvis)
-                            .map(|a| a.position)
-                            .min_by(|a, b| hdist(*a, n).total_cmp(&hdist(*b, n)))
-                    });
-                    let reachable = matches!((near, seat_pos), (Some(n), Some(s)) if hdist(n, s) <= HAND_REACH_M);
-                    if let (Some(r), false) = (remote, reachable) {
-                        st.fetch(spec, r, hand);
-                    }
-                    st.settle(seat, Affordance::Sit, near);
-                    if let (Some(r), true) = (remote, reachable) {
-                        st.grasp(r, hand);
-                    }
-                }
-                None => {
-                    if let Some(r) = remote {
-                        st.fetch(spec, r, hand);
-                    }
-                    let stand = device
-                        .anchors(Affordance::Watch, AnchorKind::Stand)
-                        .next()
-                        .map(|a| a.position);
-                    st.push(
-                        format!("walk to the front of the {dname}"),
-                        StageCategory::Locomotion,
-                        None,
-                        Some(device),
-                        stand,
-                    );
-                }
-            }
-            if remote.is_some() {
-                st.push(
-                    format!("turn on {dname} with {} hand", hand_word(hand)),
-                    StageCategory::Interaction,
-                    Some(hand),
-                    Some(device),
-                    None,
-                );
-            }
-            st.push(
-                phrase(Affordance::Watch, &dname),
-                StageCategory::Interaction,
-                None,
-                Some(device),
-                None,
-            );
-        }
-        Affordance::Sit | Affordance::Lie => {
-            let o = pick(aff, Some(Mobility::Static)).ok_or_else(|| {
-                missing(format!(
-                    "object to {}",
-                    if aff == Affordance::Sit { "sit on" } else { "lie on" }
-                ))
-            })?;
-            st.settle(o, aff, None);
-        }
-        Affordance::TurnOn => {
-            // A named device turned on by a remote, or a hand-held object turned on itself.
-            let device = named.iter().copied().find(|o| o.mobility == Mobility::Static);
-            let tool = pick(Affordance::TurnOn, Some(Mobility::HandHeld)).ok_or_else(|| {
-                missing("hand-held object to turn on (a 'turn_on' affordance)".into())
-            })?;
-            st.fetch(spec, tool, hand);
-            let target = device.unwrap_or(tool);
-            let t = phrase(Affordance::TurnOn, &display_name(&target.category));
-            st.push(
-                format!("{t} with {} hand", hand_word(hand)),
-                StageCategory::Interaction,
-                Some(hand),
-                Some(target),
-                None,
-            );
-        }
-        Affordance::PickUp | Affordance::PutDown => {
-            let o = pick(Affordance::PickUp, Some(Mobility::HandHeld))
-                .ok_or_else(|| missing("hand-held object to pick up".into()))?;
-            st.fetch(spec, o, hand);
-            if aff == Affordance::PutDown {
-                let onto = named
-                    .iter()
-                    .copied()
-                    .find(|s| s.mobility == Mobility::Static && offers(s, Affordance::PutDown))
-                    .or_else(|| {
-                        spec.offering(Affordance::PutDown).find(|s| s.mobility == Mobility::Static)
-                    })
-                    .ok_or_else(|| missing("surface to put things down on".into()))?;
-                let spot =
-                    onto.anchors(Affordance::PutDown, AnchorKind::Hand).next().map(|a| a.position);
-                let sname = display_name(&onto.category);
-                st.push(
-                    format!("walk to the {sname}"),
-                    StageCategory::Locomotion,
-                    None,
-                    Some(onto),
-                    spot.and_then(|p| stand_near(onto, p)),
-                );
-                st.push(
-                    format!(
-                        "put down {} on the {sname} with {} hand",
-                        display_name(&o.category),
-                        hand_word(hand)
-                    ),
-                    StageCategory::Grasp,
-                    Some(hand),
-                    Some(o),
-                    spot,
-                );
-            }
-        }
-        Affordance::Drink
-        | Affordance::Eat
-        | Affordance::TalkOn
-        | Affordance::TakePhoto
-        | Affordance::Read
-        | Affordance::Write
-        | Affordance::ListenToMusic
-        | Affordance::BrushTeeth
-        | Affordance::Toss
-        | Affordance::Swing
-        | Affordance::Wave => {
-            let o = pick(aff, Some(Mobility::HandHeld))
-                .ok_or_else(|| missing(format!("hand-held object for {aff:?}")))?;
-            st.fetch(spec, o, hand);
-            let p = phrase(aff, &display_name(&o.category));
-            if both_hands(aff) {
-                st.push(
-                    format!("{p} with both hands"),
-                    StageCategory::Interaction,
-                    None,
-                    Some(o),
-                    None,
-                );
-            } else {
-                st.push(
-                    format!("{p} with {} hand", hand_word(hand)),
-                    StageCategory::Interaction,
-                    Some(hand),
-                    Some(o),
-                    None,
-                );
-            }
-        }
-        Affordance::Play | Affordance::Type => {
-            // Hand-held (game pad, phone) or static (piano, keyboard), whichever the scene has.
-            if let Some(o) = pick(aff, Some(Mobility::HandHeld)) {
-                st.fetch(spec, o, hand);
-                let p = phrase(aff, &display_name(&o.category));
-                st.push(
-                    format!("{p} with both hands"),
-                    StageCategory::Interaction,
-                    None,
-                    Some(o),
-                    None,
-                );
-            } else {
-                let o = pick(aff, Some(Mobility::Static))
-                    .ok_or_else(|| missing(format!("object for {aff:?}")))?;
-                static_interaction(&mut st, o, aff, hand);
-            }
-        }
-        Affordance::Wash
-        | Affordance::Shower
-        | Affordance::Rotate
-        | Affordance::Punch
-        | Affordance::Kick => {
-            let o = pick(aff, Some(Mobility::Static))
-                .ok_or_else(|| missing(format!("object for {aff:?}")))?;
-            static_interaction(&mut st, o, aff, hand);
-        }
+    let clauses = parse::clauses(text, spec)?;
+    let mut b = build::Builder::new(text, spec);
+    for c in &clauses {
+        b.clause(c)?;
     }
-    Ok(st.0)
-}
-
-fn static_interaction(st: &mut Stages, o: &SceneObject, aff: Affordance, hand: Hand) {
-    let name = display_name(&o.category);
-    let stand = stand_near(o, o.aabb.center());
-    st.push(format!("walk to the {name}"), StageCategory::Locomotion, None, Some(o), stand);
-    let p = phrase(aff, &name);
-    match aff {
-        Affordance::Rotate | Affordance::Punch => st.push(
-            format!("{p} with {} hand", hand_word(hand)),
-            StageCategory::Interaction,
-            Some(hand),
-            Some(o),
-            None,
-        ),
-        _ => st.push(p, StageCategory::Interaction, None, Some(o), None),
+    let stages = b.finish();
+    if stages.is_empty() {
+        return Err(DecomposeError::Empty { text: text.into() });
     }
+    Ok(stages)
 }
 
 /// The sittable object whose seats best face `device`: the smallest angle between a seat's

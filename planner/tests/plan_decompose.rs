@@ -24,12 +24,14 @@ fn summary(stages: &[Stage]) -> Vec<(u32, String, StageCategory)> {
     stages.iter().map(|s| (s.step_id, s.step.clone(), s.category)).collect()
 }
 
-/// The paper's output for "watch TV" (appendix, Task Planner).
+/// The paper's output for "watch TV" (appendix, Task Planner), except that sitting down is
+/// an interaction with the scene here (the paper lists it as locomotion; the catalogue and
+/// the store's clip stages make it an interaction, see `decompose`'s documentation).
 fn papers_five() -> Vec<(u32, String, StageCategory)> {
     use StageCategory::*;
     vec![
         (1, "walk to the sofa".into(), Locomotion),
-        (2, "sit down on the sofa".into(), Locomotion),
+        (2, "sit down on the sofa".into(), Interaction),
         (3, "pick up remote with left hand".into(), Grasp),
         (4, "turn on TV with left hand".into(), Interaction),
         (5, "watch TV".into(), Interaction),
