@@ -2,6 +2,9 @@
 //! the run's files, resumes exactly (10 + 10 steps = 20 steps), refuses bad input with the
 //! file named, and mirrored windows see the mirrored scene.
 
+// Test helpers may unwrap: a failure there is a test failure.
+#![allow(clippy::unwrap_used)]
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;

@@ -267,7 +267,7 @@ impl ModelConfig {
             return Err("motion: need joints > 0, window > history > 0, stride > 0".into());
         }
         let divides = |what: &str, d: usize, h: usize| {
-            if h == 0 || d == 0 || d % h != 0 || d % 2 != 0 {
+            if h == 0 || d == 0 || !d.is_multiple_of(h) || !d.is_multiple_of(2) {
                 Err(format!("{what}: width {d} must be even and divisible by {h} heads"))
             } else {
                 Ok(())
@@ -278,11 +278,13 @@ impl ModelConfig {
         let s = &self.scene;
         if s.encoder == SceneEncoderKind::Vit {
             divides("scene", s.dim, s.heads)?;
-            if s.patch == 0 || s.grid % s.patch != 0 {
+            if s.patch == 0 || !s.grid.is_multiple_of(s.patch) {
                 return Err(format!("scene: patch {} must tile the {} grid", s.patch, s.grid));
             }
         }
-        if self.diffusion.steps < 2 || !(self.diffusion.beta_start < self.diffusion.beta_end) {
+        let ordered =
+            self.diffusion.beta_start > 0.0 && self.diffusion.beta_start < self.diffusion.beta_end;
+        if self.diffusion.steps < 2 || !ordered {
             return Err("diffusion: need steps >= 2 and beta_start < beta_end < 1".into());
         }
         if !(0.0..1.0).contains(&self.diffusion.beta_end) {

@@ -2,6 +2,9 @@
 //! pure-Python WordPiece): the same token ids, and embeddings to cosine >= 0.9999 on the
 //! fixture's sentences.
 
+// Test helpers may unwrap: a failure there is a test failure.
+#![allow(clippy::unwrap_used)]
+
 use lingo_model::burn::tensor::Device;
 use lingo_model::text::{MiniLm, minilm_dir};
 

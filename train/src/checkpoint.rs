@@ -174,6 +174,12 @@ pub fn restore(
     Ok(Restored { model, ema, sched, optim, sched_optim, state })
 }
 
+/// The seed a run started from, from its `state.json` (for a resumed run's fixed draws).
+pub fn saved_seed(dir: &Path) -> Option<u64> {
+    let text = std::fs::read_to_string(dir.join(STATE)).ok()?;
+    serde_json::from_str::<TrainState>(&text).ok().map(|s| s.seed)
+}
+
 /// Paths of a run's files, for reports.
 pub fn listing(dir: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> =

@@ -194,7 +194,13 @@ pub fn prepare(opts: &TrainOptions, device: &Device) -> Result<Prepared, TrainEr
     let ends = train_idx.iter().filter(|&&i| set.windows[i].stage_ends).count();
     let pos_weight = ((train_idx.len() - ends) as f32 / ends.max(1) as f32).clamp(1.0, 100.0);
     let schedule = Schedule::new(&cfg.diffusion);
-    let mut vr = SplitMix64(opts.seed ^ 0x76616c);
+    // the run's own seed on resume, so the validation draws stay those of its first part
+    let seed = if opts.resume {
+        crate::checkpoint::saved_seed(&opts.out).unwrap_or(opts.seed)
+    } else {
+        opts.seed
+    };
+    let mut vr = SplitMix64(seed ^ 0x76616c);
     let val_draws = (0..val_idx.len().min(256))
         .map(|k| {
             (

@@ -86,8 +86,11 @@ pub fn progress(show: bool, at: usize, target: usize) -> ProgressBar {
     bar
 }
 
-/// (step, value) series of the training and validation losses in a metrics file.
-pub fn read_losses(path: &Path) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+/// (step, value) points of a curve.
+pub type Series = Vec<(f64, f64)>;
+
+/// The training and validation loss series of a metrics file.
+pub fn read_losses(path: &Path) -> (Series, Series) {
     let (mut train, mut val) = (Vec::new(), Vec::new());
     let Ok(f) = File::open(path) else { return (train, val) };
     for line in BufReader::new(f).lines().map_while(Result::ok) {

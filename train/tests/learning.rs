@@ -2,6 +2,9 @@
 //! until its loss is under 1% of the start and a 100-step DDPM sample from the window's
 //! conditions comes back within 2 cm per joint.
 
+// Test helpers may unwrap: a failure there is a test failure.
+#![allow(clippy::unwrap_used)]
+
 use lingo_model::burn::module::Module;
 use lingo_model::burn::optim::{AdamWConfig, GradientsParams};
 use lingo_model::burn::tensor::{Device, Tensor, TensorData};
@@ -37,9 +40,9 @@ fn conditions(cfg: &ModelConfig, b: usize, device: &Device) -> Conditions {
         scene_mask: t2(vec![1.0; b], 1),
         text: t2(text, 384),
         frames: vec![3.0; b],
-        hand_goal: t2(vec![0.2, 1.0, 0.5].repeat(b), 3),
+        hand_goal: t2([0.2, 1.0, 0.5].repeat(b), 3),
         hand_mask: t2(vec![1.0; b], 1),
-        pelvis_goal: t2(vec![0.1, 0.7].repeat(b), 2),
+        pelvis_goal: t2([0.1, 0.7].repeat(b), 2),
         pelvis_mask: t2(vec![1.0; b], 1),
     }
 }
