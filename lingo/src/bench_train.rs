@@ -75,7 +75,12 @@ fn torch_figures(
     setup: bool,
 ) -> Option<serde_json::Value> {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/bench_torch.py");
-    let mut cmd = Command::new("python3");
+    // the script's own venv when it exists (scripts/bench_torch.py --ensure-venv makes it)
+    let venv = std::env::var_os("LINGO_TORCH_VENV").map(std::path::PathBuf::from).or_else(|| {
+        std::env::var_os("HOME").map(|h| Path::new(&h).join(".cache/lingo/torch-venv"))
+    });
+    let venv_python = venv.map(|v| v.join("bin/python")).filter(|p| p.is_file());
+    let mut cmd = Command::new(venv_python.as_deref().unwrap_or(Path::new("python3")));
     cmd.arg(&script)
         .arg("--config")
         .arg(config)
