@@ -21,6 +21,10 @@ mod vicon_emu_cmd;
 
 use std::process::ExitCode;
 
+/// mimalloc: the model's per-step tensors are reused instead of page-faulted in anew.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use clap::{Parser, Subcommand};
 
 /// lingo: VR-assisted VICON capture, an SMPL-X dataset with language, and LINGO motion synthesis.

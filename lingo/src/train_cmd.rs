@@ -103,13 +103,13 @@ pub fn print_summary(s: &TrainSummary) {
         eprintln!("note: {n}");
     }
     let fmt = |v: Option<f32>| v.map_or("-".to_string(), |v| format!("{v:.4}"));
+    let loss = if s.new_steps == 0 { "-".to_string() } else { format!("{:.4}", s.last_loss) };
     println!(
-        "{}: {} steps ({} new, {:.2} steps/s), loss {:.4}, validation {} -> {}{}",
+        "{}: {} steps ({} new, {:.2} steps/s), loss {loss}, validation {} -> {}{}",
         s.run.display(),
         s.steps,
         s.new_steps,
         s.steps_per_s,
-        s.last_loss,
         fmt(s.val_before),
         fmt(s.val_after),
         if s.interrupted { " (interrupted; --resume continues)" } else { "" }

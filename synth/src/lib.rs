@@ -1,3 +1,11 @@
-//! Multi-stage auto-regressive synthesis in a scene, exports and evaluation metrics.
-//!
-//! Not built yet: the synthesis issue fills this crate.
+//! Running the LINGO model: the first frames of a character, goals along A* paths, and the
+//! autoregressive rollout of stages with the stage scheduler. Exports (glTF, BVH, AMASS npz,
+//! Parquet) and the joints-to-SMPL-X fit are the synthesis issue's remaining work.
+
+pub mod error;
+pub mod rollout;
+pub mod start;
+
+pub use error::SynthError;
+pub use rollout::{Ending, SceneView, StageGoal, StageReport, Synthesizer, subgoal};
+pub use start::{Frame, standing};
