@@ -60,7 +60,10 @@ pub struct ValidationReport {
     pub events_out_of_order: Vec<usize>,
     /// Rows in the manifest's segment list that disagree with the files (file, manifest, found).
     pub manifest_mismatches: Vec<(String, u64, u64)>,
-    /// True when there is no schema error, no frame gap and no ordering problem.
+    /// Segment files the manifest lists that are not on disk.
+    pub missing_segments: Vec<String>,
+    /// True when there is no schema error, no frame gap, no ordering problem, no row-count
+    /// mismatch and no missing segment.
     pub ok: bool,
 }
 
@@ -176,11 +179,20 @@ pub fn validate_take(dir: &Path) -> Result<ValidationReport, TakeError> {
             }
         }
     }
+    // Every file the manifest lists must be on disk, also in a take that did not stop cleanly.
+    let missing_segments: Vec<String> = manifest
+        .segments
+        .iter()
+        .flat_map(|l| &l.files)
+        .filter(|f| !dir.join(&f.file).is_file())
+        .map(|f| f.file.clone())
+        .collect();
 
     let ok = streams.iter().all(|s| s.schema_error.is_none())
         && gaps.is_empty()
         && events_out_of_order.is_empty()
-        && manifest_mismatches.is_empty();
+        && manifest_mismatches.is_empty()
+        && missing_segments.is_empty();
     Ok(ValidationReport {
         take_id: manifest.take_id.clone(),
         stopped_cleanly: manifest.stop_unix_ns.is_some(),
@@ -193,6 +205,7 @@ pub fn validate_take(dir: &Path) -> Result<ValidationReport, TakeError> {
         gap_events: recorded.len() as u64,
         events_out_of_order,
         manifest_mismatches,
+        missing_segments,
         ok,
     })
 }

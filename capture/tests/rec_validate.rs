@@ -55,3 +55,22 @@ fn holes_in_frame_numbers_are_reported_with_their_ranges() {
     assert_eq!(gaps, vec![(11, 14, 4, false), (21, 21, 1, false)]);
     assert_eq!(report.frame_gaps[0].source, "vicon");
 }
+
+#[test]
+fn a_listed_segment_that_is_missing_fails_validation() {
+    // issue 15 item 4: a segment the manifest lists but the disk lacks was skipped silently
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("missing");
+    record(&dir, 0..40);
+    let headset: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.file_name().unwrap().to_str().unwrap().starts_with("headset-"))
+        .collect();
+    assert!(!headset.is_empty());
+    std::fs::remove_file(&headset[0]).unwrap();
+    let report = validate_take(&dir).unwrap();
+    assert!(!report.ok, "{report:?}");
+    let name = headset[0].file_name().unwrap().to_str().unwrap();
+    assert_eq!(report.missing_segments, vec![name.to_string()]);
+}

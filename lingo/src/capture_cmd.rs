@@ -369,6 +369,9 @@ fn validate(take: &Path, json: bool) -> anyhow::Result<()> {
         for (file, manifest, found) in &report.manifest_mismatches {
             println!("  {file}: manifest says {manifest} rows, file holds {found}");
         }
+        for file in &report.missing_segments {
+            println!("  {file}: listed in take.json but missing from the take directory");
+        }
         println!("{}", if report.ok { "ok" } else { "NOT ok" });
     }
     if !report.ok {

@@ -28,8 +28,8 @@ pub struct ViconEmuArgs {
     /// TCP port; 801 is the DataStream default (ports under 1024 need root).
     #[arg(long, default_value_t = 801)]
     port: u16,
-    /// Address to listen on.
-    #[arg(long, default_value = "0.0.0.0")]
+    /// Address to listen on: loopback by default, like the daemon; 0.0.0.0 serves the network.
+    #[arg(long, default_value = "127.0.0.1")]
     bind: String,
     /// Stream rate, Hz [default: the file's or take's rate; 240 for synthetic].
     #[arg(long, value_name = "HZ")]

@@ -209,3 +209,10 @@ fn demo_runs_and_every_listed_output_exists() {
         }
     }
 }
+
+#[test]
+fn vicon_emu_listens_on_loopback_by_default() {
+    // issue 15 item 13: it listened on 0.0.0.0 unless told otherwise
+    let help = stdout(&lingo(&["vicon-emu", "--help"]));
+    assert!(help.contains("[default: 127.0.0.1]"), "{help}");
+}
