@@ -163,19 +163,27 @@ impl RawTake {
     }
 }
 
-/// The take directories under `root`: every direct subdirectory holding a `take.json`, sorted
-/// by name (so that shards and reports are stable).
+/// The take directories under `root`, sorted by name (so that shards and reports are
+/// stable): every direct subdirectory holding a `take.json` or any `.arrows` segment. A
+/// folder of segments whose `take.json` is lost is listed so that it fails and is reported,
+/// not skipped in silence; folders with neither are not takes.
 pub fn list_takes(root: &Path) -> Result<Vec<PathBuf>, TakeReadError> {
     let mut out = Vec::new();
     for entry in std::fs::read_dir(root).map_err(|e| io(root, e))? {
         let entry = entry.map_err(|e| io(root, e))?;
         let path = entry.path();
-        if path.is_dir() && path.join(MANIFEST_FILE).is_file() {
+        if path.is_dir() && (path.join(MANIFEST_FILE).is_file() || has_segments(&path)) {
             out.push(path);
         }
     }
     out.sort();
     Ok(out)
+}
+
+/// Whether a folder holds any Arrow IPC segment (`*.arrows`).
+fn has_segments(dir: &Path) -> bool {
+    std::fs::read_dir(dir)
+        .is_ok_and(|it| it.flatten().any(|e| e.path().extension().is_some_and(|x| x == "arrows")))
 }
 
 /// SHA-256 over a take's inputs: the manifest and every segment file (names and bytes, in
@@ -203,4 +211,28 @@ pub fn content_hash(dir: &Path) -> Result<String, TakeReadError> {
         }
     }
     Ok(hex::encode(h.finalize()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_take_folder_without_take_json_is_listed_so_that_it_is_reported() {
+        // issue 15 item 18: such a folder was skipped and never reported
+        let root = tempfile::tempdir().unwrap();
+        for (name, file) in [("a", MANIFEST_FILE), ("b", "markers-000.arrows"), ("c", "notes.txt")]
+        {
+            std::fs::create_dir_all(root.path().join(name)).unwrap();
+            std::fs::write(root.path().join(name).join(file), b"x").unwrap();
+        }
+        let names: Vec<String> = list_takes(root.path())
+            .unwrap()
+            .iter()
+            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, vec!["a", "b"]);
+        let err = RawTake::read(&root.path().join("b")).unwrap_err().to_string();
+        assert!(err.contains("take.json"), "{err}");
+    }
 }
