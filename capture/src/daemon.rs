@@ -969,13 +969,16 @@ pub async fn run_daemon(
     shutdown: impl Future<Output = ()>,
 ) -> Result<DaemonReport, DaemonError> {
     let daemon = Daemon::start(cfg).await?;
-    println!("listening ws://{}", daemon.addr());
-    println!("tokens {}", daemon.token_file().display());
-    if let Some((take_id, dir)) = lock(&daemon.session).running_take() {
-        println!("take {take_id} {}", dir.display());
-    }
+    // A closed stdout (its reader gone) must not stop a recording: write errors are ignored.
     use std::io::Write;
-    let _ = std::io::stdout().flush();
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "listening ws://{}", daemon.addr());
+    let _ = writeln!(out, "tokens {}", daemon.token_file().display());
+    if let Some((take_id, dir)) = lock(&daemon.session).running_take() {
+        let _ = writeln!(out, "take {take_id} {}", dir.display());
+    }
+    let _ = out.flush();
+    drop(out);
     daemon.run(shutdown).await
 }
 

@@ -1,6 +1,7 @@
 //! `lingo capture`: run the capture daemon, and the tools around takes (repair, replay,
 //! validate).
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
@@ -300,8 +301,11 @@ fn run_config(cfg: DaemonConfig) -> anyhow::Result<DaemonReport> {
         .build()
         .context("starting the tokio runtime")?;
     let report = rt.block_on(run_daemon(cfg, shutdown_signal()))?;
+    // stdout may be a pipe whose reader has gone (`serve | head -2`): the takes are safe on
+    // disk whatever happens to this line, so a failed write is not an error
+    let mut out = std::io::stdout().lock();
     for t in &report.takes {
-        println!("recorded {} {}", t.take_id, t.dir.display());
+        let _ = writeln!(out, "recorded {} {}", t.take_id, t.dir.display());
     }
     Ok(report)
 }

@@ -94,3 +94,30 @@ fn capture_serve_sigterm_validate_and_replay_round_trip() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("markers-000.arrows") && err.contains("at byte"), "{err}");
 }
+
+#[test]
+fn serve_exits_cleanly_when_its_stdout_reader_has_gone() {
+    // issue 15 item 14: `lingo capture serve ... | head -2` panicked on exit (status 101)
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = lingo()
+        .args(["capture", "serve", "--take", "pipe", "--takes"])
+        .arg(dir.path().join("takes"))
+        .args(["--markers", "synthetic:240", "--headset", "none"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    {
+        // read two lines, like `head -2`, then close the pipe
+        let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+        let _ = lines.next();
+        let _ = lines.next();
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let term = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    assert!(term.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(out.status.success(), "status {} with stdout closed: {err}", out.status);
+}
