@@ -390,8 +390,12 @@ fn replay(args: ReplayArgs) -> anyhow::Result<()> {
     let original = reader.manifest().take_id.clone();
     let has_headset = !reader.headset_samples()?.is_empty();
     let take = args.take.display().to_string();
-    let token_file =
-        std::env::temp_dir().join(format!("lingo-replay-{}.tokens.json", std::process::id()));
+    // In a private (0700) directory of its own, not at a path others can predict.
+    let token_dir = tempfile::Builder::new()
+        .prefix("lingo-replay-")
+        .tempdir()
+        .context("creating a private directory for the replay's tokens")?;
+    let token_file = token_dir.path().join("tokens.json");
     let out = match args.out {
         Some(o) => o,
         None => args
@@ -418,6 +422,6 @@ fn replay(args: ReplayArgs) -> anyhow::Result<()> {
     };
     drop(reader);
     let result = run_config(cfg);
-    let _ = std::fs::remove_file(&token_file);
+    drop(token_dir);
     result.map(|_| ())
 }

@@ -95,8 +95,10 @@ impl Tokens {
         found
     }
 
-    /// Writes the tokens as JSON to `path`, readable and writable by the owner only (0600).
-    /// An existing file is replaced and its mode reset.
+    /// Writes the tokens as JSON to `path`, readable and writable by the owner only (0600),
+    /// atomically: a new file beside it (created exclusively, never through a link), fsynced,
+    /// then renamed over `path`. A symbolic link at `path` is replaced, not followed, so no
+    /// other file can be made to receive the tokens.
     pub fn write_file(&self, path: &Path) -> Result<(), AuthError> {
         let io = |source| AuthError::Io { file: path.display().to_string(), source };
         if let Some(parent) = path.parent()
@@ -106,17 +108,19 @@ impl Tokens {
         }
         let text = serde_json::to_string_pretty(self)
             .map_err(|e| io(std::io::Error::other(e.to_string())))?;
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+        let _ = std::fs::remove_file(&tmp);
         let mut file = std::fs::OpenOptions::new()
             .write(true)
-            .create(true)
-            .truncate(true)
+            .create_new(true)
             .mode(0o600)
-            .open(path)
+            .open(&tmp)
             .map_err(io)?;
-        // `mode` applies only when the file is created; reset it for an existing file.
         file.set_permissions(std::fs::Permissions::from_mode(0o600)).map_err(io)?;
         file.write_all(text.as_bytes()).map_err(io)?;
         file.sync_all().map_err(io)?;
+        std::fs::rename(&tmp, path).map_err(io)?;
         Ok(())
     }
 
@@ -183,6 +187,22 @@ mod tests {
         t.write_file(&path).unwrap();
         let mode = std::fs::metadata(&path).unwrap().permissions().mode() & 0o777;
         assert_eq!(mode, 0o600);
+    }
+
+    #[test]
+    fn a_symlink_at_the_path_is_replaced_not_followed() {
+        // issue 15 item 12: the tokens were written through a planted link into its target
+        let dir = tempfile::tempdir().unwrap();
+        let victim = dir.path().join("victim.txt");
+        std::fs::write(&victim, b"precious").unwrap();
+        let path = dir.path().join("tokens.json");
+        std::os::unix::fs::symlink(&victim, &path).unwrap();
+        let t = Tokens::generate().unwrap();
+        t.write_file(&path).unwrap();
+        assert_eq!(std::fs::read(&victim).unwrap(), b"precious");
+        assert!(!std::fs::symlink_metadata(&path).unwrap().file_type().is_symlink());
+        assert_eq!(std::fs::metadata(&path).unwrap().permissions().mode() & 0o777, 0o600);
+        assert_eq!(Tokens::read_file(&path).unwrap(), t);
     }
 
     #[test]
