@@ -199,3 +199,18 @@ fn missing_file_names_the_file() {
     let e = CsmFile::load(Path::new("/nonexistent/dir/none.csm")).unwrap_err();
     assert!(e.to_string().contains("/nonexistent/dir/none.csm"));
 }
+
+#[test]
+fn absurd_rates_are_refused() {
+    // issue 15 item 16: $Rate 1e-300 and 1e300 were accepted; the range is 1 Hz to 100 kHz
+    let dir = tempfile::tempdir().unwrap();
+    for bad in ["1e-300", "1e300", "0.5", "200000"] {
+        let e = error_of(dir.path(), "r.csm", &SMALL.replace("$Rate 60", &format!("$Rate {bad}")));
+        assert!(matches!(&e, CsmError::Header { field, .. } if field == "$Rate"), "{bad}: {e:?}");
+        assert!(e.to_string().contains("100 kHz"), "{e}");
+    }
+    for good in ["1", "100000", "29.97"] {
+        let p = write(dir.path(), "g.csm", &SMALL.replace("$Rate 60", &format!("$Rate {good}")));
+        assert!(CsmFile::load(&p).is_ok(), "{good}");
+    }
+}

@@ -179,12 +179,12 @@ impl CsmFile {
                     "firstframe" => header.first_frame = Some(number("a frame number")?),
                     "lastframe" => header.last_frame = Some(number("a frame number")?),
                     "rate" => {
-                        let r = value.parse::<f64>().ok().filter(|r| r.is_finite() && *r > 0.0);
+                        let r = value.parse::<f64>().ok().filter(|r| (1.0..=100_000.0).contains(r));
                         let Some(r) = r else {
                             return Err(header_err(
                                 line_no,
                                 &field,
-                                format!("expected a positive rate in Hz, found '{value}'"),
+                                format!("expected a rate from 1 Hz to 100 kHz, found '{value}'"),
                             ));
                         };
                         rate = Some(r);
