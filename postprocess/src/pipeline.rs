@@ -242,6 +242,43 @@ impl TakeReport {
     }
 }
 
+impl TakeReport {
+    /// A take that failed before it was read.
+    fn failed(dir: &Path, error: String) -> TakeReport {
+        TakeReport { error: Some(error), ..TakeReport::new(dir) }
+    }
+}
+
+/// Take folders whose `take.json` names a take id that another folder also names (copies,
+/// or the same id from two capture machines), with the error each gets: the store is keyed
+/// by take id, so processing both would let the last one overwrite the first.
+fn id_collisions(dirs: &[PathBuf]) -> std::collections::HashMap<PathBuf, String> {
+    let mut by_id: std::collections::BTreeMap<String, Vec<&PathBuf>> = Default::default();
+    for d in dirs {
+        let id = std::fs::read_to_string(d.join(crate::takes::MANIFEST_FILE))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v.get("take_id").and_then(|x| x.as_str()).map(str::to_string));
+        if let Some(id) = id {
+            by_id.entry(id).or_default().push(d);
+        }
+    }
+    let mut out = std::collections::HashMap::new();
+    for (id, ds) in by_id.into_iter().filter(|(_, ds)| ds.len() > 1) {
+        let names: Vec<String> = ds.iter().map(|d| d.display().to_string()).collect();
+        for d in &ds {
+            out.insert(
+                (*d).clone(),
+                format!(
+                    "the same take id '{id}' is in {}: rename one take's id in its take.json",
+                    names.join(" and ")
+                ),
+            );
+        }
+    }
+    out
+}
+
 /// The whole run's report.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunReport {
@@ -364,6 +401,7 @@ impl<'a> Pipeline<'a> {
         progress: bool,
     ) -> Result<RunReport, String> {
         let all = list_takes(takes_root).map_err(|e| e.to_string())?;
+        let collisions = id_collisions(&all);
         let mine: Vec<PathBuf> = all
             .into_iter()
             .enumerate()
@@ -396,7 +434,10 @@ impl<'a> Pipeline<'a> {
                                 .map(|n| n.to_string_lossy().into_owned())
                                 .unwrap_or_default(),
                         );
-                        let r = self.take(dir);
+                        let r = match collisions.get(dir) {
+                            Some(err) => TakeReport::failed(dir, err.clone()),
+                            None => self.take(dir),
+                        };
                         results.lock().unwrap_or_else(|p| p.into_inner())[k] = Some(r);
                         bar.inc(1);
                     }

@@ -363,3 +363,27 @@ fn a_body_model_file_is_loaded_and_part_of_the_settings() {
     let e = MarkerFitter::new(Some(&bad), layout, Default::default()).unwrap_err();
     assert!(e.contains("bad.npz"), "{e}");
 }
+
+#[test]
+fn two_takes_with_one_id_are_refused_naming_both_folders() {
+    // issue 15 item 17: the store is keyed by take id, so the second copy overwrote the first
+    let dir = tempfile::tempdir().unwrap();
+    let takes = dir.path().join("takes");
+    let store = dir.path().join("store");
+    let specs = [TakeSpec::standard("t-dup", 0.0)];
+    write_take(&takes, &specs[0]);
+    let first = takes.join("t-dup");
+    let copy = takes.join("t-dup-from-machine-2");
+    std::fs::create_dir_all(&copy).unwrap();
+    for e in std::fs::read_dir(&first).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), copy.join(e.file_name())).unwrap();
+    }
+    let oracle = Oracle::new(&specs);
+    let report = run(&takes, &store, &oracle, 1);
+    assert_eq!(report.failed, 2, "{}", report.table());
+    for t in &report.takes {
+        let err = t.error.clone().unwrap_or_default();
+        assert!(err.contains("t-dup-from-machine-2") && err.contains("same take id"), "{err}");
+    }
+}
