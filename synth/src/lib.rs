@@ -3,9 +3,11 @@
 //! Parquet) and the joints-to-SMPL-X fit are the synthesis issue's remaining work.
 
 pub mod error;
+pub mod motion;
 pub mod rollout;
 pub mod start;
 
 pub use error::SynthError;
+pub use motion::{ObjectTrack, SmplxMotion};
 pub use rollout::{Ending, SceneView, StageGoal, StageReport, Synthesizer, subgoal};
 pub use start::{Frame, standing};
