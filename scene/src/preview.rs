@@ -72,7 +72,8 @@ impl Image {
     }
 
     /// A line of width `thick` pixels (Bresenham, square pen).
-    fn line(&mut self, a: [f32; 2], b: [f32; 2], thick: isize, c: [u8; 3]) {
+    /// Draws a line `thick` pixels wide from `a` to `b` (pixel coordinates).
+    pub fn line(&mut self, a: [f32; 2], b: [f32; 2], thick: isize, c: [u8; 3]) {
         let (mut x0, mut y0) = (a[0].round() as isize, a[1].round() as isize);
         let (x1, y1) = (b[0].round() as isize, b[1].round() as isize);
         let dx = (x1 - x0).abs();
@@ -98,7 +99,8 @@ impl Image {
         }
     }
 
-    fn disc(&mut self, c: [f32; 2], r: f32, col: [u8; 3]) {
+    /// Fills a disc of radius `r` pixels at `c`.
+    pub fn disc(&mut self, c: [f32; 2], r: f32, col: [u8; 3]) {
         let ri = r.ceil() as isize;
         let (cx, cy) = (c[0].round() as isize, c[1].round() as isize);
         for dy in -ri..=ri {

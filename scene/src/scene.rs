@@ -98,6 +98,12 @@ impl Scene {
     pub fn query(&self) -> Result<SceneQuery, SceneError> {
         SceneQuery::new(&self.meshes, self.spec.bounds)
     }
+
+    /// Queries on the static part only (hand-held objects left out), for the body's contact
+    /// with the scene while those objects travel with a hand.
+    pub fn static_query(&self) -> Result<SceneQuery, SceneError> {
+        SceneQuery::new(&self.static_meshes(), self.spec.bounds)
+    }
 }
 
 /// Reads and parses an interaction spec JSON file (not validated against meshes).

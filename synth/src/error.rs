@@ -36,4 +36,28 @@ pub enum SynthError {
         /// What is wrong.
         message: String,
     },
+    /// Fitting SMPL-X to the joints failed.
+    #[error("fitting SMPL-X to the synthesized joints: {0}")]
+    Fit(String),
+    /// The instruction could not be decomposed into stages.
+    #[error("decomposing the instruction: {0}")]
+    Decompose(String),
+    /// An object the scene does not have.
+    #[error("scene '{scene}' has no object '{id}' (it has: {known})")]
+    Object {
+        /// Scene id.
+        scene: String,
+        /// The id asked for.
+        id: String,
+        /// The ids it has.
+        known: String,
+    },
+    /// An output file could not be written.
+    #[error("{}: {message}", file.display())]
+    Write {
+        /// The file.
+        file: std::path::PathBuf,
+        /// What went wrong.
+        message: String,
+    },
 }

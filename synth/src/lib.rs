@@ -3,8 +3,13 @@
 //! Parquet) and the joints-to-SMPL-X fit are the synthesis issue's remaining work.
 
 pub mod error;
+pub mod guidance;
+pub mod job;
 pub mod motion;
+pub mod objects;
+pub mod output;
 pub mod rollout;
+pub mod smplx;
 pub mod start;
 
 pub use error::SynthError;

@@ -7,7 +7,7 @@ use lingo_model::burn::tensor::{Device, Tensor, TensorData};
 use lingo_model::canonical::{Canonical, clamp_xz};
 use lingo_model::diffusion::{Sampler, Sampling, sample};
 use lingo_model::text::{TextCache, TextEncoder};
-use lingo_model::{Conditions, Run, Schedule};
+use lingo_model::{Conditions, Normalisation, Run, Schedule};
 use lingo_planner::decompose::StageCategory;
 use lingo_planner::rng::SplitMix64;
 use lingo_scene::grid::OccupancyGrid;
@@ -17,6 +17,7 @@ use lingo_scene::walkable::WalkableMap;
 use serde::Serialize;
 
 use crate::error::SynthError;
+use crate::guidance::Guidance;
 use crate::start::Frame;
 
 /// Walking ends within this distance of its target (metres, horizontal).
@@ -87,6 +88,8 @@ pub struct Synthesizer {
     pub sampler: Sampler,
     /// Longest stage, seconds of motion.
     pub stage_limit_s: f32,
+    /// Penetration guidance, when on.
+    pub guidance: Option<Guidance>,
 }
 
 impl Synthesizer {
@@ -101,6 +104,7 @@ impl Synthesizer {
             schedule,
             sampler,
             stage_limit_s: 20.0,
+            guidance: None,
         })
     }
 
@@ -172,26 +176,36 @@ impl Synthesizer {
         self.run.norm.normalise(&mut x);
         let f = cfg.features();
         let history = Tensor::<3>::from_data(TensorData::new(x, [1, h, f]), &self.device);
-        let how = Sampling { sampler: self.sampler, rng, guide: None };
+        let total = self.denoising_steps();
+        let (norm, guidance) = (&self.run.norm, self.guidance.as_ref());
+        let mut calls = 0usize;
+        let mut guide = |_t: usize, x0: Tensor<3>| -> Tensor<3> {
+            calls += 1;
+            match guidance {
+                Some(g) if calls + g.config.last_steps > total && g.config.weight > 0.0 => {
+                    guide_window(g, norm, &canon, h, x0)
+                }
+                _ => x0,
+            }
+        };
+        let how = Sampling { sampler: self.sampler, rng, guide: Some(&mut guide) };
         let out = sample(&self.run.denoiser, cfg, &self.schedule, &cond, history, how);
         let prob = self
             .run
             .scheduler
             .as_ref()
             .map(|s| s.probability(out.clone(), &cond).into_scalar::<f32>());
-        let mut v: Vec<f32> = out.into_data().try_to_vec::<f32>().unwrap_or_default();
-        self.run.norm.denormalise(&mut v);
-        let frames = v
-            .chunks(f)
-            .map(|fr| {
-                let mut out = [[0f32; 3]; 28];
-                for (j, p) in fr.chunks(3).take(28).enumerate() {
-                    out[j] = canon.to_world([p[0], p[1], p[2]]);
-                }
-                out
-            })
-            .collect();
+        let frames = to_world(norm, &canon, out);
         Ok((frames, prob))
+    }
+
+    /// Denoising steps of one sample with the sampler in use.
+    fn denoising_steps(&self) -> usize {
+        let steps = self.schedule.steps();
+        match self.sampler {
+            Sampler::Ddpm => steps,
+            Sampler::Ddim(n) => n.clamp(1, steps),
+        }
     }
 
     /// The world goal of this window and where the predictive voxels go.
@@ -264,6 +278,45 @@ impl Synthesizer {
             pelvis_mask: t2(vec![pel.is_some() as u8 as f32], 1),
         })
     }
+}
+
+/// World frames of a window of normalised features `[1, W, F]` in the canonical frame.
+fn to_world(norm: &Normalisation, canon: &Canonical, x: Tensor<3>) -> Vec<Frame> {
+    let f = x.dims()[2];
+    let mut v: Vec<f32> = x.into_data().try_to_vec::<f32>().unwrap_or_default();
+    norm.denormalise(&mut v);
+    v.chunks(f)
+        .map(|fr| {
+            let mut out = [[0f32; 3]; 28];
+            for (j, p) in fr.chunks(3).take(28).enumerate() {
+                out[j] = canon.to_world([p[0], p[1], p[2]]);
+            }
+            out
+        })
+        .collect()
+}
+
+/// The guidance step on the predicted clean window `x0` (its frames after the `h` history
+/// frames), back in normalised features.
+fn guide_window(
+    g: &Guidance,
+    norm: &Normalisation,
+    canon: &Canonical,
+    h: usize,
+    x0: Tensor<3>,
+) -> Tensor<3> {
+    let [b, w, f] = x0.dims();
+    let device = x0.device();
+    let mut frames = to_world(norm, canon, x0);
+    for (i, fr) in frames.iter_mut().enumerate() {
+        if i % w >= h {
+            g.step(fr);
+        }
+    }
+    let mut v: Vec<f32> =
+        frames.iter().flat_map(|fr| fr.iter().flat_map(|p| canon.to_local(*p))).collect();
+    norm.normalise(&mut v);
+    Tensor::from_data(TensorData::new(v, [b, w, f]), &device)
 }
 
 /// Whether the last frame's pelvis is within [`WALK_DONE_M`] of `goal` (horizontally).

@@ -18,6 +18,7 @@
 //!   prior, soft knee limits and a Geman–McClure robust loss ([`solver`]).
 
 pub mod calibrate;
+pub mod joints;
 pub mod marker_model;
 pub mod sheet;
 pub mod solver;
@@ -385,7 +386,7 @@ impl Fitter {
 }
 
 /// Constant-velocity prediction of the next frame (root rotation: velocity only while small).
-fn predict(prev: &FrameX, prev2: Option<&FrameX>) -> FrameX {
+pub(crate) fn predict(prev: &FrameX, prev2: Option<&FrameX>) -> FrameX {
     let Some(p2) = prev2 else { return *prev };
     let mut x = *prev;
     let root_step: f64 = (3..6).map(|k| (prev[k] - p2[k]).powi(2)).sum::<f64>().sqrt();
