@@ -36,7 +36,7 @@ pub mod markers;
 pub mod mesh;
 pub mod mirror;
 pub mod model;
-mod npz;
+pub mod npz;
 pub mod retarget;
 pub mod skinning;
 

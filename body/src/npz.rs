@@ -2,7 +2,9 @@
 //!
 //! Arrays are read whatever their numeric dtype (f32, f64, signed or unsigned integers, either
 //! byte order, C or Fortran order) and handed on in C order, so that the model code sees one
-//! layout. Writing uses the `zip` that `npyz` re-exports.
+//! layout. Writing uses the `zip` that `npyz` re-exports. Besides numeric arrays of any shape
+//! (0-d included), 0-d numpy unicode strings (`<UN`) are written and read, as AMASS motion
+//! files store their `gender` and `surface_model_type`.
 
 use std::io::{Read, Seek, Write};
 
@@ -13,7 +15,7 @@ use crate::error::{BodyError, Result};
 
 /// A dense array read from an npz, in C (row-major) order.
 #[derive(Debug, Clone)]
-pub(crate) struct Array<T> {
+pub struct Array<T> {
     /// Shape as stored.
     pub shape: Vec<u64>,
     /// Elements in C order.
@@ -21,7 +23,7 @@ pub(crate) struct Array<T> {
 }
 
 /// An open npz archive plus the name used in error messages.
-pub(crate) struct NpzIn<R: Read + Seek> {
+pub struct NpzIn<R: Read + Seek> {
     archive: NpzArchive<R>,
     file: String,
 }
@@ -65,7 +67,7 @@ fn kind_of(d: &DType) -> Option<Kind> {
 }
 
 /// Reorders Fortran-order data into C order for the given shape.
-fn fortran_to_c<T: Copy>(data: Vec<T>, shape: &[u64]) -> Vec<T> {
+fn fortran_to_c<T: Clone>(data: Vec<T>, shape: &[u64]) -> Vec<T> {
     if shape.len() < 2 {
         return data;
     }
@@ -84,7 +86,7 @@ fn fortran_to_c<T: Copy>(data: Vec<T>, shape: &[u64]) -> Vec<T> {
         for a in (0..dims.len()).rev() {
             f_pos = f_pos * dims[a] + idx[a];
         }
-        *slot = data[f_pos];
+        *slot = data[f_pos].clone();
     }
     out
 }
@@ -217,32 +219,8 @@ impl<R: Read + Seek> NpzIn<R> {
         decode: impl FnOnce(Kind, npyz::NpyFile<&[u8]>) -> std::io::Result<Vec<T>>,
     ) -> Result<Option<Array<T>>> {
         let file = self.file.clone();
-        // read the member whole, then parse from memory (element-wise reads through the
-        // inflater are slow for the large bases)
-        let member = npyz::npz::file_name_from_array_name(key);
-        let mut bytes = Vec::new();
-        match self.archive.zip_archive().by_name(&member) {
-            Ok(mut f) => {
-                f.read_to_end(&mut bytes).map_err(|e| BodyError::Io {
-                    file: file.clone(),
-                    what: format!("array `{key}`: decompressing"),
-                    source: e,
-                })?;
-            }
-            Err(npyz::zip::result::ZipError::FileNotFound) => return Ok(None),
-            Err(e) => {
-                return Err(BodyError::Io {
-                    file,
-                    what: format!("array `{key}`"),
-                    source: std::io::Error::other(e.to_string()),
-                });
-            }
-        }
-        let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| BodyError::Io {
-            file: file.clone(),
-            what: format!("array `{key}`: not a valid .npy member"),
-            source: e,
-        })?;
+        let Some(bytes) = self.member_bytes(key)? else { return Ok(None) };
+        let npy = self.parse_npy(key, &bytes)?;
         let dtype = npy.dtype();
         let Some(kind) = kind_of(&dtype) else {
             return Err(BodyError::BadDtype {
@@ -277,6 +255,83 @@ impl<R: Read + Seek> NpzIn<R> {
         Ok(Some(Array { shape, data }))
     }
 
+    /// The bytes of the `.npy` member holding `key`; `None` when absent. The member is read
+    /// whole, then parsed from memory (element-wise reads through the inflater are slow for
+    /// the large bases).
+    fn member_bytes(&mut self, key: &str) -> Result<Option<Vec<u8>>> {
+        let file = self.file.clone();
+        let member = npyz::npz::file_name_from_array_name(key);
+        let mut bytes = Vec::new();
+        match self.archive.zip_archive().by_name(&member) {
+            Ok(mut f) => {
+                f.read_to_end(&mut bytes).map_err(|e| BodyError::Io {
+                    file: file.clone(),
+                    what: format!("array `{key}`: decompressing"),
+                    source: e,
+                })?;
+                Ok(Some(bytes))
+            }
+            Err(npyz::zip::result::ZipError::FileNotFound) => Ok(None),
+            Err(e) => Err(BodyError::Io {
+                file,
+                what: format!("array `{key}`"),
+                source: std::io::Error::other(e.to_string()),
+            }),
+        }
+    }
+
+    /// The numpy dtype string of `key` (`<f8`, `<U5`, ...); `None` when absent.
+    pub fn descr(&mut self, key: &str) -> Result<Option<String>> {
+        let Some(bytes) = self.member_bytes(key)? else { return Ok(None) };
+        let npy = self.parse_npy(key, &bytes)?;
+        Ok(Some(dtype_str(&npy.dtype())))
+    }
+
+    /// Reads a numpy unicode (`<UN`) or byte (`|SN`) string array; `None` when absent.
+    pub fn read_strings(&mut self, key: &str) -> Result<Option<Array<String>>> {
+        let file = self.file.clone();
+        let Some(bytes) = self.member_bytes(key)? else { return Ok(None) };
+        let npy = self.parse_npy(key, &bytes)?;
+        let shape = npy.shape().to_vec();
+        let dtype = npy.dtype();
+        let is_text = matches!(&dtype, DType::Plain(ts)
+            if matches!(ts.type_char(), TypeChar::UnicodeStr | TypeChar::ByteStr));
+        if !is_text {
+            return Err(BodyError::BadDtype {
+                file,
+                key: key.into(),
+                expected: "a unicode (<U) or byte (|S) string dtype".into(),
+                found: dtype_str(&dtype),
+            });
+        }
+        let item = dtype.num_bytes().unwrap_or(usize::MAX) as u64;
+        let need = shape.iter().try_fold(item, |acc, &d| acc.checked_mul(d));
+        if need.is_none_or(|n| n > bytes.len() as u64) {
+            return Err(BodyError::BadShape {
+                file,
+                key: key.into(),
+                expected: format!("a shape whose data fits in the {} bytes stored", bytes.len()),
+                found: shape,
+            });
+        }
+        let fortran = matches!(npy.order(), npyz::Order::Fortran);
+        let data = npy.into_vec::<String>().map_err(|e| BodyError::Io {
+            file,
+            what: format!("array `{key}`: reading strings"),
+            source: e,
+        })?;
+        let data = if fortran { fortran_to_c(data, &shape) } else { data };
+        Ok(Some(Array { shape, data }))
+    }
+
+    fn parse_npy<'b>(&self, key: &str, bytes: &'b [u8]) -> Result<npyz::NpyFile<&'b [u8]>> {
+        npyz::NpyFile::new(bytes).map_err(|e| BodyError::Io {
+            file: self.file.clone(),
+            what: format!("array `{key}`: not a valid .npy member"),
+            source: e,
+        })
+    }
+
     /// Like `read_f64` but a missing key is an error naming the expected shape.
     pub fn require_f64(&mut self, key: &str, expected: &str) -> Result<Array<f64>> {
         self.read_f64(key)?.ok_or_else(|| self.missing(key, expected))
@@ -302,7 +357,7 @@ impl<R: Read + Seek> NpzIn<R> {
 }
 
 /// Writes arrays into an npz archive (deflate-compressed members).
-pub(crate) struct NpzOut<W: Write + Seek> {
+pub struct NpzOut<W: Write + Seek> {
     writer: NpzWriter<W>,
     file: String,
 }
@@ -321,36 +376,67 @@ impl NpzOut<std::io::BufWriter<std::fs::File>> {
 }
 
 impl<W: Write + Seek> NpzOut<W> {
-    /// Writes one array with the given shape; `data` is in C order.
+    /// Writes one array with the given shape (`&[]` for a 0-d array); `data` is in C order.
     pub fn array<T: npyz::AutoSerialize>(
         &mut self,
         key: &str,
         shape: &[u64],
         data: impl IntoIterator<Item = T>,
     ) -> Result<()> {
-        let file = self.file.clone();
-        let wrap = |source: std::io::Error| BodyError::Io {
-            file: file.clone(),
-            what: format!("writing array `{key}`"),
-            source,
-        };
-        let options = npyz::zip::write::FileOptions::default()
-            .compression_method(npyz::zip::CompressionMethod::Deflated);
         // serialise into memory first: element-wise writes straight into the deflate stream
         // are an order of magnitude slower
         let mut buf = Vec::new();
-        let mut w = npyz::WriteOptions::<T>::new()
-            .default_dtype()
-            .shape(shape)
-            .writer(&mut buf)
-            .begin_nd()
-            .map_err(wrap)?;
-        w.extend(data).map_err(wrap)?;
-        w.finish().map_err(wrap)?;
+        let written = (|| {
+            let mut w = npyz::WriteOptions::<T>::new()
+                .default_dtype()
+                .shape(shape)
+                .writer(&mut buf)
+                .begin_nd()?;
+            w.extend(data)?;
+            w.finish()
+        })();
+        written.map_err(|source| self.io_error(key, source))?;
+        self.member(key, &buf)
+    }
+
+    /// Writes a 0-d numeric array (numpy `array(value)`).
+    pub fn scalar<T: npyz::AutoSerialize>(&mut self, key: &str, value: T) -> Result<()> {
+        self.array(key, &[], [value])
+    }
+
+    /// Writes a 0-d numpy unicode string (`<UN`, N the number of code points, at least 1),
+    /// as `numpy.array("text")` would store it.
+    pub fn unicode(&mut self, key: &str, text: &str) -> Result<()> {
+        let n = text.chars().count().max(1);
+        let mut buf = Vec::new();
+        let written = (|| {
+            let type_str: npyz::TypeStr =
+                format!("<U{n}").parse().map_err(|e| std::io::Error::other(format!("{e}")))?;
+            let mut w = npyz::WriteOptions::<str>::new()
+                .dtype(DType::Plain(type_str))
+                .shape(&[])
+                .writer(&mut buf)
+                .begin_nd()?;
+            w.push(text)?;
+            w.finish()
+        })();
+        written.map_err(|source| self.io_error(key, source))?;
+        self.member(key, &buf)
+    }
+
+    fn io_error(&self, key: &str, source: std::io::Error) -> BodyError {
+        BodyError::Io { file: self.file.clone(), what: format!("writing array `{key}`"), source }
+    }
+
+    /// Stores one serialised `.npy` member, deflate-compressed.
+    fn member(&mut self, key: &str, npy: &[u8]) -> Result<()> {
+        let options = npyz::zip::write::FileOptions::default()
+            .compression_method(npyz::zip::CompressionMethod::Deflated);
         let zw = self.writer.zip_writer();
-        zw.start_file(npyz::npz::file_name_from_array_name(key), options)
-            .map_err(|e| wrap(std::io::Error::other(e.to_string())))?;
-        zw.write_all(&buf).map_err(wrap)
+        let started = zw.start_file(npyz::npz::file_name_from_array_name(key), options);
+        started.map_err(|e| self.io_error(key, std::io::Error::other(e.to_string())))?;
+        let wrote = self.writer.zip_writer().write_all(npy);
+        wrote.map_err(|source| self.io_error(key, source))
     }
 
     /// Finishes the archive (writes the zip directory).
