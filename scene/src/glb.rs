@@ -3,6 +3,7 @@
 //! The JSON chunk is built with `gltf-json`; the binary chunk holds, per mesh, the positions
 //! (with min/max), area-weighted vertex normals and `u32` indices, each 4-byte aligned.
 //! Vertices are written in world coordinates, so every node has the identity transform.
+//! [`GlbBuilder`] holds these steps for other writers (the motion export of `lingo-synth`).
 
 use std::path::Path;
 
@@ -52,79 +53,134 @@ pub fn write_glb(path: &Path, meshes: &[(TriMesh, [f32; 4])]) -> Result<(), GlbE
 
 /// Encodes `meshes` as GLB bytes (deterministic: same input, same bytes).
 pub fn glb_bytes(meshes: &[(TriMesh, [f32; 4])]) -> Result<Vec<u8>, GlbError> {
-    let mut root = json::Root {
-        asset: json::Asset {
-            generator: Some(GENERATOR.to_string()),
-            version: "2.0".to_string(),
-            ..Default::default()
-        },
-        ..Default::default()
-    };
-    let mut bin: Vec<u8> = Vec::new();
-    let buffer = root.push(json::Buffer {
-        byte_length: USize64(0), // patched below once the binary chunk is complete
-        name: None,
-        uri: None,
-        extensions: None,
-        extras: Default::default(),
-    });
-    let mut material_of: Vec<([u32; 4], json::Index<json::Material>)> = Vec::new();
+    let mut glb = GlbBuilder::new();
     let mut nodes = Vec::with_capacity(meshes.len());
     for (mesh, rgba) in meshes {
-        check_mesh(mesh)?;
-        let key = rgba.map(f32::to_bits);
-        let material = match material_of.iter().find(|(k, _)| *k == key) {
-            Some((_, m)) => *m,
-            None => {
-                let m = root.push(material(*rgba, material_of.len()));
-                material_of.push((key, m));
-                m
-            }
+        let gl_mesh = glb.mesh(mesh, *rgba)?;
+        nodes.push(glb.root.push(json::Node {
+            mesh: Some(gl_mesh),
+            name: Some(mesh.name.clone()),
+            ..Default::default()
+        }));
+    }
+    glb.finish(nodes)
+}
+
+/// A GLB being assembled: the glTF JSON and its one binary buffer. Shared by the scene writer
+/// and the motion exporter of `lingo-synth`, so both lay out meshes, views and chunks alike.
+pub struct GlbBuilder {
+    /// The glTF JSON; push nodes, skins and animations into it directly.
+    pub root: json::Root,
+    bin: Vec<u8>,
+    buffer: json::Index<json::Buffer>,
+    materials: Vec<([u32; 4], json::Index<json::Material>)>,
+}
+
+impl Default for GlbBuilder {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl GlbBuilder {
+    /// An empty asset (generator [`GENERATOR`]) with its binary buffer declared.
+    pub fn new() -> Self {
+        let mut root = json::Root {
+            asset: json::Asset {
+                generator: Some(GENERATOR.to_string()),
+                version: "2.0".to_string(),
+                ..Default::default()
+            },
+            ..Default::default()
         };
+        let buffer = root.push(json::Buffer {
+            byte_length: USize64(0), // set by `finish` once the binary chunk is complete
+            name: None,
+            uri: None,
+            extensions: None,
+            extras: Default::default(),
+        });
+        Self { root, bin: Vec::new(), buffer, materials: Vec::new() }
+    }
+
+    /// Appends little-endian `data` to the binary chunk (4-byte aligned) as a buffer view;
+    /// `target` is `None` for data that no vertex or index binding reads (animation, skins).
+    pub fn view<const N: usize, T: LeBytes>(
+        &mut self,
+        data: &[[T; N]],
+        target: Option<json::buffer::Target>,
+    ) -> json::Index<json::buffer::View> {
+        while !self.bin.len().is_multiple_of(4) {
+            self.bin.push(0);
+        }
+        let offset = self.bin.len();
+        for item in data {
+            for x in item {
+                x.put_le(&mut self.bin);
+            }
+        }
+        self.root.push(json::buffer::View {
+            buffer: self.buffer,
+            byte_length: USize64((self.bin.len() - offset) as u64),
+            byte_offset: Some(USize64(offset as u64)),
+            byte_stride: None,
+            name: None,
+            target: target.map(Valid),
+            extensions: None,
+            extras: Default::default(),
+        })
+    }
+
+    /// An accessor of `count` elements over a whole view, with optional per-component
+    /// min/max (required for positions and animation inputs).
+    pub fn accessor(
+        &mut self,
+        view: json::Index<json::buffer::View>,
+        count: u64,
+        component: json::accessor::ComponentType,
+        type_: json::accessor::Type,
+        min_max: Option<(Vec<f32>, Vec<f32>)>,
+    ) -> json::Index<json::Accessor> {
+        self.root.push(accessor(view, count, component, type_, min_max))
+    }
+
+    /// The material of this base colour, made once per distinct colour.
+    pub fn material(&mut self, rgba: [f32; 4]) -> json::Index<json::Material> {
+        let key = rgba.map(f32::to_bits);
+        if let Some((_, m)) = self.materials.iter().find(|(k, _)| *k == key) {
+            return *m;
+        }
+        let m = self.root.push(material(rgba, self.materials.len()));
+        self.materials.push((key, m));
+        m
+    }
+
+    /// A glTF mesh of one triangle primitive: positions (with min/max), area-weighted vertex
+    /// normals and `u32` indices, in the material of `rgba`.
+    pub fn mesh(
+        &mut self,
+        mesh: &TriMesh,
+        rgba: [f32; 4],
+    ) -> Result<json::Index<json::Mesh>, GlbError> {
+        use json::accessor::{ComponentType, Type};
+        use json::buffer::Target;
+        check_mesh(mesh)?;
+        let material = self.material(rgba);
         let normals = vertex_normals(mesh);
         let (min, max) = bounds(&mesh.vertices);
         let n_vert = mesh.vertices.len() as u64;
-        let pos_view = push_view(
-            &mut root,
-            &mut bin,
-            buffer,
-            &mesh.vertices,
-            json::buffer::Target::ArrayBuffer,
-        );
-        let nrm_view =
-            push_view(&mut root, &mut bin, buffer, &normals, json::buffer::Target::ArrayBuffer);
-        let idx_view = push_view(
-            &mut root,
-            &mut bin,
-            buffer,
-            &mesh.triangles,
-            json::buffer::Target::ElementArrayBuffer,
-        );
-        let positions = root.push(accessor(
-            pos_view,
-            n_vert,
-            json::accessor::ComponentType::F32,
-            json::accessor::Type::Vec3,
-            Some((min, max)),
-        ));
-        let normal_acc = root.push(accessor(
-            nrm_view,
-            n_vert,
-            json::accessor::ComponentType::F32,
-            json::accessor::Type::Vec3,
-            None,
-        ));
-        let indices = root.push(accessor(
-            idx_view,
-            3 * mesh.triangles.len() as u64,
-            json::accessor::ComponentType::U32,
-            json::accessor::Type::Scalar,
-            None,
-        ));
+        let pos_view = self.view(&mesh.vertices, Some(Target::ArrayBuffer));
+        let nrm_view = self.view(&normals, Some(Target::ArrayBuffer));
+        let idx_view = self.view(&mesh.triangles, Some(Target::ElementArrayBuffer));
+        let minmax = Some((min.to_vec(), max.to_vec()));
+        let positions = self.accessor(pos_view, n_vert, ComponentType::F32, Type::Vec3, minmax);
+        let normal_acc = self.accessor(nrm_view, n_vert, ComponentType::F32, Type::Vec3, None);
+        let n_idx = 3 * mesh.triangles.len() as u64;
+        let indices = self.accessor(idx_view, n_idx, ComponentType::U32, Type::Scalar, None);
         let mut attributes = std::collections::BTreeMap::new();
         attributes.insert(Valid(json::mesh::Semantic::Positions), positions);
         attributes.insert(Valid(json::mesh::Semantic::Normals), normal_acc);
-        let gl_mesh = root.push(json::Mesh {
+        Ok(self.root.push(json::Mesh {
             extensions: None,
             extras: Default::default(),
             name: Some(mesh.name.clone()),
@@ -138,40 +194,40 @@ pub fn glb_bytes(meshes: &[(TriMesh, [f32; 4])]) -> Result<Vec<u8>, GlbError> {
                 targets: None,
             }],
             weights: None,
-        });
-        nodes.push(root.push(json::Node {
-            mesh: Some(gl_mesh),
-            name: Some(mesh.name.clone()),
-            ..Default::default()
-        }));
+        }))
     }
-    let scene = root.push(json::Scene {
-        extensions: None,
-        extras: Default::default(),
-        name: Some("scene".to_string()),
-        nodes,
-    });
-    root.scene = Some(scene);
-    root.buffers[0].byte_length = USize64(bin.len() as u64);
 
-    let mut json_bytes = root.to_vec()?;
-    while !json_bytes.len().is_multiple_of(4) {
-        json_bytes.push(b' ');
+    /// Declares the one scene with these root nodes and encodes the GLB (header, JSON chunk
+    /// padded with spaces, binary chunk).
+    pub fn finish(mut self, nodes: Vec<json::Index<json::Node>>) -> Result<Vec<u8>, GlbError> {
+        let scene = self.root.push(json::Scene {
+            extensions: None,
+            extras: Default::default(),
+            name: Some("scene".to_string()),
+            nodes,
+        });
+        self.root.scene = Some(scene);
+        self.root.buffers[self.buffer.value()].byte_length = USize64(self.bin.len() as u64);
+        let bin = self.bin;
+        let mut json_bytes = self.root.to_vec()?;
+        while !json_bytes.len().is_multiple_of(4) {
+            json_bytes.push(b' ');
+        }
+        let total = 12 + 8 + json_bytes.len() + 8 + bin.len();
+        let total32 = u32::try_from(total).map_err(|_| GlbError::TooLarge { bytes: total })?;
+        let mut out = Vec::with_capacity(total);
+        out.extend_from_slice(b"glTF");
+        out.extend_from_slice(&2u32.to_le_bytes());
+        out.extend_from_slice(&total32.to_le_bytes());
+        // Both chunk lengths are bounded by `total`, which fits u32 (checked above).
+        out.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"JSON");
+        out.extend_from_slice(&json_bytes);
+        out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"BIN\0");
+        out.extend_from_slice(&bin);
+        Ok(out)
     }
-    let total = 12 + 8 + json_bytes.len() + 8 + bin.len();
-    let total32 = u32::try_from(total).map_err(|_| GlbError::TooLarge { bytes: total })?;
-    let mut out = Vec::with_capacity(total);
-    out.extend_from_slice(b"glTF");
-    out.extend_from_slice(&2u32.to_le_bytes());
-    out.extend_from_slice(&total32.to_le_bytes());
-    // Both chunk lengths are bounded by `total`, which fits u32 (checked above).
-    out.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"JSON");
-    out.extend_from_slice(&json_bytes);
-    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"BIN\0");
-    out.extend_from_slice(&bin);
-    Ok(out)
 }
 
 fn check_mesh(mesh: &TriMesh) -> Result<(), GlbError> {
@@ -213,12 +269,10 @@ fn accessor(
     count: u64,
     component: json::accessor::ComponentType,
     type_: json::accessor::Type,
-    min_max: Option<([f32; 3], [f32; 3])>,
+    min_max: Option<(Vec<f32>, Vec<f32>)>,
 ) -> json::Accessor {
     let (min, max) = match min_max {
-        Some((lo, hi)) => {
-            (Some(json::Value::from(lo.to_vec())), Some(json::Value::from(hi.to_vec())))
-        }
+        Some((lo, hi)) => (Some(json::Value::from(lo)), Some(json::Value::from(hi))),
         None => (None, None),
     };
     json::Accessor {
@@ -237,47 +291,29 @@ fn accessor(
     }
 }
 
-/// Appends little-endian `data` to `bin` (4-byte aligned) and records a buffer view for it.
-fn push_view<const N: usize, T: LeBytes>(
-    root: &mut json::Root,
-    bin: &mut Vec<u8>,
-    buffer: json::Index<json::Buffer>,
-    data: &[[T; N]],
-    target: json::buffer::Target,
-) -> json::Index<json::buffer::View> {
-    while !bin.len().is_multiple_of(4) {
-        bin.push(0);
-    }
-    let offset = bin.len();
-    for item in data {
-        for x in item {
-            bin.extend_from_slice(&x.le_bytes());
-        }
-    }
-    root.push(json::buffer::View {
-        buffer,
-        byte_length: USize64((bin.len() - offset) as u64),
-        byte_offset: Some(USize64(offset as u64)),
-        byte_stride: None,
-        name: None,
-        target: Some(Valid(target)),
-        extensions: None,
-        extras: Default::default(),
-    })
-}
-
-/// 4-byte scalars that the binary chunk stores little-endian.
-trait LeBytes {
-    fn le_bytes(&self) -> [u8; 4];
+/// Scalars that the binary chunk stores little-endian (glTF component types).
+pub trait LeBytes {
+    /// Appends the little-endian bytes of `self`.
+    fn put_le(&self, out: &mut Vec<u8>);
 }
 impl LeBytes for f32 {
-    fn le_bytes(&self) -> [u8; 4] {
-        self.to_le_bytes()
+    fn put_le(&self, out: &mut Vec<u8>) {
+        out.extend_from_slice(&self.to_le_bytes());
     }
 }
 impl LeBytes for u32 {
-    fn le_bytes(&self) -> [u8; 4] {
-        self.to_le_bytes()
+    fn put_le(&self, out: &mut Vec<u8>) {
+        out.extend_from_slice(&self.to_le_bytes());
+    }
+}
+impl LeBytes for u16 {
+    fn put_le(&self, out: &mut Vec<u8>) {
+        out.extend_from_slice(&self.to_le_bytes());
+    }
+}
+impl LeBytes for u8 {
+    fn put_le(&self, out: &mut Vec<u8>) {
+        out.push(*self);
     }
 }
 
