@@ -22,7 +22,8 @@ use crate::machine::Machine;
 /// built-in body: tracking frames per second and calibration time per actor), and
 /// `consoles.*` (a console message's ack round trip through a real daemon, and one software
 /// render of a console frame), and `train.*` (training steps/s of burn on the CPU for `tiny`
-/// and `paper` at batch 32, beside the same step in PyTorch from scripts/bench_torch.py).
+/// and `paper` at batch 32, beside the same step in PyTorch from scripts/bench_torch.py), and
+/// `synth.*` (seconds of motion per wall second for `tiny` and `paper`, DDPM 100 and DDIM 10).
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
     /// Run only the benchmarks whose name contains this text (e.g. `capture`, `scene`, `body`).
@@ -226,6 +227,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         ["tiny", "paper"].into_iter().filter(|c| wanted(&format!("train.{c}"))).collect();
     if !train_configs.is_empty() {
         crate::bench_train::run(&machine, &train_configs, args.train_steps, args.torch_setup)?;
+    }
+    let synth_configs: Vec<&str> =
+        ["tiny", "paper"].into_iter().filter(|c| wanted(&format!("synth.{c}"))).collect();
+    if !synth_configs.is_empty() {
+        crate::bench_synth::run(&machine, &synth_configs)?;
     }
     Ok(())
 }

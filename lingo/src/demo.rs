@@ -190,6 +190,14 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         "a tiny model trained on that store (lingo train; config, metrics, loss.png beside it)",
     ));
 
+    // 9. Synthesis: the trained tiny model performs an instruction in the same room.
+    let synth_dir = out.join("synth");
+    synth_demo(&run, &synth_dir, &args.scene, walk_start(&scene))?;
+    written.push((
+        synth_dir.join("motion.glb"),
+        "\"walk to the sofa and sit down\" synthesized by that model (bvh, npz, parquet, png, json beside it)",
+    ));
+
     println!("\nOutputs in {}:", out.display());
     for (path, what) in &written {
         println!("  {:<40} {what}", display_rel(path, out));
@@ -197,7 +205,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     println!(
         "\nNext: `lingo console session` runs the daemon with the simulated actor and the three \
          consoles; `lingo vicon-emu` serves a VICON DataStream; `lingo train --store STORE --config paper` \
-         trains the paper's model. Not built yet: synthesis."
+         trains the paper's model; `lingo synth --checkpoint RUN --text ...` performs any instruction."
     );
     Ok(())
 }
@@ -226,6 +234,47 @@ fn train_demo(store: &Path, run: &Path) -> Result<()> {
         t.elapsed().as_secs_f64()
     );
     crate::train_cmd::print_summary(&summary);
+    Ok(())
+}
+
+/// The demo's instruction for synthesis.
+const DEMO_SYNTH_TEXT: &str = "walk to the sofa and sit down";
+
+/// Synthesizes [`DEMO_SYNTH_TEXT`] with the demo's run in `scene`, starting where the demo's
+/// walk starts (DDIM 10 steps, 10 s per stage at most: a model trained for seconds rarely ends
+/// a stage by itself).
+fn synth_demo(run: &Path, dir: &Path, scene: &str, start: [f32; 2]) -> Result<()> {
+    use clap::Parser;
+    #[derive(Parser)]
+    struct Wrap {
+        #[command(flatten)]
+        args: crate::synth_cmd::SynthArgs,
+    }
+    let run_s = run.display().to_string();
+    let dir_s = dir.display().to_string();
+    let start_s = format!("{},{}", start[0], start[1]);
+    let argv = [
+        "synth",
+        "--checkpoint",
+        &run_s,
+        "--scene",
+        scene,
+        "--text",
+        DEMO_SYNTH_TEXT,
+        "--start",
+        &start_s,
+        "--ddim",
+        "10",
+        "--stage-limit",
+        "10",
+        "--out",
+        &dir_s,
+    ];
+    let args = Wrap::try_parse_from(argv).context("demo synth arguments")?.args;
+    let t = Instant::now();
+    println!("\n[synth] \"{DEMO_SYNTH_TEXT}\" with the tiny model (DDIM 10)");
+    crate::synth_cmd::run(&args)?;
+    println!("  in {:.1} s", t.elapsed().as_secs_f64());
     Ok(())
 }
 

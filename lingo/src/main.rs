@@ -4,6 +4,7 @@
 //! their help, and exit with an error when run, so that nothing pretends to work.
 
 mod bench;
+mod bench_synth;
 mod bench_train;
 #[cfg(feature = "vicon")]
 mod bench_vicon;
@@ -16,6 +17,7 @@ mod machine;
 mod plan_cmd;
 mod postprocess_cmd;
 mod scene_cmd;
+mod synth_cmd;
 mod train_cmd;
 mod vicon_emu_cmd;
 
@@ -73,22 +75,9 @@ enum Command {
     /// Train the motion diffusion model and its stage scheduler from a store (CPU, or GPU
     /// with the `vulkan` feature): checkpoints, metrics, loss plot, exact --resume.
     Train(train_cmd::TrainArgs),
-    /// [not built yet] Synthesize multi-stage motion in a scene from text and a goal.
-    Synth(NotBuilt),
-}
-
-/// Arguments of a job that is not built yet: anything is accepted and reported.
-#[derive(Debug, clap::Args)]
-struct NotBuilt {
-    #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
-    rest: Vec<String>,
-}
-
-fn not_built(job: &str) -> anyhow::Result<()> {
-    anyhow::bail!(
-        "`lingo {job}` is not built yet: it is planned work (see the project's issues). \
-         Run `lingo --help` for the jobs that work today."
-    )
+    /// Synthesize multi-stage motion in a scene from a text instruction with a trained run:
+    /// glTF, BVH, AMASS npz, Parquet, preview and report.
+    Synth(synth_cmd::SynthArgs),
 }
 
 fn init_tracing(verbose: u8) {
@@ -116,7 +105,7 @@ fn main() -> ExitCode {
         Command::Console(args) => console_cmd::run(&args),
         Command::Postprocess(args) => postprocess_cmd::run(&args),
         Command::Train(args) => train_cmd::run(&args),
-        Command::Synth(_) => not_built("synth"),
+        Command::Synth(args) => synth_cmd::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

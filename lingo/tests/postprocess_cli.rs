@@ -53,6 +53,13 @@ fn demo_store_rerun_noop_corrupt_take_and_real_clients() {
     for f in ["take.json", "markers-000.arrows", "events-000.arrows"] {
         std::fs::copy(good.join(f), broken.join(f)).unwrap();
     }
+    // a copy under its own take id (two folders with one id are refused as a collision, see
+    // postprocess/tests/pipeline.rs)
+    let manifest_path = broken.join("take.json");
+    let mut m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&manifest_path).unwrap()).unwrap();
+    m["take_id"] = "broken-copy".into();
+    std::fs::write(&manifest_path, serde_json::to_string_pretty(&m).unwrap()).unwrap();
     let seg = broken.join("markers-000.arrows");
     let len = std::fs::metadata(&seg).unwrap().len();
     std::fs::OpenOptions::new().write(true).open(&seg).unwrap().set_len(len / 3).unwrap();

@@ -214,8 +214,13 @@ pub fn synthesize(
         };
         let r = synth.stage(view, &mut joints, &goal, &mut rng)?;
         if r.ending == crate::rollout::Ending::Limit {
+            let why = if s.category == StageCategory::Locomotion {
+                "it did not come within 1 m of its target"
+            } else {
+                "the scheduler never passed its threshold"
+            };
             warnings.push(format!(
-                "stage {} '{}' did not end within {:.0} s of motion (the scheduler never passed its threshold)",
+                "stage {} '{}' did not end within {:.0} s of motion ({why})",
                 s.step_id, s.step, synth.stage_limit_s
             ));
         }

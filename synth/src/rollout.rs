@@ -222,8 +222,10 @@ impl Synthesizer {
         };
         Ok(match (stage.category, stage.goal) {
             (StageCategory::Locomotion, Some(target)) => {
-                let sub = subgoal(scene.walkable, pelvis, target)
-                    .ok_or_else(|| bad("no walkable path reaches the target"))?;
+                // reachability from the start is checked before the rollout; a character
+                // that has since left the walkable floor (an untrained model's can) is given
+                // the target itself
+                let sub = subgoal(scene.walkable, pelvis, target).unwrap_or(target);
                 (Some(sub), VoxelStage::Locomotion { goal: sub })
             }
             (StageCategory::Locomotion, None) => return Err(bad("a walk needs a target")),
