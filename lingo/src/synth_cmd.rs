@@ -248,8 +248,9 @@ fn print_summary(syn: &Synthesis, dir: &Path, wall: f64) {
         syn.fit_error_m * 1e3
     );
     for (s, r) in syn.stages.iter().zip(&syn.reports) {
+        let goal = r.goal_error_m.map_or(String::new(), |e| format!(", {e:.2} m from its goal"));
         println!(
-            "  {} {:<12} {:<40} frames {:>4}..{:<4} {:?}",
+            "  {} {:<12} {:<40} frames {:>4}..{:<4} {:?}{goal}",
             s.step_id,
             format!("{:?}", s.category).to_lowercase(),
             s.step,

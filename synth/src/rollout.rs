@@ -66,6 +66,10 @@ pub struct StageReport {
     pub windows: usize,
     /// Mean wall time per window, seconds.
     pub seconds_per_window: f64,
+    /// Distance at the stage's last frame from its goal to the pelvis (horizontal, for walks;
+    /// 3D for scene interactions) or to the left/right index finger, whichever is nearer
+    /// (grasp, release); none without a goal.
+    pub goal_error_m: Option<f32>,
 }
 
 /// The scene as the rollout sees it.
@@ -150,6 +154,7 @@ impl Synthesizer {
             ending,
             windows,
             seconds_per_window: started.elapsed().as_secs_f64() / windows.max(1) as f64,
+            goal_error_m: goal_error(motion, stage),
         })
     }
 
@@ -319,6 +324,21 @@ fn guide_window(
         frames.iter().flat_map(|fr| fr.iter().flat_map(|p| canon.to_local(*p))).collect();
     norm.normalise(&mut v);
     Tensor::from_data(TensorData::new(v, [b, w, f]), &device)
+}
+
+/// How far the last frame is from the stage's goal (see [`StageReport::goal_error_m`]).
+fn goal_error(motion: &[Frame], stage: &StageGoal) -> Option<f32> {
+    let (g, last) = (stage.goal?, motion.last()?);
+    let d = |p: [f32; 3], flat: bool| {
+        let dy = if flat { 0.0 } else { p[1] - g[1] };
+        ((p[0] - g[0]).powi(2) + dy * dy + (p[2] - g[2]).powi(2)).sqrt()
+    };
+    Some(match stage.category {
+        StageCategory::Locomotion => d(last[0], true),
+        StageCategory::Interaction => d(last[0], false),
+        // the first index joints of the left and right hands among the 28
+        StageCategory::Grasp | StageCategory::Release => d(last[24], false).min(d(last[26], false)),
+    })
 }
 
 /// Whether the last frame's pelvis is within [`WALK_DONE_M`] of `goal` (horizontally).
