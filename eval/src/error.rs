@@ -37,4 +37,7 @@ pub enum EvalError {
         /// What is expected.
         expected: &'static str,
     },
+    /// A protocol cannot run (no valid trials, a synthesis failed).
+    #[error("{0}")]
+    Protocol(String),
 }

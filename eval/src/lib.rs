@@ -6,6 +6,7 @@
 
 pub mod error;
 pub mod metrics;
+pub mod protocol;
 
 pub use error::EvalError;
 pub use metrics::{

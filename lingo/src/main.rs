@@ -12,6 +12,7 @@ mod body_cmd;
 mod capture_cmd;
 mod console_cmd;
 mod demo;
+mod eval_cmd;
 mod files;
 mod machine;
 mod plan_cmd;
@@ -78,6 +79,9 @@ enum Command {
     /// Synthesize multi-stage motion in a scene from a text instruction with a trained run:
     /// glTF, BVH, AMASS npz, Parquet, preview and report.
     Synth(synth_cmd::SynthArgs),
+    /// Score a trained run by the paper's locomotion and reaching protocols in a store's
+    /// scenes: penetration, foot sliding, goal error, success and time, with intervals.
+    Eval(eval_cmd::EvalArgs),
 }
 
 fn init_tracing(verbose: u8) {
@@ -106,6 +110,7 @@ fn main() -> ExitCode {
         Command::Postprocess(args) => postprocess_cmd::run(&args),
         Command::Train(args) => train_cmd::run(&args),
         Command::Synth(args) => synth_cmd::run(&args),
+        Command::Eval(args) => eval_cmd::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,291 @@
+//! `lingo eval`: the paper's locomotion and reaching protocols on a trained run in the scenes
+//! of a store, each figure as mean ± 1.96 sd / sqrt(n) over replications, written as
+//! report.md and report.json.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use lingo_body::BodyModel;
+use lingo_eval::SceneSdf;
+use lingo_eval::protocol::{
+    Protocol, ProtocolScene, Trial, TrialScore, locomotion_trials, mean_ci, reaching_trials,
+    run_trial,
+};
+use lingo_model::{Run, Sampler};
+use lingo_planner::rng::SplitMix64;
+use lingo_scene::Scene;
+use lingo_scene::grid::DEFAULT_CELL;
+use lingo_scene::walkable::{WalkableMap, WalkableParams};
+use lingo_synth::{SceneView, Synthesizer};
+use serde::Serialize;
+
+use crate::machine::Machine;
+
+/// Arguments of `lingo eval`.
+#[derive(Debug, clap::Args)]
+#[command(after_help = "Examples:\n  \
+    lingo eval --checkpoint out/demo/run --store out/demo/store --protocol all --n 20 --replications 2 --out out/eval\n  \
+    lingo eval --checkpoint runs/paper --store corpus/store --protocol locomotion --n 100 --replications 5 --ddpm --out out/eval\n\n\
+    Locomotion: N start-goal pairs on the walkable floor of the store's scenes, at least 2 m apart, whose \
+    straight line crosses furniture; the walk ends within 1 m of the goal or at the stage limit, and succeeds \
+    when the pelvis ends within --radius. Reaching: N hand goals (the scenes' pick-up and put-down anchors) \
+    from starts 1.5-4 m away; a walk, then a reach, scored by the nearer index finger. Metrics (eval/src/metrics.rs): \
+    Pene_%scene (vertex-frames inside the scene), Pene_mean, Pene_max, foot sliding (m/s), final error, \
+    success rate and time. The trials are drawn once from --seed; each replication samples them again with \
+    another noise seed. Not built yet: the interaction protocol and the distribution metrics (FID, R-precision), \
+    which need the text-motion evaluator.")]
+pub struct EvalArgs {
+    /// The run directory written by `lingo train`.
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// The store whose scenes (STORE/scenes/<id>/) the trials are drawn in.
+    #[arg(long)]
+    pub store: PathBuf,
+    /// locomotion, reaching or all.
+    #[arg(long, default_value = "all", value_parser = ["locomotion", "reaching", "interaction", "all"])]
+    pub protocol: String,
+    /// Trials per protocol.
+    #[arg(long, default_value_t = 100)]
+    pub n: usize,
+    /// Replications (noise seeds) of every trial.
+    #[arg(long, default_value_t = 5)]
+    pub replications: usize,
+    /// Seed of the trials; replication r samples with seed SEED + r.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// DDIM steps of sampling.
+    #[arg(long, default_value_t = 10, conflicts_with = "ddpm")]
+    pub ddim: usize,
+    /// Sample with the full DDPM chain instead of DDIM.
+    #[arg(long)]
+    pub ddpm: bool,
+    /// Longest stage, seconds of motion.
+    #[arg(long, default_value_t = 10.0)]
+    pub stage_limit: f32,
+    /// Success radius, metres.
+    #[arg(long, default_value_t = 0.2)]
+    pub radius: f64,
+    /// Report directory.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// A store scene with what the protocols need.
+struct Prepared {
+    scene: Scene,
+    grid: lingo_scene::grid::OccupancyGrid,
+    walkable: WalkableMap,
+    sdf: SceneSdf,
+}
+
+/// The scenes of the store's takes, loaded from STORE/scenes/<id>/.
+fn store_scenes(store: &Path) -> Result<Vec<Prepared>> {
+    let mpath = store.join("manifest.json");
+    let text = std::fs::read_to_string(&mpath).with_context(|| {
+        format!("{}: not a store written by lingo postprocess", mpath.display())
+    })?;
+    let m: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}", mpath.display()))?;
+    let mut ids: Vec<String> = m["takes"]
+        .as_array()
+        .map(|t| t.iter().filter_map(|t| t["scene_id"].as_str().map(str::to_string)).collect())
+        .unwrap_or_default();
+    ids.sort();
+    ids.dedup();
+    if ids.is_empty() {
+        bail!("{}: the store has no takes, so no scenes to evaluate in", mpath.display());
+    }
+    ids.iter()
+        .map(|id| {
+            let dir = store.join("scenes").join(id);
+            let scene = Scene::load(&dir.join("scene.glb"), &dir.join("spec.json"))
+                .with_context(|| format!("scene '{id}' of the store ({})", dir.display()))?;
+            let grid = scene.static_occupancy_grid(DEFAULT_CELL)?;
+            let walkable = WalkableMap::from_grid(&grid, WalkableParams::default());
+            let sdf = SceneSdf::new(grid.clone(), scene.static_query()?);
+            Ok(Prepared { scene, grid, walkable, sdf })
+        })
+        .collect()
+}
+
+/// One protocol's trials, spread round-robin over the scenes: (scene index, trial).
+fn trials(p: Protocol, scenes: &[Prepared], n: usize, seed: u64) -> Result<Vec<(usize, Trial)>> {
+    let mut rng = SplitMix64(seed ^ 0x5eed);
+    let mut out = Vec::new();
+    for (k, s) in scenes.iter().enumerate() {
+        let share = n / scenes.len() + usize::from(k < n % scenes.len());
+        if share == 0 {
+            continue;
+        }
+        let t = match p {
+            Protocol::Locomotion => {
+                locomotion_trials(&s.walkable, s.grid.floor_y(), share, &mut rng)
+            }
+            Protocol::Reaching => reaching_trials(&s.scene, &s.walkable, share, &mut rng),
+        }
+        .with_context(|| format!("{p:?} protocol in scene '{}'", s.scene.id))?;
+        out.extend(t.into_iter().map(|t| (k, t)));
+    }
+    Ok(out)
+}
+
+/// A figure over replications: mean and 95% half-width.
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Figure {
+    mean: f64,
+    ci95: f64,
+}
+
+/// One protocol's summary.
+#[derive(Debug, Clone, Serialize)]
+struct Summary {
+    protocol: Protocol,
+    trials: usize,
+    replications: usize,
+    figures: Vec<(String, Figure)>,
+    scores: Vec<Vec<TrialScore>>,
+}
+
+/// The per-replication means of each metric, then their mean and interval.
+fn summarise(protocol: Protocol, scores: Vec<Vec<TrialScore>>) -> Summary {
+    type Get = fn(&TrialScore) -> Option<f64>;
+    let metrics: [(&str, Get); 8] = [
+        ("pene_vertex_pct", |s| Some(s.pene_vertex_pct)),
+        ("pene_frames_pct", |s| Some(s.pene_frames_pct)),
+        ("pene_mean", |s| Some(s.pene_mean)),
+        ("pene_max", |s| Some(s.pene_max)),
+        ("foot_sliding_m_s", |s| Some(s.fs)),
+        ("error_m", |s| Some(s.error_m)),
+        ("success_pct", |s| Some(100.0 * f64::from(u8::from(s.success)))),
+        ("time_s", |s| s.time_s),
+    ];
+    let figures = metrics
+        .iter()
+        .map(|(name, get)| {
+            let per_rep: Vec<f64> = scores
+                .iter()
+                .filter_map(|rep| {
+                    let v: Vec<f64> = rep.iter().filter_map(get).collect();
+                    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+                })
+                .collect();
+            let (mean, ci95) = mean_ci(&per_rep);
+            (name.to_string(), Figure { mean, ci95 })
+        })
+        .collect();
+    Summary {
+        protocol,
+        trials: scores.first().map_or(0, Vec::len),
+        replications: scores.len(),
+        figures,
+        scores,
+    }
+}
+
+/// Runs `lingo eval`.
+pub fn run(args: &EvalArgs) -> Result<()> {
+    let protocols = match args.protocol.as_str() {
+        "locomotion" => vec![Protocol::Locomotion],
+        "reaching" => vec![Protocol::Reaching],
+        "interaction" => bail!(
+            "--protocol interaction is not built yet: it compares held-out clips by FID and R-precision, which need the text-motion evaluator (lingo train-evaluator, issue 14)"
+        ),
+        _ => vec![Protocol::Locomotion, Protocol::Reaching],
+    };
+    if args.n == 0 || args.replications == 0 {
+        bail!("--n {} --replications {}: both must be at least 1", args.n, args.replications);
+    }
+    let scenes = store_scenes(&args.store)?;
+    let device = lingo_model::burn::tensor::Device::flex();
+    let run = Run::load(&args.checkpoint, &device)
+        .with_context(|| format!("loading the run {}", args.checkpoint.display()))?;
+    if run.config.motion.joints != 28 {
+        bail!(
+            "{}: the run has {} joints a frame; the store and the metrics use the 28-joint layout",
+            args.checkpoint.display(),
+            run.config.motion.joints
+        );
+    }
+    let sampler = if args.ddpm { Sampler::Ddpm } else { Sampler::Ddim(args.ddim.max(1)) };
+    let mut synth = Synthesizer::new(run, device, sampler)?;
+    synth.stage_limit_s = args.stage_limit;
+    let body = BodyModel::builtin();
+    let mut summaries = Vec::new();
+    for p in protocols {
+        let trials = trials(p, &scenes, args.n, args.seed)?;
+        let bar = indicatif::ProgressBar::new((trials.len() * args.replications) as u64);
+        bar.set_message(format!("{p:?}"));
+        let mut reps = Vec::new();
+        for r in 0..args.replications {
+            let mut scores = Vec::new();
+            for (i, (k, t)) in trials.iter().enumerate() {
+                let s = &scenes[*k];
+                let view = SceneView { id: &s.scene.id, grid: &s.grid, walkable: &s.walkable };
+                let ps = ProtocolScene { scene: &s.scene, view, sdf: &s.sdf };
+                let seed =
+                    args.seed.wrapping_add(r as u64).wrapping_mul(1_000_003).wrapping_add(i as u64);
+                scores.push(run_trial(&mut synth, &ps, body, p, *t, args.radius, seed)?);
+                bar.inc(1);
+            }
+            reps.push(scores);
+        }
+        bar.finish_and_clear();
+        summaries.push(summarise(p, reps));
+    }
+    write_report(args, &scenes, &summaries)
+}
+
+/// The paper's figures for the same metrics (LINGO, Tables 1 and 2), for the report.
+fn paper_value(p: Protocol, metric: &str) -> Option<f64> {
+    match (p, metric) {
+        (Protocol::Locomotion, "pene_mean") => Some(0.402),
+        (Protocol::Locomotion, "foot_sliding_m_s") => Some(0.432),
+        (Protocol::Reaching, "error_m") => Some(0.061),
+        (Protocol::Reaching, "time_s") => Some(3.07),
+        _ => None,
+    }
+}
+
+/// Writes REPORT/report.json and REPORT/report.md.
+fn write_report(args: &EvalArgs, scenes: &[Prepared], summaries: &[Summary]) -> Result<()> {
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let machine = Machine::detect();
+    let scene_ids: Vec<&str> = scenes.iter().map(|s| s.scene.id.as_str()).collect();
+    let json = serde_json::json!({
+        "checkpoint": args.checkpoint, "store": args.store, "scenes": scene_ids, "seed": args.seed,
+        "sampler": if args.ddpm { "ddpm".to_string() } else { format!("ddim{}", args.ddim) },
+        "radius_m": args.radius, "stage_limit_s": args.stage_limit, "machine": machine,
+        "protocols": summaries,
+    });
+    let jpath = args.out.join("report.json");
+    std::fs::write(&jpath, serde_json::to_string_pretty(&json)?)
+        .with_context(|| format!("writing {}", jpath.display()))?;
+    let mut md = format!(
+        "# lingo eval\n\ncheckpoint `{}`, store `{}` (scenes: {}), seed {}, {}, radius {} m, stage limit {} s\n\nmachine: {}\n",
+        args.checkpoint.display(),
+        args.store.display(),
+        scene_ids.join(", "),
+        args.seed,
+        json["sampler"].as_str().unwrap_or(""),
+        args.radius,
+        args.stage_limit,
+        serde_json::to_string(&machine)?,
+    );
+    for s in summaries {
+        md.push_str(&format!(
+            "\n## {:?} ({} trials x {} replications)\n\n| metric | this run (mean ± 95% CI) | paper (LINGO; other data) |\n|---|---|---|\n",
+            s.protocol, s.trials, s.replications
+        ));
+        for (name, f) in &s.figures {
+            let paper = paper_value(s.protocol, name).map_or("-".to_string(), |v| format!("{v}"));
+            md.push_str(&format!("| {name} | {:.3} ± {:.3} | {paper} |\n", f.mean, f.ci95));
+        }
+    }
+    md.push_str("\nThe paper's figures come from its own dataset and scenes; only the definitions are shared.\n");
+    let mpath = args.out.join("report.md");
+    std::fs::write(&mpath, &md).with_context(|| format!("writing {}", mpath.display()))?;
+    println!("{md}");
+    println!("wrote {} and {}", mpath.display(), jpath.display());
+    Ok(())
+}
