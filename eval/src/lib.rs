@@ -4,6 +4,7 @@
 //! time ([`reaching`]). Motions are SMPL-X parameters or joint positions at a given rate, in
 //! the scene's world frame (Y up, metres).
 
+pub mod distribution;
 pub mod error;
 pub mod metrics;
 pub mod protocol;
