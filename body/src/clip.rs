@@ -251,15 +251,16 @@ impl MotionClip {
     }
 
     /// The left/right mirror image of the clip (x negated, left and right joints swapped), e.g.
-    /// a left turn from a right one. Assumes a body symmetric about x = 0.
-    pub fn mirrored(&self) -> crate::Result<MotionClip> {
+    /// a left turn from a right one. `rest_pelvis` is the body's rest pelvis joint (as for
+    /// [`MotionClip::canonical`]); see [`crate::mirror_trans`].
+    pub fn mirrored(&self, rest_pelvis: [f64; 3]) -> crate::Result<MotionClip> {
         let poses =
             self.poses.iter().map(|p| crate::mirror_pose(p)).collect::<crate::Result<Vec<_>>>()?;
         Ok(MotionClip {
             name: format!("{} mirrored", self.name),
             fps: self.fps,
             poses,
-            trans: self.trans.iter().map(|t| crate::mirror_trans(*t)).collect(),
+            trans: self.trans.iter().map(|t| crate::mirror_trans(*t, rest_pelvis)).collect(),
         })
     }
 }

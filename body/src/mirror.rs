@@ -1,5 +1,7 @@
 //! Left/right mirroring across the x = 0 plane for poses, translations, joints and meshes.
-//! Every function here is an exact involution: mirroring twice gives the input bit for bit.
+//! Every function here is an exact involution (mirroring twice gives the input bit for bit),
+//! except [`mirror_trans`] of a body whose pelvis rest joint is off x = 0, which is one up
+//! to rounding.
 
 use crate::error::{BodyError, Result};
 use crate::joints::{MIRROR_JOINTS, MIRROR_MOTION_JOINTS, NUM_JOINTS, POSE_LEN};
@@ -29,9 +31,17 @@ pub fn mirror_pose_into(pose: &[f64], out: &mut [f64]) -> Result<()> {
     Ok(())
 }
 
-/// Mirrors a root translation (negates x).
-pub fn mirror_trans(t: [f64; 3]) -> [f64; 3] {
-    [-t[0], t[1], t[2]]
+/// Mirrors a root translation `t` of a body whose shaped pelvis rest joint is `rest_pelvis`
+/// (`J0`, [`BodyModel::shaped_joints`]`(betas)[0]`). The posed pelvis sits at `t + J0` and
+/// its mirror image at `M(t + J0)` (`M` negates x), so the mirrored parameters need
+/// `M(t + J0) − J0`: x becomes `−t.x − 2·J0.x`, y and z stay. Together with [`mirror_pose`]
+/// this poses the mirror image of the body, provided the body is symmetric about the plane
+/// x = J0.x through its pelvis. For a pelvis on x = 0 it only negates x (an exact
+/// involution); otherwise mirroring twice gives `t` back up to rounding.
+pub fn mirror_trans(t: [f64; 3], rest_pelvis: [f64; 3]) -> [f64; 3] {
+    let c = rest_pelvis[0];
+    let x = if c == 0.0 { -t[0] } else { -t[0] - 2.0 * c };
+    [x, t[1], t[2]]
 }
 
 /// Mirrors 55 joint positions: negates x and swaps left/right joints.

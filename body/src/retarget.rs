@@ -427,7 +427,7 @@ impl MotionLibrary {
         let stand = cut(CMU_STAND, "stand")?;
         let turn_left = cut(CMU_TURN_LEFT, "turn left")?;
         let mut turn_right = turn_left
-            .mirrored()
+            .mirrored(rest[0])
             .map_err(|e| BvhError::Body { file: turn_left.name.clone(), source: Box::new(e) })?;
         turn_right.name = turn_left.name.replace("turn left", "turn right");
         Ok(Self { walk, stand, turn_right, turn_left, deepmimic: Vec::new() })

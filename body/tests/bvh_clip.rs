@@ -180,17 +180,29 @@ fn canonical_moves_the_clip_rigidly_to_face_z_at_the_origin() {
     assert!(last.x.abs() < 1e-9 && last.z > 1.0, "{last:?}");
 }
 
+/// The pelvis of frame `f` of a clip for a body whose rest pelvis is `rest`.
+fn pelvis(c: &MotionClip, f: usize, rest: [f64; 3]) -> Vector3<f64> {
+    Vector3::from(rest) + Vector3::from(c.trans[f])
+}
+
 #[test]
 fn mirrored_negates_turns_and_is_an_involution() {
     let mut c = straight_walk(0.6, 0.5);
     c.poses[5][3 * 16 + 2] = 0.4; // raise something on the left
-    let m = c.mirrored().unwrap();
+    let m = c.mirrored([0.0, 0.95, 0.0]).unwrap();
     for f in 0..c.len() {
         assert!((m.heading(f) + c.heading(f)).abs() < 1e-9);
         assert_eq!(m.trans[f][0], -c.trans[f][0]);
     }
     assert_eq!(m.poses[5][3 * 17 + 2], -0.4);
-    assert_eq!(m.mirrored().unwrap().poses, c.poses);
+    assert_eq!(m.mirrored([0.0, 0.95, 0.0]).unwrap().poses, c.poses);
+    // a pelvis off x = 0: the pelvis (rest + trans), not the translation, is mirrored
+    let rest = [0.07, 0.95, -0.02];
+    let m = c.mirrored(rest).unwrap();
+    for f in 0..c.len() {
+        let (p, q) = (pelvis(&c, f, rest), pelvis(&m, f, rest));
+        assert!((q - Vector3::new(-p.x, p.y, p.z)).norm() < 1e-12, "frame {f}: {p:?} vs {q:?}");
+    }
 }
 
 #[test]

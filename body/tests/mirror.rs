@@ -1,10 +1,10 @@
 //! Mirroring is an exact involution, and mirroring a posed symmetric body equals posing the
-//! mirrored parameters.
+//! mirrored parameters, also when the body's pelvis is off x = 0.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
-use common::{Lcg, write_npz};
+use common::{Arr, Lcg, write_npz};
 use lingo_body::joints::{MIRROR_JOINTS, MOTION_JOINTS};
 use lingo_body::{
     BodyModel, BodyParams, mirror_joints, mirror_motion_joints, mirror_pose, mirror_trans,
@@ -27,7 +27,13 @@ fn mirroring_twice_gives_back_poses_joints_and_meshes_bit_for_bit() {
     pose[8] = 1e-310; // subnormal
     assert_eq!(bits(&mirror_pose(&mirror_pose(&pose).unwrap()).unwrap()), bits(&pose));
     let t = [0.123456789, -2.5, 1e-17];
-    assert_eq!(mirror_trans(mirror_trans(t)).map(f64::to_bits), t.map(f64::to_bits));
+    for rest in [[0.0, 0.9, 0.01], [-0.0, 0.9, 0.01]] {
+        let twice = mirror_trans(mirror_trans(t, rest), rest);
+        assert_eq!(twice.map(f64::to_bits), t.map(f64::to_bits));
+    }
+    let off = [0.3, 0.9, 0.01];
+    let twice = mirror_trans(mirror_trans(t, off), off);
+    assert!((0..3).all(|k| (twice[k] - t[k]).abs() < 1e-15), "{twice:?}");
     let out = m.skin(&BodyParams { betas: &[0.3], pose: &pose, trans: t }).unwrap();
     let j2 = mirror_joints(&mirror_joints(&out.joints).unwrap()).unwrap();
     assert_eq!(bits3(&j2), bits3(&out.joints));
@@ -76,8 +82,9 @@ fn mirroring_a_posed_body_equals_posing_the_mirrored_pose() {
         let t = [rng.next(), rng.next(), rng.next()];
         let out = m.skin(&BodyParams { betas: &betas, pose: &pose, trans: t }).unwrap();
         let mp = mirror_pose(&pose).unwrap();
+        let j0 = m.shaped_joints(&betas).unwrap()[0];
         let mirrored_params =
-            m.skin(&BodyParams { betas: &betas, pose: &mp, trans: mirror_trans(t) }).unwrap();
+            m.skin(&BodyParams { betas: &betas, pose: &mp, trans: mirror_trans(t, j0) }).unwrap();
         let mesh = m.mirror_mesh(&out.vertices, m.faces()).unwrap();
         for (a, b) in mesh.vertices.iter().zip(&mirrored_params.vertices) {
             for c in 0..3 {
@@ -96,6 +103,67 @@ fn mirroring_a_posed_body_equals_posing_the_mirrored_pose() {
         assert_eq!(a, b.to_vec());
     }
     assert_eq!(MOTION_JOINTS.len(), 28);
+}
+
+/// The built-in body moved rigidly by `dx` along x: its template shifted (the joint
+/// regressor's rows sum to one, so every rest joint, the pelvis included, moves with it),
+/// written as an npz from the model's public arrays and loaded back.
+fn shifted_builtin(dx: f64, dir: &std::path::Path) -> BodyModel {
+    let m = BodyModel::builtin();
+    let nv = m.num_vertices() as u64;
+    let nb = m.num_betas() as u64;
+    let v: Vec<f64> = m.v_template().iter().flat_map(|p| [p[0] + dx, p[1], p[2]]).collect();
+    let f: Vec<u32> = m.faces().iter().flatten().copied().collect();
+    let posedirs = match m.posedirs() {
+        Some(p) => p.to_vec(),
+        None => vec![0.0; m.num_vertices() * 3 * 486],
+    };
+    let mut kin: Vec<i64> = m.parents().iter().map(|p| p.map_or(-1, |p| p as i64)).collect();
+    kin.extend(0..55);
+    let arrays = [
+        ("v_template", Arr::F64(vec![nv, 3], v)),
+        ("f", Arr::U32(vec![m.faces().len() as u64, 3], f)),
+        ("shapedirs", Arr::F32(vec![nv, 3, nb], m.shapedirs().to_vec())),
+        ("posedirs", Arr::F32(vec![nv, 3, 486], posedirs)),
+        ("J_regressor", Arr::F64(vec![55, nv], m.j_regressor().to_vec())),
+        ("kintree_table", Arr::I64(vec![2, 55], kin)),
+        ("weights", Arr::F64(vec![nv, 55], m.weights().to_dense())),
+    ];
+    let path = dir.join("shifted.npz");
+    write_npz(&path, &arrays, &[]);
+    BodyModel::load(&path).unwrap()
+}
+
+#[test]
+fn mirrored_parameters_of_a_body_with_its_pelvis_off_x0_pose_the_mirrored_joints() {
+    const DX: f64 = 0.25;
+    let dir = tempfile::tempdir().unwrap();
+    let m = shifted_builtin(DX, dir.path());
+    let builtin_pelvis = BodyModel::builtin().rest_joints()[0];
+    assert!((m.rest_joints()[0][0] - builtin_pelvis[0] - DX).abs() < 1e-12);
+    let mut rng = Lcg(33);
+    for _ in 0..3 {
+        let pose: Vec<f64> = (0..165).map(|_| 0.6 * rng.next()).collect();
+        let betas = [rng.next(), rng.next(), rng.next(), rng.next()];
+        let t = [rng.next(), rng.next(), rng.next()];
+        let j0 = m.shaped_joints(&betas).unwrap()[0];
+        assert!((j0[0] - DX).abs() < 0.01, "the pelvis is off x = 0: {j0:?}");
+        let out = m.skin(&BodyParams { betas: &betas, pose: &pose, trans: t }).unwrap();
+        let want = mirror_joints(&out.joints).unwrap();
+        let mp = mirror_pose(&pose).unwrap();
+        let got =
+            m.skin(&BodyParams { betas: &betas, pose: &mp, trans: mirror_trans(t, j0) }).unwrap();
+        let worst = want
+            .iter()
+            .zip(&got.joints)
+            .flat_map(|(a, b)| (0..3).map(move |c| (a[c] - b[c]).abs()))
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-5, "mirrored parameters miss the mirrored joints by {worst} m");
+        // the pelvis is the root: its mirror is the mirrored translation plus its rest joint
+        for c in 0..3 {
+            assert!((got.joints[0][c] - (mirror_trans(t, j0)[c] + j0[c])).abs() < 1e-12);
+        }
+    }
 }
 
 #[test]

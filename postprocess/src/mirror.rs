@@ -1,8 +1,12 @@
 //! Left/right mirroring of store rows, to double the data (DESIGN.md §4): the body through
-//! the `body` crate's mirroring (negate x, swap left and right chains), objects (negate x,
-//! quaternion `(x, y, z, w) → (x, −y, −z, w)`), hands and contact flags swapped, per-marker
-//! flags permuted to the mirrored markers, and text with "left" ↔ "right" and "clockwise" ↔
-//! "counterclockwise". Every function is an exact involution: twice gives the input back.
+//! the `body` crate's mirroring (joints: negate x, swap left and right; poses: swap left and
+//! right chains, axis-angle `(x, y, z) → (x, −y, −z)`; root translation so that the pelvis,
+//! not the translation, is mirrored: `M(t + J0) − J0`), objects (negate x, quaternion
+//! `(x, y, z, w) → (x, −y, −z, w)`), hands and contact flags swapped, per-marker flags
+//! permuted to the mirrored markers, and text with "left" ↔ "right" and "clockwise" ↔
+//! "counterclockwise". Every function is an exact involution (twice gives the input back),
+//! except the translation of a body whose pelvis rest joint is off x = 0, which comes back
+//! up to rounding.
 
 use lingo_body::{mirror_motion_joints, mirror_pose, mirror_trans};
 use lingo_schemas::store::POSE_DIM;
@@ -115,8 +119,10 @@ pub fn mirror_object(o: &ObjectPose) -> ObjectPose {
 }
 
 /// Mirrors one frame. `marker_map` is [`marker_mirror_map`] of the take's layout (flags of
-/// a frame whose length differs are kept in place).
-pub fn mirror_frame(f: &FrameRow, marker_map: &[usize]) -> FrameRow {
+/// a frame whose length differs are kept in place); `rest_pelvis` is the pelvis rest joint
+/// `J0` of the frame's body at its betas (`BodyModel::shaped_joints(betas)[0]`), see
+/// [`lingo_body::mirror_trans`].
+pub fn mirror_frame(f: &FrameRow, marker_map: &[usize], rest_pelvis: [f64; 3]) -> FrameRow {
     let pose64: Vec<f64> = f.poses.iter().map(|&v| f64::from(v)).collect();
     let mut poses = f.poses;
     if let Ok(m) = mirror_pose(&pose64) {
@@ -124,7 +130,7 @@ pub fn mirror_frame(f: &FrameRow, marker_map: &[usize]) -> FrameRow {
             *p = *v as f32;
         }
     }
-    let t = mirror_trans(f.trans.map(f64::from));
+    let t = mirror_trans(f.trans.map(f64::from), rest_pelvis);
     let joints64: Vec<[f64; 3]> = f.joints.iter().map(|j| j.map(f64::from)).collect();
     let mut joints = f.joints;
     if let Ok(m) = mirror_motion_joints(&joints64) {
@@ -209,6 +215,41 @@ mod tests {
             "é left à",
         ] {
             assert_eq!(mirror_text(&mirror_text(t)), t, "{t}");
+        }
+    }
+
+    #[test]
+    fn a_frame_of_a_body_with_its_pelvis_off_x0_mirrors_its_pelvis() {
+        // The pelvis joint (the first of the 28) of a frame sits at trans + J0.
+        let j0 = [0.25, 0.93, -0.04];
+        let trans = [0.5f32, 0.02, 1.5];
+        let mut joints = [[0.0f32; 3]; lingo_schemas::store::JOINT_COUNT];
+        joints[0] = [0, 1, 2].map(|c| (f64::from(trans[c]) + j0[c]) as f32);
+        let f = FrameRow {
+            scene_id: "s".into(),
+            take_id: "t".into(),
+            frame_index: 0,
+            time_s: 0.0,
+            poses: [0.0; POSE_DIM],
+            trans,
+            betas: vec![],
+            joints,
+            objects: vec![],
+            contact_left: false,
+            contact_right: false,
+            mirrored: false,
+            marker_rms_m: 0.0,
+            marker_flags: vec![],
+        };
+        let m = mirror_frame(&f, &[], j0);
+        assert_eq!(m.joints[0], [-joints[0][0], joints[0][1], joints[0][2]]);
+        // the mirrored pelvis is where the mirrored parameters put it: trans + J0
+        for ((t, j), r) in m.trans.iter().zip(m.joints[0]).zip(j0) {
+            assert!((f64::from(*t) + r - f64::from(j)).abs() < 1e-6, "{m:?}");
+        }
+        let back = mirror_frame(&m, &[], j0);
+        for (b, t) in back.trans.iter().zip(f.trans) {
+            assert!((b - t).abs() < 1e-6, "{back:?}");
         }
     }
 

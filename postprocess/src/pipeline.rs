@@ -654,7 +654,11 @@ impl<'a> Pipeline<'a> {
         let mut all_clips: Vec<ClipRow> = clips.clone();
         if self.settings.mirror {
             let map = marker_mirror_map(&track.names);
-            mirrored_frames = frames.iter().map(|f| mirror_frame(f, &map)).collect();
+            // The translation mirrors about the take's body's own pelvis (the fitted betas).
+            let rest_pelvis = model
+                .shaped_joints(&body.betas)
+                .map_err(|e| format!("pelvis rest joint for mirroring: {e}"))?[0];
+            mirrored_frames = frames.iter().map(|f| mirror_frame(f, &map, rest_pelvis)).collect();
             all_clips.extend(clips.iter().map(mirror_clip));
         }
         FrameRow::validate(&frames).map_err(|e| format!("frames: {e}"))?;

@@ -160,9 +160,11 @@ fn store_holds_the_known_motion_clips_and_mirrors_and_a_rerun_is_a_noop() {
     let map = marker_mirror_map(
         &MarkerLayout::builtin().names().iter().map(|n| n.to_string()).collect::<Vec<_>>(),
     );
+    let betas: Vec<f64> = frames[0].betas.iter().map(|&b| f64::from(b)).collect();
+    let j0 = BodyModel::builtin().shaped_joints(&betas).unwrap()[0];
     for (o, m) in frames.iter().zip(mirrored.iter()) {
-        assert_eq!(&mirror_frame(o, &map), m);
-        assert_eq!(&mirror_frame(m, &map), o);
+        assert_eq!(&mirror_frame(o, &map, j0), m);
+        assert_eq!(&mirror_frame(m, &map, j0), o);
     }
     for c in clips.iter().filter(|c| !c.mirrored) {
         let m = clips.iter().find(|m| m.source_clip_id.as_deref() == Some(&c.clip_id)).unwrap();
