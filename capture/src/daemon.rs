@@ -1067,5 +1067,14 @@ mod tests {
         assert_eq!(s.sim.marker_rate_hz, crate::sim::SimSettings::default().marker_rate_hz);
         let applied = s.sim.apply(crate::sim::SimConfig::default());
         assert_eq!(applied.noise_mm, 2.5);
+        assert_eq!(applied.look_around_deg, 0.0);
+        assert!(applied.motion_dir.is_some(), "captured gait by default");
+        // The look-around and the procedural gait (no clip directories) for a calibration run.
+        std::fs::write(&sim_path, "[sim]\nlook_around_deg = 20.0\ncaptured_gait = false\n")
+            .unwrap();
+        let s = DaemonConfig::load(&sim_path).unwrap();
+        let applied = s.sim.apply(crate::sim::SimConfig::default());
+        assert_eq!(applied.look_around_deg, 20.0);
+        assert!(applied.motion_dir.is_none() && applied.deepmimic_dir.is_none());
     }
 }

@@ -3,9 +3,14 @@
 //! calibration during the take and records each estimate as a `calibration {json}` note. The
 //! sim's stage→VICON rotation is the +90° turn about x, and the body's rotation in the headset
 //! is its inverse; both must come back within 0.2°.
+//!
+//! The actor walks with the procedural gait (not a captured cycle, whose clips a machine may
+//! lack) and looks around (head yaw and nod of ±20°), so the head's motion, and with it the
+//! test, is the same whatever test data is installed.
 
 use lingo_capture::calibrate::parse_estimate_note;
 use lingo_capture::daemon::{Daemon, DaemonConfig};
+use lingo_capture::sim::SimSettings;
 use lingo_capture::take::TakeReader;
 use lingo_schemas::EventKind;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -26,6 +31,7 @@ async fn the_daemon_records_calibration_estimates_during_a_take() {
         synthetic_seconds: Some(12.0),
         auto_take: Some("calibration".into()),
         exit_when_sources_end: true,
+        sim: SimSettings { look_around_deg: 20.0, captured_gait: false, ..SimSettings::default() },
         ..DaemonConfig::default()
     };
     let daemon = Daemon::start(cfg).await.expect("daemon");

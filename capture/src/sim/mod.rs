@@ -14,7 +14,9 @@
 //!   the seated pose would sink into the furniture;
 //! * **reaching** is two-bone IK: the elbow bends so that the shoulder–wrist distance
 //!   matches the distance to the hand target (law of cosines), and the shoulder swings that
-//!   line onto the target (minimal rotation), blended in and out over the step.
+//!   line onto the target (minimal rotation), blended in and out over the step;
+//! * **looking around** (off by default, [`SimConfig::look_around_deg`]): the head turns and
+//!   nods on top of all of that, as for the VR-to-VICON calibration.
 //!
 //! The streams ([`source`]) pose the mesh, place the markers of the layout, convert to VICON
 //! (Z up, mm) and add noise, occlusions, label swaps and dropouts; the headset stream is the
@@ -112,6 +114,11 @@ pub struct SimConfig {
     /// Directory of the DeepMimic clips (`humanoid3d_walk.txt`, ...), whose walk stands in
     /// when the CMU clips are missing (`None`, or missing too: the procedural gait).
     pub deepmimic_dir: Option<std::path::PathBuf>,
+    /// Amplitude of a head look-around over the whole performance, degrees (0: none): the
+    /// head turns (yaw) and nods (pitch) through ± this angle with periods of 3.1 s and
+    /// 2.3 s, as an actor does for the VR-to-VICON calibration, whose estimator needs head
+    /// rotations about more than one axis.
+    pub look_around_deg: f64,
 }
 
 /// Where `scripts/fetch-test-data` unpacks the DeepMimic clips: `LINGO_DEEPMIMIC_DIR`, else
@@ -141,6 +148,7 @@ impl Default for SimConfig {
             subject: "actor".into(),
             motion_dir: Some(lingo_body::bvh::CMU_BVH_DIR.into()),
             deepmimic_dir: default_deepmimic_dir(),
+            look_around_deg: 0.0,
         }
     }
 }
@@ -162,6 +170,11 @@ pub struct SimSettings {
     pub swap_prob: f64,
     /// Per-frame dropout probability.
     pub dropout_prob: f64,
+    /// Head look-around amplitude, degrees (see [`SimConfig::look_around_deg`]).
+    pub look_around_deg: f64,
+    /// Walk with a captured cycle when its clips are installed (CMU, else DeepMimic); false:
+    /// always the procedural gait, so the performance is the same on every machine.
+    pub captured_gait: bool,
 }
 
 impl Default for SimSettings {
@@ -174,13 +187,16 @@ impl Default for SimSettings {
             occlusion_prob: d.occlusion_prob,
             swap_prob: d.swap_prob,
             dropout_prob: d.dropout_prob,
+            look_around_deg: d.look_around_deg,
+            captured_gait: true,
         }
     }
 }
 
 impl SimSettings {
     /// These settings over `base` (rates must be positive, probabilities in [0, 1], noise
-    /// non-negative; out-of-range values keep the base's).
+    /// non-negative, the look-around in [0°, 90°]; out-of-range values keep the base's).
+    /// Without `captured_gait` the base's clip directories are dropped.
     pub fn apply(&self, base: SimConfig) -> SimConfig {
         let rate = |v: f64, d: f64| if v.is_finite() && v > 0.0 { v } else { d };
         let prob = |v: f64, d: f64| if (0.0..=1.0).contains(&v) { v } else { d };
@@ -195,6 +211,13 @@ impl SimSettings {
             occlusion_prob: prob(self.occlusion_prob, base.occlusion_prob),
             swap_prob: prob(self.swap_prob, base.swap_prob),
             dropout_prob: prob(self.dropout_prob, base.dropout_prob),
+            look_around_deg: if (0.0..=90.0).contains(&self.look_around_deg) {
+                self.look_around_deg
+            } else {
+                base.look_around_deg
+            },
+            motion_dir: if self.captured_gait { base.motion_dir.clone() } else { None },
+            deepmimic_dir: if self.captured_gait { base.deepmimic_dir.clone() } else { None },
             ..base
         }
     }
@@ -520,6 +543,23 @@ impl SimActor {
 
     /// The body at `t`: AMASS pose (165) and root translation (Y up, m).
     pub fn pose_at(&self, t: f64, ws: &mut SkinWorkspace) -> (Vec<f64>, [f64; 3]) {
+        let (mut pose, trans) = self.performance_at(t, ws);
+        if self.cfg.look_around_deg > 0.0 {
+            let a = self.cfg.look_around_deg.to_radians();
+            let tau = std::f64::consts::TAU;
+            let yaw =
+                UnitQuaternion::from_axis_angle(&Vector3::y_axis(), a * (tau * t / 3.1).sin());
+            let nod =
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), a * (tau * t / 2.3).sin());
+            let h = joint::HEAD;
+            let q = (yaw * nod * quat(&pose[3 * h..3 * h + 3])).scaled_axis();
+            set(&mut pose, h, [q.x, q.y, q.z]);
+        }
+        (pose, trans)
+    }
+
+    /// The performed body at `t`, without the look-around.
+    fn performance_at(&self, t: f64, ws: &mut SkinWorkspace) -> (Vec<f64>, [f64; 3]) {
         let mut pose = vec![0.0; POSE_LEN];
         let rest = self.model.rest_joints()[joint::PELVIS];
         let Some(p) = self.performed_at(t) else {
