@@ -106,17 +106,11 @@ fn missing_file_names_the_path() {
     assert!(e.to_string().contains("/nonexistent/dir/clip.bvh"), "{e}");
 }
 
-/// The CMU clip, or `None` (skipped) when assimp-testmodels is not installed outside CI.
+/// The CMU clip, or `None` after the missing-data note (a failure under CI).
 pub fn cmu_text(file: &str) -> Option<String> {
     let path = format!("{CMU_BVH_DIR}/{file}");
-    match std::fs::read_to_string(&path) {
-        Ok(t) => Some(t),
-        Err(e) if std::env::var_os("CI").is_none() => {
-            eprintln!("skipping: {path}: {e} (apt-get install assimp-testmodels)");
-            None
-        }
-        Err(e) => panic!("{path}: {e}"),
-    }
+    lingo_testdata::existing(&path, lingo_testdata::ASSIMP_TESTMODELS)?;
+    Some(std::fs::read_to_string(&path).unwrap())
 }
 
 #[test]

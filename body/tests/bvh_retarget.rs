@@ -9,16 +9,11 @@ use lingo_body::retarget::retarget_bvh;
 use lingo_body::{BodyModel, BodyParams};
 use nalgebra::{Rotation3, Vector3};
 
+/// The CMU clip, or `None` after the missing-data note (a failure under CI).
 fn load(file: &str) -> Option<Bvh> {
     let path = format!("{CMU_BVH_DIR}/{file}");
-    match std::fs::read_to_string(&path) {
-        Ok(t) => Some(Bvh::parse(&t, &path).unwrap()),
-        Err(e) if std::env::var_os("CI").is_none() => {
-            eprintln!("skipping: {path}: {e} (apt-get install assimp-testmodels)");
-            None
-        }
-        Err(e) => panic!("{path}: {e}"),
-    }
+    lingo_testdata::existing(&path, lingo_testdata::ASSIMP_TESTMODELS)?;
+    Some(Bvh::parse(&std::fs::read_to_string(&path).unwrap(), &path).unwrap())
 }
 
 /// World positions of every joint plus a trailing entry per End Site, keyed by name

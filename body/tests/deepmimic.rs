@@ -107,17 +107,10 @@ fn bad_clips_name_the_frame_and_field() {
     assert!(e.contains("bad.txt"), "{e}");
 }
 
+/// The DeepMimic clips `scripts/fetch-test-data` unpacked, or `None` after the missing-data
+/// note (a failure under CI).
 fn clips_dir() -> Option<std::path::PathBuf> {
-    match std::env::var_os("LINGO_DEEPMIMIC_DIR") {
-        Some(d) => Some(d.into()),
-        None if std::env::var_os("CI").is_some() => {
-            panic!("LINGO_DEEPMIMIC_DIR is not set under CI (scripts/fetch-test-data sets it)")
-        }
-        None => {
-            eprintln!("skipping: LINGO_DEEPMIMIC_DIR is not set (run scripts/fetch-test-data)");
-            None
-        }
-    }
+    lingo_testdata::from_env("LINGO_DEEPMIMIC_DIR", None, lingo_testdata::FETCH_TEST_DATA)
 }
 
 #[test]
@@ -211,8 +204,9 @@ fn the_deepmimic_walk_cycle_loops_alternates_the_feet_and_stands_on_the_floor() 
 #[test]
 fn the_library_holds_every_deepmimic_clip_grounded_and_facing_plus_z() {
     let Some(dir) = clips_dir() else { return };
-    if !std::path::Path::new(lingo_body::bvh::CMU_BVH_DIR).exists() {
-        eprintln!("skipping: no CMU clips (apt-get install assimp-testmodels)");
+    if lingo_testdata::existing(lingo_body::bvh::CMU_BVH_DIR, lingo_testdata::ASSIMP_TESTMODELS)
+        .is_none()
+    {
         return;
     }
     let model = BodyModel::builtin();

@@ -77,13 +77,16 @@ fn csm_names() -> Vec<String> {
             }
             panic!("no $Order line in {path}");
         }
-        // the Debian package is absent: fall back to the list documented in DATA.md
-        Err(_) => "LFHD RFHD LBHD RBHD C7 T10 CLAV STRN RBAC LSHO LUPA LELB LFRM LWRA LWRB LFIN \
+        // the Debian package is absent (a failure under CI): the list documented in DATA.md
+        Err(_) => {
+            lingo_testdata::missing(path, lingo_testdata::ASSIMP_TESTMODELS);
+            "LFHD RFHD LBHD RBHD C7 T10 CLAV STRN RBAC LSHO LUPA LELB LFRM LWRA LWRB LFIN \
                    RSHO RUPA RELB RFRM RWRA RWRB RFIN LFWT RFWT LPel RPel LBWT RBWT LTHI LKNE LSHN \
                    LANK LHEL LTOE LMT5 RTHI RKNE RSHN RANK RHEL RTOE RMT5"
-            .split_whitespace()
-            .map(String::from)
-            .collect(),
+                .split_whitespace()
+                .map(String::from)
+                .collect()
+        }
     }
 }
 

@@ -10,15 +10,10 @@ use lingo_scene::query::winding_number;
 use lingo_scene::walkable::{WalkableMap, WalkableParams};
 use lingo_scene::{AnchorKind, Mobility, Scene, VoxelStage, dual_voxels};
 
-fn room() -> Option<Scene> {
+/// The built-in room from its committed files (part of the repository, so never skipped).
+fn room() -> Scene {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/rooms");
-    let glb = dir.join("living_room.glb");
-    let spec = dir.join("living_room.spec.json");
-    if !glb.exists() || !spec.exists() {
-        println!("SKIP: built-in room not generated yet at {}", glb.display());
-        return None;
-    }
-    Some(Scene::load(&glb, &spec).unwrap())
+    Scene::load(&dir.join("living_room.glb"), &dir.join("living_room.spec.json")).unwrap()
 }
 
 /// Deterministic pseudo-random numbers in [0, 1) (xorshift), so the sample is reproducible.
@@ -31,7 +26,7 @@ fn rng(state: &mut u64) -> f32 {
 
 #[test]
 fn built_in_room_grid_agrees_with_winding_query() {
-    let Some(scene) = room() else { return };
+    let scene = room();
     let tris: usize = scene.meshes.iter().map(|m| m.triangles.len()).sum();
     let t0 = Instant::now();
     let (grid, stats) = lingo_scene::OccupancyGrid::build_with_stats(
@@ -86,7 +81,7 @@ fn built_in_room_grid_agrees_with_winding_query() {
 
 #[test]
 fn built_in_room_voxels_walkable_and_paths() {
-    let Some(scene) = room() else { return };
+    let scene = room();
     let grid = scene.occupancy_grid(0.02).unwrap();
     // Every static object shows in the grid somewhere inside its box.
     for o in scene.spec.objects.iter().filter(|o| o.mobility == Mobility::Static) {

@@ -244,12 +244,13 @@ fn resolve_reads_a_path_with_its_spec_beside_it() {
 
 #[test]
 fn notice_credits_every_model_the_room_uses() {
-    let Ok(cat) =
-        lingo_scene::furniture::Catalog::open(Path::new(lingo_scene::furniture::DEFAULT_LIBRARY))
-    else {
-        eprintln!("SKIP: furniture library not installed");
+    let Some(lib) = lingo_testdata::existing(
+        lingo_scene::furniture::DEFAULT_LIBRARY,
+        lingo_testdata::SWEETHOME3D_FURNITURE,
+    ) else {
         return;
     };
+    let cat = lingo_scene::furniture::Catalog::open(&lib).unwrap();
     let notice =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../NOTICE")).unwrap();
     assert!(notice.contains("sweethome3d-furniture 1.8-1") && notice.contains("CC0"));

@@ -2,17 +2,13 @@
 #![allow(clippy::unwrap_used)] // test helpers unwrap like the tests do
 
 use std::io::Read;
-use std::path::Path;
 
 use lingo_scene::furniture::{Catalog, DEFAULT_LIBRARY};
 
+/// The library, or `None` after the missing-data note (a failure under CI).
 fn library() -> Option<Catalog> {
-    let path = Path::new(DEFAULT_LIBRARY);
-    if !path.exists() {
-        eprintln!("SKIP: {DEFAULT_LIBRARY} not installed (apt-get install sweethome3d-furniture)");
-        return None;
-    }
-    Some(Catalog::open(path).unwrap())
+    let path = lingo_testdata::existing(DEFAULT_LIBRARY, lingo_testdata::SWEETHOME3D_FURNITURE)?;
+    Some(Catalog::open(&path).unwrap())
 }
 
 #[test]

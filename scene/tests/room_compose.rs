@@ -72,11 +72,12 @@ fn unknown_layout_keys_are_json_errors_naming_the_file() {
 
 #[test]
 fn item_errors_name_the_item_field() {
-    if !Path::new(DEFAULT_LIBRARY).exists() {
-        eprintln!("SKIP: {DEFAULT_LIBRARY} not installed");
+    let Some(lib) =
+        lingo_testdata::existing(DEFAULT_LIBRARY, lingo_testdata::SWEETHOME3D_FURNITURE)
+    else {
         return;
-    }
-    let cat = Catalog::open(Path::new(DEFAULT_LIBRARY)).unwrap();
+    };
+    let cat = Catalog::open(&lib).unwrap();
     let with_item = |item: &str| {
         layout(&format!(
             r#"{{"scene": "t", "room": {{"size": [4.0, 2.6, 4.0]}}, "items": [{item}]}}"#
@@ -109,11 +110,12 @@ fn item_errors_name_the_item_field() {
 
 #[test]
 fn placement_rotates_about_y_by_the_heading() {
-    if !Path::new(DEFAULT_LIBRARY).exists() {
-        eprintln!("SKIP: {DEFAULT_LIBRARY} not installed");
+    let Some(lib) =
+        lingo_testdata::existing(DEFAULT_LIBRARY, lingo_testdata::SWEETHOME3D_FURNITURE)
+    else {
         return;
-    }
-    let cat = Catalog::open(Path::new(DEFAULT_LIBRARY)).unwrap();
+    };
+    let cat = Catalog::open(&lib).unwrap();
     let sofa = cat.find("Sofa").unwrap().size_m();
     for (heading, along_x) in [(0.0, true), (90.0, false), (270.0, false)] {
         let lay = layout(&format!(

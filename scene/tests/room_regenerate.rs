@@ -15,8 +15,7 @@ fn assets() -> PathBuf {
 
 #[test]
 fn regenerating_the_living_room_gives_identical_bytes() {
-    if !Path::new(DEFAULT_LIBRARY).exists() {
-        eprintln!("SKIP: {DEFAULT_LIBRARY} not installed (apt-get install sweethome3d-furniture)");
+    if lingo_testdata::existing(DEFAULT_LIBRARY, lingo_testdata::SWEETHOME3D_FURNITURE).is_none() {
         return;
     }
     let layout = assets().join("layouts/living_room.json");
