@@ -32,8 +32,7 @@ async fn a_take_from_both_real_bridges_replays_to_the_same_rows() {
 
     const CSM: &str = "/usr/share/assimp/models/CSM/ThomasFechten.csm";
     const FRAMES: u64 = 480;
-    if !Path::new(CSM).is_file() {
-        println!("skipped: {CSM} is missing (apt-get install assimp-testmodels)");
+    if lingo_testdata::existing(CSM, lingo_testdata::ASSIMP_TESTMODELS).is_none() {
         return;
     }
     let Some((lib, dir)) = openxr_common::prerequisites("bridges_take") else { return };

@@ -201,7 +201,8 @@ async fn sixty_second_session_validates_and_reproduces_the_body() {
     }
     assert!(walks >= 1, "the minute holds a walk to a goal");
     assert!(reaches >= 1, "the minute holds a reach (seed 7 picks up the phone)");
-    if std::path::Path::new(lingo_body::bvh::CMU_BVH_DIR).join("01_03.bvh").exists() {
+    let walk = std::path::Path::new(lingo_body::bvh::CMU_BVH_DIR).join("01_03.bvh");
+    if lingo_testdata::existing(walk, lingo_testdata::ASSIMP_TESTMODELS).is_some() {
         assert!(reference.uses_captured_gait(), "the CMU walk cycle is installed but unused");
     }
 
@@ -305,9 +306,11 @@ fn penetration_stays_bounded_over_many_seeds() {
 
 #[test]
 fn without_the_cmu_clips_the_deepmimic_walk_drives_the_gait() {
-    let Some(dir) = lingo_capture::sim::default_deepmimic_dir() else {
-        assert!(std::env::var_os("CI").is_none(), "CI must have the DeepMimic clips");
-        eprintln!("skipping: no DeepMimic clips (run scripts/fetch-test-data)");
+    let Some(dir) = lingo_capture::sim::default_deepmimic_dir().filter(|d| d.is_dir()) else {
+        lingo_testdata::missing(
+            "the DeepMimic clips (LINGO_DEEPMIMIC_DIR, else ~/.cache/lingo/data/deepmimic)",
+            lingo_testdata::FETCH_TEST_DATA,
+        );
         return;
     };
     let cfg = |deepmimic_dir| SimConfig {

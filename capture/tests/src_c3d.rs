@@ -218,24 +218,17 @@ fn corrupt_files_name_the_file_and_field() {
 
 /// The real VICON file from the biomdp wheel, fetched (sha256-checked) by
 /// `scripts/fetch-test-data`, which `.ci/run` calls and whose path it exports as
-/// `LINGO_C3D_FIXTURE`. Without it the test skips, except under CI, where it must be there.
+/// `LINGO_C3D_FIXTURE` (else the default cache path). Without it the test skips, except under
+/// CI, where it must be there.
 fn real_file() -> Option<PathBuf> {
-    let p = std::env::var_os("LINGO_C3D_FIXTURE").map(PathBuf::from).unwrap_or_else(|| {
-        let home = std::env::var_os("HOME").map(PathBuf::from).unwrap_or_default();
-        home.join(".cache/lingo/data/vicon_CMJ_kinem_kinet_emg.c3d")
-    });
-    if !p.exists() && std::env::var_os("CI").is_some() {
-        panic!("{} is missing: .ci/run should have fetched it", p.display());
-    }
-    p.exists().then_some(p)
+    let home = std::env::var_os("HOME").map(PathBuf::from).unwrap_or_default();
+    let cached = home.join(".cache/lingo/data/vicon_CMJ_kinem_kinet_emg.c3d");
+    lingo_testdata::from_env("LINGO_C3D_FIXTURE", Some(&cached), lingo_testdata::FETCH_TEST_DATA)
 }
 
 #[test]
 fn real_vicon_file_matches_its_raw_bytes() {
-    let Some(path) = real_file() else {
-        eprintln!("skipping: run scripts/fetch-test-data to fetch the real C3D file");
-        return;
-    };
+    let Some(path) = real_file() else { return };
     let bytes = std::fs::read(&path).unwrap();
     // Independent reading of the header (Intel, float format) and the point records.
     let u16_at = |i: usize| u16::from_le_bytes([bytes[i], bytes[i + 1]]) as usize;

@@ -24,11 +24,10 @@ $LastFrame 2\n$Rate 60\n\n$Order\nA B\nC\n\n$Points\n\
 
 #[test]
 fn real_file_matches_its_text() {
-    let path = Path::new(REAL);
-    if !path.exists() {
-        eprintln!("skipping: {REAL} is not installed (Debian package assimp-testmodels)");
+    let Some(path) = lingo_testdata::existing(REAL, lingo_testdata::ASSIMP_TESTMODELS) else {
         return;
-    }
+    };
+    let path = path.as_path();
     let csm = CsmFile::load(path).unwrap();
     let text = std::fs::read_to_string(path).unwrap();
     let lines: Vec<&str> = text.lines().collect();
@@ -69,10 +68,10 @@ fn real_file_matches_its_text() {
 
 #[test]
 fn real_file_plays_as_a_source() {
-    let path = Path::new(REAL);
-    if !path.exists() {
+    let Some(path) = lingo_testdata::existing(REAL, lingo_testdata::ASSIMP_TESTMODELS) else {
         return;
-    }
+    };
+    let path = path.as_path();
     let mut src = CsmMarkerSource::open_with(path, false).unwrap();
     let clock = HostClock::new();
     src.connect(&clock).unwrap();

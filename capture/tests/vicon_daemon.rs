@@ -28,8 +28,7 @@ async fn daemon_records_a_vicon_take_that_replays_to_the_same_rows() {
 
     const CSM: &str = "/usr/share/assimp/models/CSM/ThomasFechten.csm";
     const FRAMES: u64 = 600;
-    if !Path::new(CSM).is_file() {
-        println!("skipped: {CSM} is missing (apt-get install assimp-testmodels)");
+    if lingo_testdata::existing(CSM, lingo_testdata::ASSIMP_TESTMODELS).is_none() {
         return;
     }
     let file = CsmFile::load(Path::new(CSM)).unwrap();

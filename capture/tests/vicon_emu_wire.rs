@@ -119,10 +119,7 @@ fn subject_info(body: &[u8]) -> (u32, String, Vec<String>) {
 }
 
 fn start(faults: Faults) -> Option<(CsmFile, Emulator)> {
-    if !Path::new(CSM).is_file() {
-        println!("skipped: {CSM} is missing (apt-get install assimp-testmodels)");
-        return None;
-    }
+    lingo_testdata::existing(CSM, lingo_testdata::ASSIMP_TESTMODELS)?;
     let file = CsmFile::load(Path::new(CSM)).unwrap();
     let cfg = EmulatorConfig { rate_hz: Some(1000.0), faults, ..EmulatorConfig::default() };
     let emu = Emulator::start(

@@ -34,10 +34,7 @@ mod real_sdk {
     const CSM: &str = "/usr/share/assimp/models/CSM/ThomasFechten.csm";
 
     fn csm() -> Option<CsmFile> {
-        if !Path::new(CSM).is_file() {
-            println!("skipped: {CSM} is missing (apt-get install assimp-testmodels)");
-            return None;
-        }
+        lingo_testdata::existing(CSM, lingo_testdata::ASSIMP_TESTMODELS)?;
         Some(CsmFile::load(Path::new(CSM)).expect("ThomasFechten.csm parses"))
     }
 

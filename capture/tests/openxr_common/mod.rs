@@ -34,20 +34,24 @@ pub fn loader_present() -> bool {
             .any(|d| Path::new(d).join("libopenxr_loader.so.1").is_file())
 }
 
-/// The runtime library and a temp dir, or `None` after printing why the test is skipped.
+/// The runtime library and a temp dir, or `None` after the missing-data note saying why the
+/// test is skipped (`lingo_testdata::missing`: a failure under CI).
 pub fn prerequisites(test: &str) -> Option<(PathBuf, tempfile::TempDir)> {
     if !loader_present() {
-        eprintln!(
-            "SKIP {test}: libopenxr_loader.so.1 not found (apt-get install libopenxr-loader1)"
+        lingo_testdata::missing(
+            &format!("libopenxr_loader.so.1 (for {test})"),
+            "apt-get install libopenxr-loader1",
         );
         return None;
     }
-    let Some(lib) = runtime_lib() else {
-        eprintln!(
-            "SKIP {test}: liblingo_xr_runtime.so not found beside the test binary; build it with \
-             `cargo build --release -p lingo-xr-runtime` or set LINGO_XR_RUNTIME_LIB"
-        );
-        return None;
+    let how = "cargo build --release -p lingo-xr-runtime, or point LINGO_XR_RUNTIME_LIB at it";
+    let lib = match runtime_lib() {
+        Some(lib) => lingo_testdata::existing(lib, how)?,
+        None => {
+            let what = format!("{} beside the test binary", lingo_xr_runtime::LIBRARY_FILE_NAME);
+            lingo_testdata::missing(&format!("{what} (for {test})"), how);
+            return None;
+        }
     };
     let dir = tempfile::tempdir().expect("temp dir");
     Some((lib, dir))
