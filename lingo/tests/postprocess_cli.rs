@@ -1,7 +1,7 @@
 //! `lingo demo` records a simulated session and post-processes it into a store; a rerun of
 //! `lingo postprocess` on the same takes is a no-op; a corrupted take beside it is reported
 //! (exit status 1) while the good one stays; pyarrow and DuckDB read the store as documented
-//! (`scripts/check-store.py`, skipped with a message when Python lacks them).
+//! (`scripts/check-store.py`, skipped with a note when Python lacks them; fails under CI).
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
 use std::path::Path;
@@ -75,8 +75,9 @@ fn demo_store_rerun_noop_corrupt_take_and_real_clients() {
 fn check_with_python(store: &Path) {
     let probe = Command::new("python3").args(["-c", "import pyarrow, duckdb"]).output();
     if !probe.is_ok_and(|o| o.status.success()) {
-        println!(
-            "SKIPPED: python3 with pyarrow and duckdb not found; scripts/check-store.py not run"
+        lingo_testdata::missing(
+            "python3 with pyarrow and duckdb (for scripts/check-store.py)",
+            "python3 -m pip install pyarrow duckdb",
         );
         return;
     }

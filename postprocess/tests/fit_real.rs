@@ -14,8 +14,7 @@ const CSM: &str = "/usr/share/assimp/models/CSM/ThomasFechten.csm";
 
 #[test]
 fn thomas_fechten_is_fitted_with_the_builtin_body() {
-    if !Path::new(CSM).exists() {
-        println!("SKIP: {CSM} is missing (apt-get install assimp-testmodels)");
+    if lingo_testdata::existing(CSM, lingo_testdata::ASSIMP_TESTMODELS).is_none() {
         return;
     }
     let csm = fit_support::read_csm(Path::new(CSM)).expect("read CSM");

@@ -13,11 +13,12 @@ use lingo_postprocess::fit::{FitConfig, Fitter};
 
 #[test]
 fn synthetic_cmu_clip_is_fitted_within_tolerance() {
-    let path = Path::new(CMU_BVH_DIR).join("01_01.bvh");
-    if !path.exists() {
-        println!("SKIP: {} is missing (apt-get install assimp-testmodels)", path.display());
+    let Some(path) = lingo_testdata::existing(
+        Path::new(CMU_BVH_DIR).join("01_01.bvh"),
+        lingo_testdata::ASSIMP_TESTMODELS,
+    ) else {
         return;
-    }
+    };
     let model = BodyModel::builtin();
     let layout = MarkerLayout::builtin();
     let betas = [0.8, -0.6, 0.4, 0.3, -0.3, 0.2, 0.0, 0.1, -0.1, 0.0];
@@ -93,11 +94,10 @@ fn short_clip(
     betas: &[f64],
     frames: usize,
 ) -> Option<lingo_body::clip::MotionClip> {
-    let path = Path::new(CMU_BVH_DIR).join("01_01.bvh");
-    if !path.exists() {
-        println!("SKIP: {} is missing (apt-get install assimp-testmodels)", path.display());
-        return None;
-    }
+    let path = lingo_testdata::existing(
+        Path::new(CMU_BVH_DIR).join("01_01.bvh"),
+        lingo_testdata::ASSIMP_TESTMODELS,
+    )?;
     let bvh = Bvh::load(&path).expect("bvh");
     let mut clip = lingo_body::retarget::retarget_bvh_shaped(&bvh, model, betas).expect("retarget");
     // frame 0 of the cgspeed files is a T-pose reference, not part of the motion

@@ -2,7 +2,8 @@
 //! against forward kinematics of the known motion, clips against the advances, mirrored
 //! copies), that a rerun is a no-op, that a changed take alone is redone, that a corrupted take
 //! is reported while the others are processed, and that real clients (pyarrow, DuckDB) read
-//! the store as documented (`scripts/check-store.py`, skipped when Python lacks them).
+//! the store as documented (`scripts/check-store.py`; without those clients a note, under CI a
+//! failure).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
@@ -219,14 +220,16 @@ fn copy_dir(from: &Path, to: &Path) {
     }
 }
 
-/// Runs `scripts/check-store.py` when python3 with pyarrow and duckdb is present.
+/// Runs `scripts/check-store.py` when python3 with pyarrow and duckdb is present (missing:
+/// a note, or a failure under CI).
 fn check_with_python(store: &Path) {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/check-store.py");
     let probe =
         std::process::Command::new("python3").args(["-c", "import pyarrow, duckdb"]).output();
     if !probe.is_ok_and(|o| o.status.success()) {
-        println!(
-            "SKIPPED: python3 with pyarrow and duckdb not found; scripts/check-store.py not run"
+        lingo_testdata::missing(
+            "python3 with pyarrow and duckdb (for scripts/check-store.py)",
+            "python3 -m pip install pyarrow duckdb",
         );
         return;
     }
@@ -306,7 +309,7 @@ fn shards_split_the_takes() {
     );
 }
 
-/// The real fitter end to end, once it is built (until then this prints why it is skipped).
+/// The real fitter end to end.
 #[test]
 fn real_fitter_end_to_end() {
     let dir = tempfile::tempdir().unwrap();
@@ -319,10 +322,6 @@ fn real_fitter_end_to_end() {
     let p = Pipeline::new(&store, Settings::default(), &fitter, MarkerLayout::builtin().clone());
     let report = p.run(&takes, Shard::ALL, 1, false).unwrap();
     let t = &report.takes[0];
-    if t.error.as_deref().is_some_and(|e| e.contains("not built")) {
-        println!("SKIPPED: the body fitter is not built yet ({:?})", t.error);
-        return;
-    }
     assert_eq!(t.status, TakeStatus::Processed, "{}", report.table());
     let rms = t.fit_rms_mm_mean.unwrap();
     assert!(rms < 10.0, "mean marker RMS {rms} mm");
