@@ -63,8 +63,10 @@ fn the_demo_synthesizes_its_instruction_into_the_six_files() {
 fn numpy_reads(npz: &Path, frames: usize) {
     let probe = Command::new("python3").args(["-c", "import numpy"]).output();
     if !probe.is_ok_and(|o| o.status.success()) {
-        assert!(std::env::var("CI").as_deref() != Ok("true"), "numpy is missing under CI=true");
-        eprintln!("note: numpy is not installed; the npz was not opened by numpy");
+        lingo_testdata::missing(
+            "numpy (python3 -c 'import numpy')",
+            "pip install numpy; .ci/run does",
+        );
         return;
     }
     let code = format!(

@@ -71,10 +71,10 @@ fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
-/// Under CI=true a missing independent checker is a failure; elsewhere a printed skip.
+/// A missing independent checker: a failure under CI, elsewhere a printed skip.
+#[track_caller]
 fn skip(what: &str) {
-    assert!(std::env::var_os("CI").is_none_or(|v| v != "true"), "CI=true but {what}");
-    println!("skipped: {what}");
+    lingo_testdata::missing(what, ".ci/run installs numpy and the Khronos gltf-validator");
 }
 
 // ---------------------------------------------------------------------------------------
