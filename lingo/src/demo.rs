@@ -43,136 +43,14 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     }
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let mut written: Vec<(PathBuf, &str)> = Vec::new();
-
-    // 1. The body.
-    let t = Instant::now();
-    let model = BodyModel::builtin();
-    println!("[body] built-in body ready in {:.0} ms", t.elapsed().as_secs_f64() * 1e3);
-    print!("{}", crate::body_cmd::info_text(&model.info()));
-    let npz = out.join("default_body.npz");
-    crate::body_cmd::export_default(&npz)?;
-    written.push((npz, "built-in body, SMPL-X npz layout (numpy.load)"));
-    let markers = out.join("default_markers.json");
-    crate::body_cmd::write_markers(&markers)?;
-    written.push((markers, "its 43-marker Plug-in-Gait-style layout"));
-
-    // 2. The scene.
-    let scene = scene_cmd::resolve(&args.scene)?;
-    println!(
-        "\n[scene] '{}': {} meshes, {} objects",
-        scene.id,
-        scene.meshes.len(),
-        scene.spec.objects.len()
-    );
-    let t = Instant::now();
-    let grid = scene_cmd::precompute(&scene)?;
-    let [nx, ny, nz] = grid.dims();
-    println!(
-        "[scene] occupancy grid {nx}×{ny}×{nz} at {:.0} cm in {:.2} s",
-        grid.cell() * 100.0,
-        t.elapsed().as_secs_f64()
-    );
-
-    // 3. A walk from the bed to the sofa, then sitting down on it.
-    let walkable = WalkableMap::from_grid(&grid, WalkableParams::default());
-    let (seat, seat_heading, approach) = sofa_seat(&scene)?;
-    let start = walk_start(&scene);
-    let walk = scene_cmd::plan_walk(&walkable, start, [approach[0], approach[2]])?;
-    for note in &walk.notes {
-        println!("[walk] note: {note}");
-    }
-    println!(
-        "[walk] A* from the bed ({:.2}, {:.2}) to the sofa: {} waypoints, {:.2} m",
-        start[0],
-        start[1],
-        walk.path.waypoints.len(),
-        walk.path.length
-    );
-    let path_png = out.join("walk_top.png");
-    let overlay = lingo_scene::preview::TopDownOverlay {
-        path: &walk.path.waypoints,
-        goal: walk.path.waypoints.last().copied(),
-        ..Default::default()
-    };
-    let img = lingo_scene::preview::top_down(&grid, Some(&walkable), &overlay, 2);
-    crate::files::write_png_rgb(&path_png, img.width as u32, img.height as u32, &img.rgb)?;
-    written.push((path_png, "top-down map: walkable floor and the planned walk"));
-
-    // Dual voxels for the first walking segment: pelvis at the start, heading to the next waypoint.
-    let w = &walk.path.waypoints;
-    let first = w.first().copied().unwrap_or([start[0], 0.0, start[1]]);
-    let next = w.get(1).copied().unwrap_or(approach);
-    let heading = (next[0] - first[0]).atan2(next[2] - first[2]).to_degrees();
-    let pelvis = [first[0], 0.93, first[2]];
-    let stage = VoxelStage::Locomotion { goal: approach };
-    let walk_vox =
-        scene_cmd::voxelize(&grid, pelvis, heading, stage, &out.join("walk_voxels.npy"))?;
-    report_voxels("walk", &walk_vox, &mut written);
-
-    // Dual voxels for sitting down: pelvis at the approach anchor, predictive grid on the sofa.
-    let sofa_center = sofa_center(&scene)?;
-    let stage = VoxelStage::SceneInteraction { object_center: sofa_center };
-    let sit_vox = scene_cmd::voxelize(
-        &grid,
-        [approach[0], 0.93, approach[2]],
-        seat_heading,
-        stage,
-        &out.join("sit_voxels.npy"),
-    )?;
-    report_voxels("sit", &sit_vox, &mut written);
-
-    // 4. The body seated on the sofa, in the room's frame: open both GLBs in Blender or a viewer.
-    let room_glb = out.join(format!("{}.glb", scene.id));
-    let bytes = builtin::glb_bytes(&scene.id).ok();
-    if let Some(bytes) = bytes {
-        std::fs::write(&room_glb, bytes)
-            .with_context(|| format!("writing {}", room_glb.display()))?;
-        written.push((room_glb, "the room (glTF binary)"));
-    }
-    let body_glb = out.join("seated_body.glb");
-    write_seated_body(model, seat, scene.spec.floor_y, seat_heading, &body_glb)?;
-    written.push((body_glb, "the built-in body seated on the sofa, in room coordinates"));
-
-    // 5. A plan of instructions for the room (Markov chain, balanced motion types).
-    let ctx = std::sync::Arc::new(
-        lingo_planner::context::PlanContext::new(&scene).context("preparing the planner")?,
-    );
-    let mut planner =
-        lingo_planner::MarkovPlanner::new(ctx, &lingo_planner::PlanConfig::with_seed(7))
-            .context("starting the planner")?;
-    let steps = planner.plan(12);
-    let instructions: Vec<lingo_schemas::Instruction> =
-        steps.iter().map(|s| s.instruction.clone()).collect();
-    println!("\n[plan] {} instructions (seed 7), first three:", instructions.len());
-    for i in instructions.iter().take(3) {
-        println!("  {}. {}", i.index + 1, i.text);
-    }
-    let plan_json = out.join("plan.json");
-    std::fs::write(&plan_json, serde_json::to_string_pretty(&instructions)?)
-        .with_context(|| format!("writing {}", plan_json.display()))?;
-    written.push((plan_json.clone(), "the planned instructions (JSON, a scripted plan)"));
-
-    // 6. Capture: the daemon records a short simulated session through the real recorder
-    // and control server (the simulated actor performs the seed-7 plan, a prefix of the plan
-    // above, and the controller advances through it); then the take is validated.
+    let mut written: Written = Vec::new();
+    let model = body_step(out, &mut written)?;
+    let (scene, grid) = scene_step(&args.scene)?;
+    let (seat, seat_heading) = walk_step(out, &scene, &grid, &mut written)?;
+    seated_step(out, model, &scene, seat, seat_heading, &mut written)?;
+    plan_step(out, &scene, &mut written)?;
     let takes = out.join("takes");
-    let (take, shown) = record_demo_take(&takes, &args.scene)?;
-    let report = lingo_capture::validate::validate_take(&take)
-        .with_context(|| format!("validating {}", take.display()))?;
-    let rows: Vec<String> =
-        report.streams.iter().map(|s| format!("{} {:?} rows", s.rows, s.stream)).collect();
-    println!(
-        "\n[capture] recorded {} ({}; {shown} instructions performed); validation: {}",
-        report.take_id,
-        rows.join(", "),
-        if report.ok { "ok" } else { "FAILED" }
-    );
-    anyhow::ensure!(report.ok, "the demo take did not validate: {report:?}");
-    written.push((
-        take,
-        "a simulated 10 s session of the planned instructions (Arrow IPC segments + take.json)",
-    ));
+    capture_step(&takes, &args.scene, &mut written)?;
 
     // 7. Post-processing: the recorded takes into the Parquet store, then a summary of it.
     let store = out.join("store");
@@ -207,6 +85,161 @@ pub fn run(args: &DemoArgs) -> Result<()> {
          consoles; `lingo vicon-emu` serves a VICON DataStream; `lingo train --store STORE --config paper` \
          trains the paper's model; `lingo synth --checkpoint RUN --text ...` performs any instruction."
     );
+    Ok(())
+}
+
+/// What the demo wrote: each file and a line on what it is.
+type Written = Vec<(PathBuf, &'static str)>;
+
+/// Step 1: the built-in body, its npz and its marker layout.
+fn body_step(out: &Path, written: &mut Written) -> Result<&'static BodyModel> {
+    let t = Instant::now();
+    let model = BodyModel::builtin();
+    println!("[body] built-in body ready in {:.0} ms", t.elapsed().as_secs_f64() * 1e3);
+    print!("{}", crate::body_cmd::info_text(&model.info()));
+    let npz = out.join("default_body.npz");
+    crate::body_cmd::export_default(&npz)?;
+    written.push((npz, "built-in body, SMPL-X npz layout (numpy.load)"));
+    let markers = out.join("default_markers.json");
+    crate::body_cmd::write_markers(&markers)?;
+    written.push((markers, "its 43-marker Plug-in-Gait-style layout"));
+    Ok(model)
+}
+
+/// Step 2: the scene and its occupancy grid.
+fn scene_step(name: &str) -> Result<(Scene, lingo_scene::grid::OccupancyGrid)> {
+    let scene = scene_cmd::resolve(name)?;
+    println!(
+        "\n[scene] '{}': {} meshes, {} objects",
+        scene.id,
+        scene.meshes.len(),
+        scene.spec.objects.len()
+    );
+    let t = Instant::now();
+    let grid = scene_cmd::precompute(&scene)?;
+    let [nx, ny, nz] = grid.dims();
+    println!(
+        "[scene] occupancy grid {nx}×{ny}×{nz} at {:.0} cm in {:.2} s",
+        grid.cell() * 100.0,
+        t.elapsed().as_secs_f64()
+    );
+    Ok((scene, grid))
+}
+
+/// Step 3: a walk from the bed to the sofa (map and path PNG), and the dual voxels of walking and
+/// of sitting down; returns the sofa seat and its heading.
+fn walk_step(
+    out: &Path,
+    scene: &Scene,
+    grid: &lingo_scene::grid::OccupancyGrid,
+    written: &mut Written,
+) -> Result<([f32; 3], f32)> {
+    let walkable = WalkableMap::from_grid(grid, WalkableParams::default());
+    let (seat, seat_heading, approach) = sofa_seat(scene)?;
+    let start = walk_start(scene);
+    let walk = scene_cmd::plan_walk(&walkable, start, [approach[0], approach[2]])?;
+    for note in &walk.notes {
+        println!("[walk] note: {note}");
+    }
+    println!(
+        "[walk] A* from the bed ({:.2}, {:.2}) to the sofa: {} waypoints, {:.2} m",
+        start[0],
+        start[1],
+        walk.path.waypoints.len(),
+        walk.path.length
+    );
+    let path_png = out.join("walk_top.png");
+    let overlay = lingo_scene::preview::TopDownOverlay {
+        path: &walk.path.waypoints,
+        goal: walk.path.waypoints.last().copied(),
+        ..Default::default()
+    };
+    let img = lingo_scene::preview::top_down(grid, Some(&walkable), &overlay, 2);
+    crate::files::write_png_rgb(&path_png, img.width as u32, img.height as u32, &img.rgb)?;
+    written.push((path_png, "top-down map: walkable floor and the planned walk"));
+
+    // Dual voxels for the first walking segment: pelvis at the start, heading to the next waypoint.
+    let w = &walk.path.waypoints;
+    let first = w.first().copied().unwrap_or([start[0], 0.0, start[1]]);
+    let next = w.get(1).copied().unwrap_or(approach);
+    let heading = (next[0] - first[0]).atan2(next[2] - first[2]).to_degrees();
+    let pelvis = [first[0], 0.93, first[2]];
+    let stage = VoxelStage::Locomotion { goal: approach };
+    let walk_vox = scene_cmd::voxelize(grid, pelvis, heading, stage, &out.join("walk_voxels.npy"))?;
+    report_voxels("walk", &walk_vox, written);
+
+    // Dual voxels for sitting down: pelvis at the approach anchor, predictive grid on the sofa.
+    let stage = VoxelStage::SceneInteraction { object_center: sofa_center(scene)? };
+    let pelvis = [approach[0], 0.93, approach[2]];
+    let sit_vox =
+        scene_cmd::voxelize(grid, pelvis, seat_heading, stage, &out.join("sit_voxels.npy"))?;
+    report_voxels("sit", &sit_vox, written);
+    Ok((seat, seat_heading))
+}
+
+/// Step 4: the room and the body seated on the sofa, in the room's frame, as GLBs.
+fn seated_step(
+    out: &Path,
+    model: &BodyModel,
+    scene: &Scene,
+    seat: [f32; 3],
+    seat_heading: f32,
+    written: &mut Written,
+) -> Result<()> {
+    let room_glb = out.join(format!("{}.glb", scene.id));
+    if let Ok(bytes) = builtin::glb_bytes(&scene.id) {
+        std::fs::write(&room_glb, bytes)
+            .with_context(|| format!("writing {}", room_glb.display()))?;
+        written.push((room_glb, "the room (glTF binary)"));
+    }
+    let body_glb = out.join("seated_body.glb");
+    write_seated_body(model, seat, scene.spec.floor_y, seat_heading, &body_glb)?;
+    written.push((body_glb, "the built-in body seated on the sofa, in room coordinates"));
+    Ok(())
+}
+
+/// Step 5: a plan of instructions for the room (Markov chain, balanced motion types).
+fn plan_step(out: &Path, scene: &Scene, written: &mut Written) -> Result<()> {
+    let ctx = std::sync::Arc::new(
+        lingo_planner::context::PlanContext::new(scene).context("preparing the planner")?,
+    );
+    let mut planner =
+        lingo_planner::MarkovPlanner::new(ctx, &lingo_planner::PlanConfig::with_seed(7))
+            .context("starting the planner")?;
+    let steps = planner.plan(12);
+    let instructions: Vec<lingo_schemas::Instruction> =
+        steps.iter().map(|s| s.instruction.clone()).collect();
+    println!("\n[plan] {} instructions (seed 7), first three:", instructions.len());
+    for i in instructions.iter().take(3) {
+        println!("  {}. {}", i.index + 1, i.text);
+    }
+    let plan_json = out.join("plan.json");
+    std::fs::write(&plan_json, serde_json::to_string_pretty(&instructions)?)
+        .with_context(|| format!("writing {}", plan_json.display()))?;
+    written.push((plan_json, "the planned instructions (JSON, a scripted plan)"));
+    Ok(())
+}
+
+/// Step 6, capture: the daemon records a short simulated session through the real recorder and
+/// control server (the simulated actor performs the seed-7 plan, a prefix of the plan above,
+/// and the controller advances through it); then the take is validated.
+fn capture_step(takes: &Path, scene: &str, written: &mut Written) -> Result<()> {
+    let (take, shown) = record_demo_take(takes, scene)?;
+    let report = lingo_capture::validate::validate_take(&take)
+        .with_context(|| format!("validating {}", take.display()))?;
+    let rows: Vec<String> =
+        report.streams.iter().map(|s| format!("{} {:?} rows", s.rows, s.stream)).collect();
+    println!(
+        "\n[capture] recorded {} ({}; {shown} instructions performed); validation: {}",
+        report.take_id,
+        rows.join(", "),
+        if report.ok { "ok" } else { "FAILED" }
+    );
+    anyhow::ensure!(report.ok, "the demo take did not validate: {report:?}");
+    written.push((
+        take,
+        "a simulated 10 s session of the planned instructions (Arrow IPC segments + take.json)",
+    ));
     Ok(())
 }
 
