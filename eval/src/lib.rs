@@ -7,6 +7,7 @@
 pub mod distribution;
 pub mod error;
 pub mod metrics;
+pub mod plots;
 pub mod protocol;
 
 pub use error::EvalError;

@@ -68,14 +68,21 @@ pub fn penetration_of_vertices(
     sdf: &SceneSdf,
     frames: &[Vec<[f64; 3]>],
 ) -> Result<Penetration, EvalError> {
+    penetration_by_frame(sdf, frames).map(|(p, _)| p)
+}
+
+/// [`penetration_of_vertices`] and each frame's summed depth `D_t`, metres.
+pub fn penetration_by_frame(
+    sdf: &SceneSdf,
+    frames: &[Vec<[f64; 3]>],
+) -> Result<(Penetration, Vec<f64>), EvalError> {
     if frames.is_empty() {
         return Err(EvalError::Empty { what: "penetration".into() });
     }
-    let (mut any, mut inside, mut total, mut sum, mut max) =
-        (0usize, 0usize, 0usize, 0.0f64, 0.0f64);
+    let (mut any, mut inside, mut total) = (0usize, 0usize, 0usize);
+    let mut per_frame = Vec::with_capacity(frames.len());
     for (t, verts) in frames.iter().enumerate() {
         let mut d_t = 0.0f64;
-        let mut hit = false;
         for v in verts {
             if !v.iter().all(|c| c.is_finite()) {
                 return Err(EvalError::Frame {
@@ -87,23 +94,22 @@ pub fn penetration_of_vertices(
             let d = sdf.depth(v.map(|c| c as f32));
             if d > 0.0 {
                 inside += 1;
-                hit = true;
                 d_t += f64::from(d);
             }
         }
         total += verts.len();
-        any += hit as usize;
-        sum += d_t;
-        max = max.max(d_t);
+        any += usize::from(d_t > 0.0);
+        per_frame.push(d_t);
     }
     let n = frames.len() as f64;
-    Ok(Penetration {
+    let p = Penetration {
         pene_frames_pct: 100.0 * any as f64 / n,
         pene_vertex_pct: 100.0 * inside as f64 / total.max(1) as f64,
-        pene_mean: sum / n,
-        pene_max: max,
+        pene_mean: per_frame.iter().sum::<f64>() / n,
+        pene_max: per_frame.iter().copied().fold(0.0, f64::max),
         frames: frames.len(),
-    })
+    };
+    Ok((p, per_frame))
 }
 
 /// Penetration of an SMPL-X motion (`poses` 165 values and `trans` per frame, `betas` fixed)
@@ -115,6 +121,17 @@ pub fn penetration(
     poses: &[Vec<f64>],
     trans: &[[f64; 3]],
 ) -> Result<Penetration, EvalError> {
+    penetration_smplx_by_frame(sdf, body, betas, poses, trans).map(|(p, _)| p)
+}
+
+/// [`penetration`] and each frame's summed depth.
+pub fn penetration_smplx_by_frame(
+    sdf: &SceneSdf,
+    body: &BodyModel,
+    betas: &[f64],
+    poses: &[Vec<f64>],
+    trans: &[[f64; 3]],
+) -> Result<(Penetration, Vec<f64>), EvalError> {
     if poses.len() != trans.len() {
         return Err(EvalError::Frame {
             what: "penetration".into(),
@@ -129,7 +146,7 @@ pub fn penetration(
         body.skin_into(&params, &mut ws).map_err(|source| EvalError::Body { frame: t, source })?;
         frames.push(ws.vertices().to_vec());
     }
-    penetration_of_vertices(sdf, &frames)
+    penetration_by_frame(sdf, &frames)
 }
 
 /// Foot sliding of a motion (see the module docs).

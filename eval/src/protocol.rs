@@ -16,7 +16,7 @@ use lingo_synth::{SceneView, StageGoal, Synthesizer, standing};
 use serde::Serialize;
 
 use crate::error::EvalError;
-use crate::metrics::{SceneSdf, foot_sliding, locomotion, penetration, reaching};
+use crate::metrics::{SceneSdf, foot_sliding, locomotion, penetration_smplx_by_frame, reaching};
 
 /// Which protocol.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -181,6 +181,15 @@ pub struct ProtocolScene<'a> {
     pub sdf: &'a SceneSdf,
 }
 
+/// Where a trial's body went: the pelvis at 10 fps and whether that frame penetrates the scene.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrialTrack {
+    /// Pelvis per 10 fps frame, world.
+    pub pelvis: Vec<[f32; 3]>,
+    /// Whether any body vertex is inside the scene in that frame.
+    pub penetrating: Vec<bool>,
+}
+
 /// Synthesizes and scores one trial; `radius` is the success radius (0.2 m in the paper).
 pub fn run_trial(
     synth: &mut Synthesizer,
@@ -190,7 +199,7 @@ pub fn run_trial(
     trial: Trial,
     radius: f64,
     seed: u64,
-) -> Result<TrialScore, EvalError> {
+) -> Result<(TrialScore, TrialTrack), EvalError> {
     let synth_err = |e: lingo_synth::SynthError| EvalError::Protocol(e.to_string());
     let floor = ps.view.grid.floor_y();
     let ([x, z], heading) = trial.start;
@@ -217,7 +226,11 @@ pub fn run_trial(
     let motion = upsample(&fit.motion, (EXPORT_FPS / MODEL_FPS) as usize);
     // penetration of the body at the model's 10 fps frames, foot sliding at 30 fps
     let poses: Vec<Vec<f64>> = fit.motion.poses.iter().map(|p| p.to_vec()).collect();
-    let pene = penetration(ps.sdf, body, &[], &poses, &fit.motion.trans)?;
+    let (pene, depths) = penetration_smplx_by_frame(ps.sdf, body, &[], &poses, &fit.motion.trans)?;
+    let track = TrialTrack {
+        pelvis: joints.iter().map(|f| f[0]).collect(),
+        penetrating: depths.iter().map(|&d| d > 0.0).collect(),
+    };
     let all: Vec<Vec<[f64; 3]>> =
         (0..motion.len()).map(|i| posed_joints(body, &motion, i)).collect::<Result<_, _>>()?;
     let fs = foot_sliding(&all, motion.fps, f64::from(floor))?;
@@ -231,7 +244,7 @@ pub fn run_trial(
             reaching(&finger, goal, radius, motion.fps)?
         }
     };
-    Ok(TrialScore {
+    let score = TrialScore {
         trial,
         pene_frames_pct: pene.pene_frames_pct,
         pene_vertex_pct: pene.pene_vertex_pct,
@@ -241,7 +254,8 @@ pub fn run_trial(
         error_m: reached.final_error_m,
         success: reached.success,
         time_s: reached.time_s,
-    })
+    };
+    Ok((score, track))
 }
 
 /// Of the two index fingers, the one nearer `goal`.

@@ -1,15 +1,16 @@
 //! `lingo eval`: the paper's locomotion and reaching protocols on a trained run in the scenes
 //! of a store, each figure as mean ± 1.96 sd / sqrt(n) over replications, written as
-//! report.md and report.json.
+//! report.md, report.json, metrics.png and the locomotion trajectories over each scene's map.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use lingo_body::BodyModel;
 use lingo_eval::SceneSdf;
+use lingo_eval::plots::{Bar, metric_bars, trajectories};
 use lingo_eval::protocol::{
-    Protocol, ProtocolScene, Trial, TrialScore, locomotion_trials, mean_ci, reaching_trials,
-    run_trial,
+    Protocol, ProtocolScene, Trial, TrialScore, TrialTrack, locomotion_trials, mean_ci,
+    reaching_trials, run_trial,
 };
 use lingo_model::{Run, Sampler};
 use lingo_planner::rng::SplitMix64;
@@ -211,28 +212,95 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     synth.stage_limit_s = args.stage_limit;
     let body = BodyModel::builtin();
     let mut summaries = Vec::new();
+    let mut tracks = Vec::new();
     for p in protocols {
-        let trials = trials(p, &scenes, args.n, args.seed)?;
-        let bar = indicatif::ProgressBar::new((trials.len() * args.replications) as u64);
-        bar.set_message(format!("{p:?}"));
-        let mut reps = Vec::new();
-        for r in 0..args.replications {
-            let mut scores = Vec::new();
-            for (i, (k, t)) in trials.iter().enumerate() {
-                let s = &scenes[*k];
-                let view = SceneView { id: &s.scene.id, grid: &s.grid, walkable: &s.walkable };
-                let ps = ProtocolScene { scene: &s.scene, view, sdf: &s.sdf };
-                let seed =
-                    args.seed.wrapping_add(r as u64).wrapping_mul(1_000_003).wrapping_add(i as u64);
-                scores.push(run_trial(&mut synth, &ps, body, p, *t, args.radius, seed)?);
-                bar.inc(1);
-            }
-            reps.push(scores);
+        let (summary, t) = run_protocol(args, &scenes, &mut synth, body, p)?;
+        summaries.push(summary);
+        if p == Protocol::Locomotion {
+            tracks = t;
         }
-        bar.finish_and_clear();
-        summaries.push(summarise(p, reps));
     }
-    write_report(args, &scenes, &summaries)
+    write_report(args, &scenes, &summaries)?;
+    write_plots(args, &scenes, &summaries, &tracks)
+}
+
+/// A trial's scene, the trial and where its body went (first replication).
+type Tracked = (usize, Trial, TrialTrack);
+
+/// Every trial of protocol `p`, replicated; the summary and the first replication's tracks.
+fn run_protocol(
+    args: &EvalArgs,
+    scenes: &[Prepared],
+    synth: &mut Synthesizer,
+    body: &BodyModel,
+    p: Protocol,
+) -> Result<(Summary, Vec<Tracked>)> {
+    let trials = trials(p, scenes, args.n, args.seed)?;
+    let bar = indicatif::ProgressBar::new((trials.len() * args.replications) as u64);
+    bar.set_message(format!("{p:?}"));
+    let (mut reps, mut tracks) = (Vec::new(), Vec::new());
+    for r in 0..args.replications {
+        let mut scores = Vec::new();
+        for (i, (k, t)) in trials.iter().enumerate() {
+            let s = &scenes[*k];
+            let view = SceneView { id: &s.scene.id, grid: &s.grid, walkable: &s.walkable };
+            let ps = ProtocolScene { scene: &s.scene, view, sdf: &s.sdf };
+            let seed =
+                args.seed.wrapping_add(r as u64).wrapping_mul(1_000_003).wrapping_add(i as u64);
+            let (score, track) = run_trial(synth, &ps, body, p, *t, args.radius, seed)?;
+            scores.push(score);
+            if r == 0 {
+                tracks.push((*k, *t, track));
+            }
+            bar.inc(1);
+        }
+        reps.push(scores);
+    }
+    bar.finish_and_clear();
+    Ok((summarise(p, reps), tracks))
+}
+
+/// REPORT/metrics.png (bars with intervals) and, for locomotion, one
+/// REPORT/trajectories_<scene>.png per scene.
+fn write_plots(
+    args: &EvalArgs,
+    scenes: &[Prepared],
+    summaries: &[Summary],
+    tracks: &[Tracked],
+) -> Result<()> {
+    let names: Vec<String> = summaries
+        .first()
+        .map(|s| s.figures.iter().map(|f| f.0.clone()).collect())
+        .unwrap_or_default();
+    let metrics: Vec<(String, Vec<Bar>)> = names
+        .iter()
+        .map(|n| {
+            let bars = summaries
+                .iter()
+                .filter_map(|s| {
+                    s.figures
+                        .iter()
+                        .find(|f| &f.0 == n)
+                        .map(|f| (format!("{:?}", s.protocol), f.1.mean, f.1.ci95))
+                })
+                .collect();
+            (n.clone(), bars)
+        })
+        .collect();
+    let path = args.out.join("metrics.png");
+    metric_bars(&path, &metrics)?;
+    println!("wrote {}", path.display());
+    for (k, s) in scenes.iter().enumerate() {
+        let mine: Vec<(Trial, TrialTrack)> =
+            tracks.iter().filter(|t| t.0 == k).map(|t| (t.1, t.2.clone())).collect();
+        if mine.is_empty() {
+            continue;
+        }
+        let path = args.out.join(format!("trajectories_{}.png", s.scene.id));
+        trajectories(&path, &s.grid, &s.walkable, &mine)?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
 }
 
 /// The paper's figures for the same metrics (LINGO, Tables 1 and 2), for the report.

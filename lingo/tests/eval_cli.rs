@@ -52,6 +52,10 @@ fn eval_writes_both_protocols_with_intervals() {
         out.path().to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", text(&o));
+    for png in ["metrics.png", "trajectories_living_room.png"] {
+        let bytes = std::fs::read(out.path().join(png)).unwrap();
+        assert!(bytes.starts_with(b"\x89PNG") && bytes.len() > 1000, "{png}");
+    }
     let md = std::fs::read_to_string(out.path().join("report.md")).unwrap();
     assert!(md.contains("## Locomotion (2 trials x 2 replications)"), "{md}");
     assert!(md.contains("## Reaching (2 trials x 2 replications)"), "{md}");
