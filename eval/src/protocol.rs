@@ -289,3 +289,77 @@ pub fn mean_ci(values: &[f64]) -> (f64, f64) {
     let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
     (mean, 1.96 * var.sqrt() / (n as f64).sqrt())
 }
+
+/// Scores a captured clip as if it were a trial's motion, for the report's reference row:
+/// its frames (30 fps, the store's `frames` rows as SMPL-X parameters and 55-joint sets are
+/// given) against its own goal. Penetration is measured at every third frame, like the
+/// synthesized motions' 10 fps frames.
+pub fn score_captured(
+    sdf: &SceneSdf,
+    body: &BodyModel,
+    protocol: Protocol,
+    captured: &Captured,
+    radius: f64,
+) -> Result<TrialScore, EvalError> {
+    let n = captured.poses.len();
+    if n < 2 {
+        return Err(EvalError::Empty { what: format!("captured clip {}", captured.id) });
+    }
+    let picked: Vec<usize> = (0..n).step_by(3).collect();
+    let poses: Vec<Vec<f64>> = picked.iter().map(|&i| captured.poses[i].clone()).collect();
+    let trans: Vec<[f64; 3]> = picked.iter().map(|&i| captured.trans[i]).collect();
+    let (pene, _) = penetration_smplx_by_frame(sdf, body, &captured.betas, &poses, &trans)?;
+    let mut ws = body.workspace();
+    let mut all = Vec::with_capacity(n);
+    for i in 0..n {
+        let p = lingo_body::BodyParams {
+            betas: &captured.betas,
+            pose: &captured.poses[i],
+            trans: captured.trans[i],
+        };
+        body.pose_joints_into(&p, &mut ws)
+            .map_err(|source| EvalError::Body { frame: i, source })?;
+        all.push(ws.joints()[..NUM_JOINTS].to_vec());
+    }
+    let fs = foot_sliding(&all, 30.0, captured.floor_y)?;
+    let goal = captured.goal;
+    let reached = match protocol {
+        Protocol::Locomotion => {
+            locomotion(&all.iter().map(|j| j[0]).collect::<Vec<_>>(), goal, radius, 30.0)?
+        }
+        Protocol::Reaching => {
+            let finger: Vec<[f64; 3]> = all.iter().map(|j| nearer(j[25], j[40], goal)).collect();
+            reaching(&finger, goal, radius, 30.0)?
+        }
+    };
+    let p0 = all[0][0];
+    let g = goal.map(|v| v as f32);
+    Ok(TrialScore {
+        trial: Trial { start: ([p0[0] as f32, p0[2] as f32], 0.0), goal: g },
+        pene_frames_pct: pene.pene_frames_pct,
+        pene_vertex_pct: pene.pene_vertex_pct,
+        pene_mean: pene.pene_mean,
+        pene_max: pene.pene_max,
+        fs: fs.fs,
+        error_m: reached.final_error_m,
+        success: reached.success,
+        time_s: reached.time_s,
+    })
+}
+
+/// A captured clip as [`score_captured`] reads it.
+#[derive(Debug, Clone)]
+pub struct Captured {
+    /// Clip id, for messages.
+    pub id: String,
+    /// Shape of the actor.
+    pub betas: Vec<f64>,
+    /// 165 pose values per 30 fps frame.
+    pub poses: Vec<Vec<f64>>,
+    /// Root translation per frame.
+    pub trans: Vec<[f64; 3]>,
+    /// The clip's goal (pelvis at its end for walks, index finger at contact for grasps).
+    pub goal: [f64; 3],
+    /// Floor height of its scene.
+    pub floor_y: f64,
+}

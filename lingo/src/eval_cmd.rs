@@ -9,8 +9,8 @@ use lingo_body::BodyModel;
 use lingo_eval::SceneSdf;
 use lingo_eval::plots::{Bar, metric_bars, trajectories};
 use lingo_eval::protocol::{
-    Protocol, ProtocolScene, Trial, TrialScore, TrialTrack, locomotion_trials, mean_ci,
-    reaching_trials, run_trial,
+    Captured, Protocol, ProtocolScene, Trial, TrialScore, TrialTrack, locomotion_trials, mean_ci,
+    reaching_trials, run_trial, score_captured,
 };
 use lingo_model::{Run, Sampler};
 use lingo_planner::rng::SplitMix64;
@@ -130,11 +130,12 @@ fn trials(p: Protocol, scenes: &[Prepared], n: usize, seed: u64) -> Result<Vec<(
     Ok(out)
 }
 
-/// A figure over replications: mean and 95% half-width.
+/// A figure over replications: mean, 95% half-width and how many values it averages.
 #[derive(Debug, Clone, Copy, Serialize)]
 struct Figure {
     mean: f64,
     ci95: f64,
+    n: usize,
 }
 
 /// One protocol's summary.
@@ -171,7 +172,7 @@ fn summarise(protocol: Protocol, scores: Vec<Vec<TrialScore>>) -> Summary {
                 })
                 .collect();
             let (mean, ci95) = mean_ci(&per_rep);
-            (name.to_string(), Figure { mean, ci95 })
+            (name.to_string(), Figure { mean, ci95, n: per_rep.len() })
         })
         .collect();
     Summary {
@@ -220,7 +221,8 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             tracks = t;
         }
     }
-    write_report(args, &scenes, &summaries)?;
+    let references = references(args, &scenes, &summaries)?;
+    write_report(args, &scenes, &summaries, &references)?;
     write_plots(args, &scenes, &summaries, &tracks)
 }
 
@@ -303,6 +305,63 @@ fn write_plots(
     Ok(())
 }
 
+/// Per protocol, the store's own captured clips of that stage (walks for locomotion, grasps
+/// for reaching; originals, not mirrors; at most N) scored against their own goals, each
+/// clip one value of the interval; `None` when the store has none.
+fn references(
+    args: &EvalArgs,
+    scenes: &[Prepared],
+    summaries: &[Summary],
+) -> Result<Vec<Option<Summary>>> {
+    let store = lingo_postprocess::reader::Store::open(&args.store)
+        .with_context(|| format!("opening the store {}", args.store.display()))?;
+    let clips =
+        store.clips().with_context(|| format!("reading the clips of {}", args.store.display()))?;
+    let body = BodyModel::builtin();
+    let mut out = Vec::new();
+    for s in summaries {
+        let stage = match s.protocol {
+            Protocol::Locomotion => lingo_schemas::Stage::Locomotion,
+            Protocol::Reaching => lingo_schemas::Stage::Grasp,
+        };
+        let mut scores = Vec::new();
+        for c in clips
+            .iter()
+            .filter(|c| c.stage == stage && !c.mirrored && c.goal.is_some())
+            .take(args.n)
+        {
+            let Some(scene) = scenes.iter().find(|p| p.scene.id == c.scene_id) else { continue };
+            let frames =
+                store.clip_frames(c).with_context(|| format!("frames of clip {}", c.clip_id))?;
+            let captured = Captured {
+                id: c.clip_id.clone(),
+                betas: frames
+                    .first()
+                    .map(|f| f.betas.iter().map(|&b| f64::from(b)).collect())
+                    .unwrap_or_default(),
+                poses: frames
+                    .iter()
+                    .map(|f| f.poses.iter().map(|&v| f64::from(v)).collect())
+                    .collect(),
+                trans: frames.iter().map(|f| f.trans.map(f64::from)).collect(),
+                goal: c.goal.unwrap_or_default().map(f64::from),
+                floor_y: f64::from(scene.grid.floor_y()),
+            };
+            if captured.poses.len() >= 2 {
+                scores.push(vec![score_captured(
+                    &scene.sdf,
+                    body,
+                    s.protocol,
+                    &captured,
+                    args.radius,
+                )?]);
+            }
+        }
+        out.push((!scores.is_empty()).then(|| summarise(s.protocol, scores)));
+    }
+    Ok(out)
+}
+
 /// The paper's figures for the same metrics (LINGO, Tables 1 and 2), for the report.
 fn paper_value(p: Protocol, metric: &str) -> Option<f64> {
     match (p, metric) {
@@ -315,7 +374,12 @@ fn paper_value(p: Protocol, metric: &str) -> Option<f64> {
 }
 
 /// Writes REPORT/report.json and REPORT/report.md.
-fn write_report(args: &EvalArgs, scenes: &[Prepared], summaries: &[Summary]) -> Result<()> {
+fn write_report(
+    args: &EvalArgs,
+    scenes: &[Prepared],
+    summaries: &[Summary],
+    references: &[Option<Summary>],
+) -> Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let machine = Machine::detect();
@@ -324,7 +388,7 @@ fn write_report(args: &EvalArgs, scenes: &[Prepared], summaries: &[Summary]) -> 
         "checkpoint": args.checkpoint, "store": args.store, "scenes": scene_ids, "seed": args.seed,
         "sampler": if args.ddpm { "ddpm".to_string() } else { format!("ddim{}", args.ddim) },
         "radius_m": args.radius, "stage_limit_s": args.stage_limit, "machine": machine,
-        "protocols": summaries,
+        "protocols": summaries, "captured_references": references,
     });
     let jpath = args.out.join("report.json");
     std::fs::write(&jpath, serde_json::to_string_pretty(&json)?)
@@ -340,14 +404,24 @@ fn write_report(args: &EvalArgs, scenes: &[Prepared], summaries: &[Summary]) -> 
         args.stage_limit,
         serde_json::to_string(&machine)?,
     );
-    for s in summaries {
+    for (s, reference) in summaries.iter().zip(references) {
         md.push_str(&format!(
-            "\n## {:?} ({} trials x {} replications)\n\n| metric | this run (mean ± 95% CI) | paper (LINGO; other data) |\n|---|---|---|\n",
+            "\n## {:?} ({} trials x {} replications)\n\n| metric | this run (mean ± 95% CI) | captured clips of the store (reference) | paper (LINGO; other data) |\n|---|---|---|---|\n",
             s.protocol, s.trials, s.replications
         ));
         for (name, f) in &s.figures {
             let paper = paper_value(s.protocol, name).map_or("-".to_string(), |v| format!("{v}"));
-            md.push_str(&format!("| {name} | {:.3} ± {:.3} | {paper} |\n", f.mean, f.ci95));
+            let captured = reference
+                .as_ref()
+                .and_then(|r| r.figures.iter().find(|g| &g.0 == name))
+                .filter(|g| g.1.mean.is_finite())
+                .map_or("-".to_string(), |g| {
+                    format!("{:.3} ± {:.3} (n = {})", g.1.mean, g.1.ci95, g.1.n)
+                });
+            md.push_str(&format!(
+                "| {name} | {:.3} ± {:.3} | {captured} | {paper} |\n",
+                f.mean, f.ci95
+            ));
         }
     }
     md.push_str("\nThe paper's figures come from its own dataset and scenes; only the definitions are shared.\n");

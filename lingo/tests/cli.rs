@@ -166,12 +166,16 @@ fn a_pkl_model_asks_for_the_npz() {
 }
 
 #[test]
-fn jobs_not_built_yet_say_so() {
+fn synth_and_eval_are_listed_and_say_what_they_need() {
+    // synthesis was "[not built yet]" until issue 13; now every job is built
+    let help = stdout(&lingo(&["--help"]));
+    assert!(!help.contains("not built yet"), "{help}");
+    assert!(help.contains("synth") && help.contains("eval"), "{help}");
     let o = lingo(&["synth", "--text", "x"]);
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("not built yet"), "{}", stderr(&o));
-    let help = stdout(&lingo(&["--help"]));
-    assert!(help.contains("[not built yet]"), "{help}");
+    assert!(stderr(&o).contains("--checkpoint") && stderr(&o).contains("--out"), "{}", stderr(&o));
+    let h = stdout(&lingo(&["synth", "--help"]));
+    assert!(h.contains("motion.glb") && h.contains("report.json"), "{h}");
 }
 
 #[test]
