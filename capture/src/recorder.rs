@@ -46,7 +46,9 @@ use serde::Serialize;
 pub use histogram::{LatencyHistogram, LatencySummary};
 
 use crate::clock::HostClock;
-use crate::take::{Stream, TakeDir, TakeError, sync_dir, write_manifest_atomic};
+use crate::take::{
+    Stream, TakeDir, TakeError, create_dir_durable, sync_dir, write_manifest_atomic,
+};
 
 /// First id of events the recorder itself writes (gaps, stalls): the top half of `u64`.
 pub const RECORDER_EVENT_ID_BASE: u64 = 1 << 63;
@@ -460,7 +462,9 @@ impl Recorder {
         if cfg.flush_interval.is_zero() {
             return Err(RecorderError::Config("flush_interval must be > 0".into()));
         }
-        std::fs::create_dir_all(take_dir).map_err(|e| io_err(take_dir, e))?;
+        // The take's entry in its parent (and any directory made above it) is fsynced, so a
+        // power loss cannot drop a whole new take.
+        create_dir_durable(take_dir)?;
         let dir = TakeDir::new(take_dir);
         let occupied = dir.manifest_path().exists()
             || Stream::ALL.into_iter().any(|s| dir.segment_path(s, 0).exists());

@@ -224,7 +224,93 @@ pub fn write_manifest_atomic(dir: &Path, manifest: &TakeManifest) -> Result<(), 
 
 /// Fsyncs a directory so that a rename or a new file in it is durable.
 pub fn sync_dir(dir: &Path) -> Result<(), TakeError> {
-    File::open(dir).and_then(|d| d.sync_all()).map_err(|e| TakeError::io(dir, e))
+    File::open(dir).and_then(|d| d.sync_all()).map_err(|e| TakeError::io(dir, e))?;
+    dir_sync_probe::note(dir);
+    Ok(())
+}
+
+/// Creates `dir` (and any missing directories above it) durably: after the creation each
+/// new directory's parent is fsynced, and so is `dir`'s parent even if `dir` already existed
+/// (a take made visible there must survive a power loss, not only its files).
+pub fn create_dir_durable(dir: &Path) -> Result<(), TakeError> {
+    let mut missing = Vec::new();
+    let mut cur = Some(dir);
+    while let Some(p) = cur {
+        if p.as_os_str().is_empty() || p.exists() {
+            break;
+        }
+        missing.push(p.to_path_buf());
+        cur = p.parent();
+    }
+    std::fs::create_dir_all(dir).map_err(|e| TakeError::io(dir, e))?;
+    let parent_of = |p: &Path| match p.parent() {
+        Some(q) if !q.as_os_str().is_empty() => q.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    // Deepest first; `dir` itself is first when it was missing.
+    let mut to_sync: Vec<PathBuf> = missing.iter().map(|p| parent_of(p)).collect();
+    let own_parent = parent_of(dir);
+    if !to_sync.contains(&own_parent) {
+        to_sync.insert(0, own_parent);
+    }
+    for p in &to_sync {
+        sync_dir(p)?;
+    }
+    Ok(())
+}
+
+/// A record of the directories [`sync_dir`] has fsynced, for tests and drills that check a
+/// path is durable (a new take needs its parent directory synced, not only itself).
+///
+/// Nothing is recorded unless a [`DirSyncProbe`](dir_sync_probe::DirSyncProbe) is alive, so
+/// the recorder pays one atomic load per directory sync. The record is process-wide: a test
+/// looks only for paths under its own temporary directory.
+pub mod dir_sync_probe {
+    use std::path::{Path, PathBuf};
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    static ACTIVE: AtomicUsize = AtomicUsize::new(0);
+    static SYNCED: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+    /// The most paths kept; older ones are dropped first.
+    const CAP: usize = 100_000;
+
+    pub(crate) fn note(dir: &Path) {
+        if ACTIVE.load(Ordering::Acquire) == 0 {
+            return;
+        }
+        let mut v = SYNCED.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if v.len() >= CAP {
+            v.drain(..CAP / 2);
+        }
+        v.push(dir.to_path_buf());
+    }
+
+    /// While alive, directory fsyncs are recorded.
+    #[derive(Debug)]
+    pub struct DirSyncProbe(());
+
+    impl DirSyncProbe {
+        /// Starts recording.
+        pub fn start() -> Self {
+            ACTIVE.fetch_add(1, Ordering::AcqRel);
+            DirSyncProbe(())
+        }
+
+        /// Whether `dir` has been fsynced since any live probe started (compared after
+        /// canonicalising both sides where possible).
+        pub fn synced(&self, dir: &Path) -> bool {
+            let want = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
+            let v = SYNCED.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            v.iter().any(|p| p == dir || std::fs::canonicalize(p).is_ok_and(|c| c == want))
+        }
+    }
+
+    impl Drop for DirSyncProbe {
+        fn drop(&mut self) {
+            ACTIVE.fetch_sub(1, Ordering::AcqRel);
+        }
+    }
 }
 
 /// Kind of an IPC message found in a segment.
