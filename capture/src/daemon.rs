@@ -66,6 +66,13 @@ pub enum DaemonError {
         /// The accepted forms.
         expected: &'static str,
     },
+    /// No marker source was given. There is no default: a forgotten one must not fill the real
+    /// takes directory with synthetic markers.
+    #[error(
+        "no marker source: give --markers (or `markers` in the config file), one of \
+         sim[:SCENE] | synthetic:HZ | csm:F | c3d:F | replay:TAKE | vicon:HOST[:PORT][?mode=pull]"
+    )]
+    NoMarkerSource,
     /// A source could not be opened (file named in the message).
     #[error("opening {what} source '{spec}': {message}")]
     Source {
@@ -248,7 +255,8 @@ pub struct DaemonConfig {
     pub takes_dir: PathBuf,
     /// Where the role tokens are written (0600); default `<takes_dir>/tokens.json`.
     pub token_file: Option<PathBuf>,
-    /// Marker source: `synthetic[:RATE]`, `replay:TAKE`, `csm:FILE` or `c3d:FILE`.
+    /// Marker source: `sim[:SCENE]`, `synthetic[:RATE]`, `replay:TAKE`, `csm:FILE`, `c3d:FILE`
+    /// or `vicon:HOST`. No default (empty): the daemon refuses to start without one.
     pub markers: String,
     /// Markers per frame of the synthetic source.
     pub synthetic_markers: usize,
@@ -292,7 +300,7 @@ impl Default for DaemonConfig {
             bind: SocketAddr::from(([127, 0, 0, 1], 0)),
             takes_dir: PathBuf::from("takes"),
             token_file: None,
-            markers: "synthetic:240".into(),
+            markers: String::new(),
             synthetic_markers: 53,
             synthetic_seconds: None,
             headset: "synthetic".into(),
@@ -623,6 +631,9 @@ impl Daemon {
     /// Binds the server, writes the tokens file, opens and starts the sources (and the
     /// automatic take, if configured, before them).
     pub async fn start(cfg: DaemonConfig) -> Result<Daemon, DaemonError> {
+        if cfg.markers.trim().is_empty() {
+            return Err(DaemonError::NoMarkerSource);
+        }
         let marker_spec: MarkerSpec = cfg.markers.parse()?;
         let headset_spec: HeadsetSpec = cfg.headset.parse()?;
         let sim = open_sim_actor(&cfg, &marker_spec, &headset_spec)?;

@@ -385,6 +385,7 @@ async fn ctl_live_consumers_see_frames_with_or_without_a_take() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = DaemonConfig {
         takes_dir: dir.path().to_path_buf(),
+        markers: "synthetic:240".into(),
         headset: "none".into(),
         ..DaemonConfig::default()
     };
@@ -430,4 +431,29 @@ async fn ctl_finite_synthetic_take_holds_rate_times_seconds() {
     for e in ups {
         assert_ne!(e.origin, "daemon", "a source event carries the source's name");
     }
+}
+
+// issue 15 item 15: the marker source has no default (a forgotten one recorded synthetic
+// markers into the real takes directory); the daemon refuses to start and names the choices
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ctl_daemon_without_a_marker_source_refuses_to_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = DaemonConfig {
+        takes_dir: dir.path().to_path_buf(),
+        headset: "none".into(),
+        auto_take: Some("forgot".into()),
+        ..DaemonConfig::default()
+    };
+    let started = tokio::time::timeout(WAIT, Daemon::start(cfg)).await.unwrap();
+    let err = match started {
+        Ok(d) => {
+            let _ = d.run(async {}).await;
+            panic!("a daemon with no marker source started");
+        }
+        Err(e) => e.to_string(),
+    };
+    for choice in ["sim", "synthetic:HZ", "csm:F", "c3d:F", "replay:TAKE", "vicon:HOST"] {
+        assert!(err.contains(choice), "the error names {choice}: {err}");
+    }
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "nothing written");
 }

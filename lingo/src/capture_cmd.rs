@@ -114,7 +114,8 @@ pub struct ServeArgs {
     /// Marker source: sim[:SCENE] (a simulated actor performing a seeded plan; length from
     /// --synthetic-seconds) | synthetic[:RATE_HZ] | replay:TAKE_DIR | csm:FILE | c3d:FILE |
     /// vicon:HOST[:PORT][?mode=pull] (a VICON DataStream server, port 801, ServerPush; needs a
-    /// build with --features vicon, e.g. against `lingo vicon-emu`) [default: synthetic:240].
+    /// build with --features vicon, e.g. against `lingo vicon-emu`). Required (here or as
+    /// `markers` in --config): there is no default, so a take never holds test markers by mistake.
     #[arg(long, value_name = "SPEC")]
     pub markers: Option<String>,
     /// Markers per frame of the synthetic marker source [default: 53].

@@ -121,3 +121,51 @@ fn serve_exits_cleanly_when_its_stdout_reader_has_gone() {
     assert!(!err.contains("panicked"), "{err}");
     assert!(out.status.success(), "status {} with stdout closed: {err}", out.status);
 }
+
+/// Runs `lingo capture serve` with `args`, waiting at most 30 s; a daemon still running then
+/// is killed and reported as `None`.
+fn serve_bounded(args: &[&std::ffi::OsStr]) -> Option<std::process::Output> {
+    let mut child = lingo()
+        .args(["capture", "serve"])
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    for _ in 0..300 {
+        if child.try_wait().unwrap().is_some() {
+            return Some(child.wait_with_output().unwrap());
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    child.kill().unwrap();
+    let _ = child.wait();
+    None
+}
+
+// issue 15 item 15: a forgotten --markers recorded synthetic markers into the real takes
+// directory; the source must be given, and the error names the choices
+#[test]
+fn capture_serve_refuses_to_start_without_a_marker_source() {
+    let dir = tempfile::tempdir().unwrap();
+    let takes = dir.path().join("takes");
+    let config = dir.path().join("serve.toml");
+    std::fs::write(&config, "headset = \"none\"\n").unwrap();
+    let flag_runs: [Vec<&std::ffi::OsStr>; 2] = [
+        vec!["--take".as_ref(), "oops".as_ref(), "--takes".as_ref(), takes.as_os_str()],
+        vec!["--config".as_ref(), config.as_os_str(), "--takes".as_ref(), takes.as_os_str()],
+    ];
+    for args in &flag_runs {
+        let out = serve_bounded(args).expect("serve without --markers kept running");
+        assert!(!out.status.success(), "serve without --markers must fail");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("--markers"), "{err}");
+        for choice in ["sim", "synthetic:HZ", "csm:F", "c3d:F", "replay:TAKE", "vicon:HOST"] {
+            assert!(err.contains(choice), "the error names {choice}: {err}");
+        }
+        let takes_made = std::fs::read_dir(&takes)
+            .map(|d| d.flatten().filter(|e| e.path().is_dir()).count())
+            .unwrap_or(0);
+        assert_eq!(takes_made, 0, "no take may be recorded");
+    }
+}
