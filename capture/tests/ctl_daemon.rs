@@ -457,3 +457,39 @@ async fn ctl_daemon_without_a_marker_source_refuses_to_start() {
     }
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "nothing written");
 }
+
+// issue 15 item 10: a message over 1 MiB dropped the connection (close 1006, no reply); it gets
+// a too_large error, and the same connection goes on answering
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ctl_a_2_mib_message_gets_too_large_and_the_connection_stays_open() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = start(dir.path()).await;
+    let mut ctl = console(d.addr, &d.tokens, Role::Controller).await;
+    let big = format!(
+        r#"{{"v":1,"id":1,"client":"ctl","body":{{"type":"start_take","name":"{}"}}}}"#,
+        "z".repeat(2 << 20)
+    );
+    let r = send_raw(&mut ctl, big.clone()).await;
+    assert_eq!(error_code(&r), ErrorCode::TooLarge, "{r:?}");
+    // The same as a binary message, then one over the WebSocket layer's default frame limit.
+    for m in [Message::binary(big.into_bytes()), Message::text("x".repeat(17 << 20))] {
+        ctl.send(m).await.unwrap();
+        let r = send_raw(&mut ctl, "{".into()).await;
+        assert_eq!(error_code(&r), ErrorCode::TooLarge, "{r:?}");
+        let r = tokio::time::timeout(WAIT, async {
+            loop {
+                if let m @ ServerMessage::Error { .. } = next(&mut ctl).await {
+                    return m;
+                }
+            }
+        })
+        .await
+        .unwrap();
+        assert_eq!(error_code(&r), ErrorCode::BadJson, "the reply to the next message");
+    }
+    let (duplicate, _, _) =
+        acked(&send(&mut ctl, ClientMessage::new(2, "ctl", ClientBody::Ping)).await);
+    assert!(!duplicate, "the ping after the oversize messages is answered");
+    d.stop.send(()).unwrap();
+    d.task.await.unwrap();
+}

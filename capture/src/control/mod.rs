@@ -2,6 +2,7 @@
 //! WebSocket server ([`server`]) that speaks the protocol of `lingo_schemas::control`.
 
 pub mod auth;
+pub mod oversize;
 pub mod server;
 
 pub use auth::{AuthError, Tokens};

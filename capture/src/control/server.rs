@@ -22,11 +22,13 @@ use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
 
 use crate::clock::HostClock;
 use crate::control::auth::{Tokens, presented_token};
+use crate::control::oversize::{OversizeGuard, OversizeLog};
 use crate::session::Session;
 
-/// Largest frame the WebSocket layer itself accepts; larger than
-/// [`MAX_CLIENT_MESSAGE_BYTES`] so that an oversize message still gets a `too_large` reply
-/// instead of a dropped connection.
+/// Largest message the WebSocket layer is given; larger than [`MAX_CLIENT_MESSAGE_BYTES`] so
+/// that a message just over the protocol's limit is read whole. A longer one is cut as it
+/// arrives (by an [`OversizeGuard`] under the WebSocket layer, never buffered) and answered
+/// with `too_large`; either way the connection stays open.
 pub const MAX_WS_MESSAGE_BYTES: usize = 1 << 20;
 
 /// What every connection shares.
@@ -106,7 +108,13 @@ async fn connection(
             }
         }
     };
-    let config = WebSocketConfig::default().max_message_size(Some(MAX_WS_MESSAGE_BYTES));
+    // The guard hands the WebSocket layer at most MAX_WS_MESSAGE_BYTES of any message, so
+    // these limits are never reached by a client; they stay as a second bound.
+    let oversize = OversizeLog::default();
+    let stream = OversizeGuard::new(stream, MAX_WS_MESSAGE_BYTES, oversize.clone());
+    let config = WebSocketConfig::default()
+        .max_message_size(Some(2 * MAX_WS_MESSAGE_BYTES))
+        .max_frame_size(Some(2 * MAX_WS_MESSAGE_BYTES));
     let ws = match tokio_tungstenite::accept_hdr_async_with_config(stream, callback, Some(config))
         .await
     {
@@ -131,14 +139,30 @@ async fn connection(
         tokio::select! {
             msg = incoming.next() => {
                 let Some(msg) = msg else { break };
+                let cut = match &msg {
+                    Ok(Message::Text(_) | Message::Binary(_)) => oversize.take_if_oversize(),
+                    _ => None,
+                };
                 let reply = match msg {
+                    Ok(Message::Text(_) | Message::Binary(_)) if cut.is_some() => {
+                        let size = cut.unwrap_or_default();
+                        Some(ProtocolError {
+                            id: None,
+                            code: ErrorCode::TooLarge,
+                            message: format!(
+                                "message of {size} bytes, at most {MAX_CLIENT_MESSAGE_BYTES}"
+                            ),
+                        }
+                        .to_reply())
+                    }
                     Ok(Message::Text(text)) => Some(answer(&shared, role, text.as_str())),
+                    // Text frames arrive as binary (see `oversize`): UTF-8 is checked here.
                     Ok(Message::Binary(bytes)) => Some(match std::str::from_utf8(&bytes) {
                         Ok(text) => answer(&shared, role, text),
                         Err(_) => ProtocolError {
                             id: None,
                             code: ErrorCode::BadJson,
-                            message: "binary message is not UTF-8 JSON".into(),
+                            message: "message is not UTF-8 JSON".into(),
                         }
                         .to_reply(),
                     }),
