@@ -270,3 +270,50 @@ fn real_vicon_file_matches_its_raw_bytes() {
     }
     assert!(occluded < 3 * points, "not every point can be occluded");
 }
+
+/// Expects `load_c3d` to refuse a truncated file, naming the frames declared and held.
+fn assert_truncation_reported(path: &Path, declared: usize, held: usize) {
+    let e = match load_c3d(path) {
+        Ok(t) => panic!(
+            "a C3D file cut to {held} of {declared} frames was accepted with {} frames",
+            t.frames()
+        ),
+        Err(e) => e,
+    };
+    let text = e.to_string();
+    assert!(matches!(&e, C3dError::Field { field, .. } if field == "POINT:DATA"), "{e:?}");
+    assert!(text.contains(&format!("{declared} frames")), "{text}");
+    assert!(text.contains(&format!("{held} whole frames")), "{text}");
+    assert!(text.contains(&path.display().to_string()), "{text}");
+}
+
+// issue 15 item 16: a truncated C3D file (1,149 frames declared, 29 held) was accepted without
+// a word, and its take validated
+#[test]
+fn a_truncated_file_is_refused_with_the_frames_declared_and_held() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = std::fs::read(fixture(dir.path())).unwrap();
+    // Data starts at block 3; 3 points x 16 bytes a frame; keep 2 whole frames and a part.
+    let cut = 2 * 512 + 2 * 48 + 20;
+    let p = dir.path().join("cut.c3d");
+    std::fs::write(&p, &good[..cut]).unwrap();
+    assert_truncation_reported(&p, 5, 2);
+}
+
+#[test]
+fn a_truncated_real_vicon_file_is_refused() {
+    let Some(path) = real_file() else {
+        eprintln!("skipping: run scripts/fetch-test-data to fetch the real C3D file");
+        return;
+    };
+    let bytes = std::fs::read(&path).unwrap();
+    let u16_at = |i: usize| u16::from_le_bytes([bytes[i], bytes[i + 1]]) as usize;
+    let (points, analog_per_frame) = (u16_at(2), u16_at(4));
+    let declared = u16_at(8) - u16_at(6) + 1;
+    let data = (u16_at(16) - 1) * 512;
+    let frame_bytes = points * 16 + analog_per_frame * 4;
+    let dir = tempfile::tempdir().unwrap();
+    let cut = dir.path().join("vicon_cut.c3d");
+    std::fs::write(&cut, &bytes[..data + 29 * frame_bytes + frame_bytes / 3]).unwrap();
+    assert_truncation_reported(&cut, declared, 29);
+}

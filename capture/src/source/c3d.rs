@@ -3,7 +3,9 @@
 //! Points keep the file's units (`POINT:UNITS`); a negative residual marks an occluded point;
 //! analog data is ignored. The 512-byte header is checked here before `c3dio` parses the file,
 //! so that a corrupt file gets an error naming the field rather than a failure deep inside the
-//! parser; a parser panic on a malformed file is caught and reported as an error too.
+//! parser; a parser panic on a malformed file is caught and reported as an error too. A file
+//! holding fewer whole frames than its header declares (cut short) is refused, with both counts,
+//! rather than imported as a shorter take that would validate.
 
 use std::path::Path;
 
@@ -117,6 +119,27 @@ fn check_header(bytes: &[u8], file: &str) -> Result<(), C3dError> {
                 "header.data_start",
                 format!(
                     "data starts at block {data_block}; expected after the parameter block {param_block} and within the {}-byte file",
+                    bytes.len()
+                ),
+            ));
+        }
+        // A file cut short (a copy or a recording that ended early) must not pass as a shorter
+        // take: the header's frame count is checked against the whole frames on disk.
+        let float_format = f32::from_le_bytes([bytes[12], bytes[13], bytes[14], bytes[15]]) < 0.0;
+        let (point_bytes, analog_bytes) = if float_format { (16, 4) } else { (8, 2) };
+        let frame_bytes =
+            usize::from(word(bytes, 1)) * point_bytes + usize::from(word(bytes, 2)) * analog_bytes;
+        let declared = usize::from(last - first) + 1;
+        let data_offset = (data_block - 1) * BLOCK;
+        if let Some(held) = bytes.len().saturating_sub(data_offset).checked_div(frame_bytes)
+            && held < declared
+        {
+            return Err(field_err(
+                "POINT:DATA",
+                format!(
+                    "truncated: the header declares {declared} frames ({first} to {last}, \
+                     {frame_bytes} bytes each from byte {data_offset}), the file holds \
+                     {held} whole frames in {} bytes",
                     bytes.len()
                 ),
             ));
