@@ -27,7 +27,8 @@ use crate::frames::{
 use crate::mirror::{marker_mirror_map, mirror_clip, mirror_frame};
 use crate::objects::{Binding, ObjectInit, Pose, bind_objects};
 use crate::store::{
-    StorePaths, TakeOutput, TakeState, check_id, write_builtin_scene, write_manifest, write_take,
+    StorePaths, TakeOutput, TakeState, check_id, remove_stale_staging, write_builtin_scene,
+    write_manifest, write_take,
 };
 use crate::takes::{RawTake, content_hash, list_takes};
 use crate::text::{Paraphraser, TextConfig};
@@ -296,12 +297,18 @@ pub struct RunReport {
     pub takes: Vec<TakeReport>,
     /// The store's totals after the run.
     pub store_stats: crate::store::StoreStats,
+    /// Staging folders of killed runs (dead pids) removed at the start.
+    pub stale_staging_removed: Vec<PathBuf>,
 }
 
 impl RunReport {
     /// A plain-text table, one row per take.
     pub fn table(&self) -> String {
-        let mut s = format!(
+        let mut s = String::new();
+        for p in &self.stale_staging_removed {
+            s.push_str(&format!("removed the staging folder of a killed run: {}\n", p.display()));
+        }
+        s += &format!(
             "{:<28} {:<9} {:>7} {:>7} {:>6} {:>7} {:>7} {:>5} {:>8}\n",
             "take", "status", "src fr", "frames", "gaps", "filled", "rms mm", "clips", "warnings"
         );
@@ -349,6 +356,8 @@ pub struct Pipeline<'a> {
     solver: &'a dyn BodySolver,
     layout: MarkerLayout,
     paraphraser: Paraphraser,
+    /// Serialises this process's rewrites of `manifest.json` (one per finished take).
+    manifest_lock: Mutex<()>,
 }
 
 impl std::fmt::Debug for Pipeline<'_> {
@@ -389,6 +398,7 @@ impl<'a> Pipeline<'a> {
             solver,
             layout,
             paraphraser,
+            manifest_lock: Mutex::new(()),
         }
     }
 
@@ -410,6 +420,10 @@ impl<'a> Pipeline<'a> {
             .collect();
         std::fs::create_dir_all(&self.paths.root)
             .map_err(|e| format!("{}: {e}", self.paths.root.display()))?;
+        // A killed run leaves its staging folders, and may have left finished takes with no
+        // manifest: clean the first and write the second before anything else.
+        let stale_staging_removed = remove_stale_staging(&self.paths).map_err(|e| e.to_string())?;
+        self.rewrite_manifest()?;
         let bar = if progress {
             let b = indicatif::ProgressBar::new(mine.len() as u64);
             if let Ok(style) = indicatif::ProgressStyle::with_template(
@@ -449,7 +463,7 @@ impl<'a> Pipeline<'a> {
         let _ = std::fs::remove_dir(self.paths.root.join("_staging"));
         let takes: Vec<TakeReport> =
             results.into_inner().unwrap_or_else(|p| p.into_inner()).into_iter().flatten().collect();
-        let manifest = write_manifest(&self.paths, STORE_FPS).map_err(|e| e.to_string())?;
+        let manifest = self.rewrite_manifest()?;
         let count = |s: TakeStatus| takes.iter().filter(|t| t.status == s).count();
         Ok(RunReport {
             store: self.paths.root.clone(),
@@ -459,7 +473,14 @@ impl<'a> Pipeline<'a> {
             failed: count(TakeStatus::Failed),
             takes,
             store_stats: manifest.stats,
+            stale_staging_removed,
         })
+    }
+
+    /// Rewrites `manifest.json` from the state files (only when it changes).
+    fn rewrite_manifest(&self) -> Result<crate::store::StoreManifest, String> {
+        let _guard = self.manifest_lock.lock().unwrap_or_else(|p| p.into_inner());
+        write_manifest(&self.paths, STORE_FPS).map_err(|e| e.to_string())
     }
 
     /// Processes (or skips) one take; never panics on bad input, reports it instead.
@@ -674,6 +695,9 @@ impl<'a> Pipeline<'a> {
             clips: all_clips,
         };
         write_take(&self.paths, &out).map_err(|e| e.to_string())?;
+        // The manifest names every finished take as soon as it is written, so a run killed
+        // later leaves a store whose manifest matches its Parquet files.
+        self.rewrite_manifest()?;
         Ok(TakeStatus::Processed)
     }
 }

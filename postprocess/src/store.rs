@@ -10,8 +10,10 @@
 //! ```
 //!
 //! Files are zstd(3) Parquet, floats BYTE_STREAM_SPLIT without dictionary. A take's output is
-//! written in a staging folder and renamed into place; its state file is written last, so an
-//! interrupted take is simply done again on the next run.
+//! written in a staging folder (`_staging/<take>.<pid>/`) and renamed into place; its state
+//! file is written last, so an interrupted take is simply done again on the next run, and
+//! `manifest.json` is rewritten as each take finishes. A run starts by removing the staging
+//! folders of dead pids ([`remove_stale_staging`]) and rewriting the manifest.
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -317,6 +319,43 @@ pub fn remove_take_output(paths: &StorePaths, scene: &str, take: &str) -> Result
         std::fs::remove_file(&clips).map_err(|e| io(&clips, e))?;
     }
     Ok(())
+}
+
+/// Removes the staging folders (`_staging/<take>.<pid>/`) left by writers that no longer run
+/// (a killed `postprocess`), and returns them. A folder whose pid runs now (another shard
+/// writing into the same store) is left alone, and so is everything when this system has no
+/// `/proc` to tell (nothing is removed on a guess). Call it before this process writes a take.
+pub fn remove_stale_staging(paths: &StorePaths) -> Result<Vec<PathBuf>, StoreError> {
+    let staging = paths.root.join("_staging");
+    let proc_root = Path::new("/proc");
+    if !staging.is_dir() || !proc_root.join("self").exists() {
+        return Ok(Vec::new());
+    }
+    let mine = std::process::id();
+    let mut removed = Vec::new();
+    for e in std::fs::read_dir(&staging).map_err(|e| io(&staging, e))? {
+        let p = e.map_err(|e| io(&staging, e))?.path();
+        let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let Some(pid) = name.rsplit_once('.').and_then(|(_, pid)| pid.parse::<u32>().ok()) else {
+            continue;
+        };
+        // This process has written nothing yet, so a folder with its pid is a dead one's
+        // (the pid reused).
+        if pid != mine && proc_root.join(pid.to_string()).exists() {
+            continue;
+        }
+        if p.is_dir() {
+            std::fs::remove_dir_all(&p).map_err(|e| io(&p, e))?;
+        } else {
+            std::fs::remove_file(&p).map_err(|e| io(&p, e))?;
+        }
+        removed.push(p);
+    }
+    if !removed.is_empty() {
+        sync_dir(&staging)?;
+    }
+    removed.sort();
+    Ok(removed)
 }
 
 /// The store manifest (`manifest.json`).

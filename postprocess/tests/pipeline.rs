@@ -387,3 +387,88 @@ fn two_takes_with_one_id_are_refused_naming_both_folders() {
         assert!(err.contains("t-dup-from-machine-2") && err.contains("same take id"), "{err}");
     }
 }
+
+fn small_takes(takes: &Path, prefix: &str, n: usize) -> Vec<TakeSpec> {
+    let specs: Vec<TakeSpec> = (0..n)
+        .map(|k| {
+            let mut s = TakeSpec::standard(&format!("{prefix}-{k}"), k as f64);
+            s.frames = 120;
+            s.advances.truncate(1);
+            s.marks.clear();
+            s
+        })
+        .collect();
+    for s in &specs {
+        write_take(takes, s);
+    }
+    specs
+}
+
+fn manifest_take_ids(store: &Path) -> Option<Vec<String>> {
+    let text = std::fs::read_to_string(store.join("manifest.json")).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    Some(
+        v["takes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| t["take_id"].as_str().unwrap().to_string())
+            .collect(),
+    )
+}
+
+// issue 15 item 19: a first run killed after some takes left their Parquet files with no
+// manifest.json; a take that finishes is in the manifest before the next one starts
+#[test]
+fn a_finished_take_is_in_the_manifest_before_the_run_ends() {
+    let dir = tempfile::tempdir().unwrap();
+    let takes = dir.path().join("takes");
+    let store = dir.path().join("store");
+    let specs = small_takes(&takes, "k", 2);
+    let oracle = Oracle::new(&specs);
+    let p = Pipeline::new(&store, Settings::default(), &oracle, MarkerLayout::builtin().clone());
+    // What a run killed right after its first take leaves behind.
+    let r = p.take(&takes.join("k-0"));
+    assert_eq!(r.status, TakeStatus::Processed, "{:?}", r.error);
+    assert_eq!(
+        manifest_take_ids(&store).expect("no manifest.json beside the finished take"),
+        vec!["k-0"]
+    );
+    let report = p.run(&takes, Shard::ALL, 1, false).unwrap();
+    assert_eq!((report.processed, report.skipped), (1, 1), "{}", report.table());
+    assert_eq!(manifest_take_ids(&store).unwrap(), vec!["k-0", "k-1"]);
+}
+
+/// A process id that is not running now: a child that has exited and been reaped.
+fn dead_pid() -> u32 {
+    let mut child = std::process::Command::new("true").spawn().unwrap();
+    let pid = child.id();
+    child.wait().unwrap();
+    assert!(!Path::new(&format!("/proc/{pid}")).exists());
+    pid
+}
+
+// issue 15 item 19: `_staging/<take>.<pid>/` of a killed run stayed forever; the next run
+// removes those of pids that no longer run, says so, and leaves a live one alone
+#[test]
+fn a_rerun_removes_the_staging_of_dead_runs_and_reports_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let takes = dir.path().join("takes");
+    let store = dir.path().join("store");
+    let specs = small_takes(&takes, "d", 1);
+    let oracle = Oracle::new(&specs);
+    let staging = store.join("_staging");
+    let stale = staging.join(format!("d-0.{}", dead_pid()));
+    std::fs::create_dir_all(stale.join("frames")).unwrap();
+    std::fs::write(stale.join("frames").join("part-0.parquet"), b"half written").unwrap();
+    // pid 1 always runs: another process's write in progress is not touched
+    let live = staging.join("other.1");
+    std::fs::create_dir_all(&live).unwrap();
+    let p = Pipeline::new(&store, Settings::default(), &oracle, MarkerLayout::builtin().clone());
+    let report = p.run(&takes, Shard::ALL, 1, false).unwrap();
+    assert_eq!(report.processed, 1, "{}", report.table());
+    assert!(!stale.exists(), "the dead run's staging folder is still there");
+    assert!(live.exists(), "a live process's staging folder was removed");
+    assert_eq!(report.stale_staging_removed, vec![stale.clone()]);
+    assert!(report.table().contains(&stale.display().to_string()), "{}", report.table());
+}
