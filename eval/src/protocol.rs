@@ -233,28 +233,7 @@ pub fn run_trial(
     };
     let all: Vec<Vec<[f64; 3]>> =
         (0..motion.len()).map(|i| posed_joints(body, &motion, i)).collect::<Result<_, _>>()?;
-    let fs = foot_sliding(&all, motion.fps, f64::from(floor))?;
-    let goal = trial.goal.map(f64::from);
-    let reached = match protocol {
-        Protocol::Locomotion => {
-            locomotion(&all.iter().map(|j| j[0]).collect::<Vec<_>>(), goal, radius, motion.fps)?
-        }
-        Protocol::Reaching => {
-            let finger: Vec<[f64; 3]> = all.iter().map(|j| nearer(j[25], j[40], goal)).collect();
-            reaching(&finger, goal, radius, motion.fps)?
-        }
-    };
-    let score = TrialScore {
-        trial,
-        pene_frames_pct: pene.pene_frames_pct,
-        pene_vertex_pct: pene.pene_vertex_pct,
-        pene_mean: pene.pene_mean,
-        pene_max: pene.pene_max,
-        fs: fs.fs,
-        error_m: reached.final_error_m,
-        success: reached.success,
-        time_s: reached.time_s,
-    };
+    let score = score_tracks(protocol, trial, &pene, &all, motion.fps, f64::from(floor), radius)?;
     Ok((score, track))
 }
 
@@ -321,21 +300,36 @@ pub fn score_captured(
             .map_err(|source| EvalError::Body { frame: i, source })?;
         all.push(ws.joints()[..NUM_JOINTS].to_vec());
     }
-    let fs = foot_sliding(&all, 30.0, captured.floor_y)?;
-    let goal = captured.goal;
+    let p0 = all[0][0];
+    let trial =
+        Trial { start: ([p0[0] as f32, p0[2] as f32], 0.0), goal: captured.goal.map(|v| v as f32) };
+    score_tracks(protocol, trial, &pene, &all, 30.0, captured.floor_y, radius)
+}
+
+/// The scores of a motion given as its 55 posed joints per frame at `fps` (foot sliding, goal
+/// error, success and time against `trial.goal`) and its measured penetration.
+fn score_tracks(
+    protocol: Protocol,
+    trial: Trial,
+    pene: &crate::metrics::Penetration,
+    all: &[Vec<[f64; 3]>],
+    fps: f64,
+    floor_y: f64,
+    radius: f64,
+) -> Result<TrialScore, EvalError> {
+    let fs = foot_sliding(all, fps, floor_y)?;
+    let goal = trial.goal.map(f64::from);
     let reached = match protocol {
         Protocol::Locomotion => {
-            locomotion(&all.iter().map(|j| j[0]).collect::<Vec<_>>(), goal, radius, 30.0)?
+            locomotion(&all.iter().map(|j| j[0]).collect::<Vec<_>>(), goal, radius, fps)?
         }
         Protocol::Reaching => {
             let finger: Vec<[f64; 3]> = all.iter().map(|j| nearer(j[25], j[40], goal)).collect();
-            reaching(&finger, goal, radius, 30.0)?
+            reaching(&finger, goal, radius, fps)?
         }
     };
-    let p0 = all[0][0];
-    let g = goal.map(|v| v as f32);
     Ok(TrialScore {
-        trial: Trial { start: ([p0[0] as f32, p0[2] as f32], 0.0), goal: g },
+        trial,
         pene_frames_pct: pene.pene_frames_pct,
         pene_vertex_pct: pene.pene_vertex_pct,
         pene_mean: pene.pene_mean,

@@ -233,8 +233,7 @@ fn bad_requests_are_named() {
     let view = SceneView { id: &r.scene.id, grid: &r.grid, walkable: &walled };
     let mut req = request("walk to the sofa");
     req.start = Some(start);
-    let t = std::time::Instant::now();
     let e = synthesize(&mut synth, &r.scene, &view, body, &req).unwrap_err().to_string();
-    assert!(e.contains("no walkable path"), "{e}");
-    assert!(t.elapsed().as_secs_f64() < 5.0, "reported before sampling");
+    // the reachability check before any window, which names the start, not a mid-rollout stop
+    assert!(e.contains("no walkable path from the start"), "{e}");
 }

@@ -7,7 +7,9 @@ use lingo_body::joints::JOINT_NAMES;
 use lingo_body::{BodyModel, NUM_JOINTS};
 use nalgebra::Vector3;
 
-use super::marker_model::{FIT_JOINTS, FRAME_PARAMS, MarkerModel, Posed, RestShape};
+use super::marker_model::{
+    FIT_JOINTS, FRAME_PARAMS, MarkerModel, Posed, RestShape, joint_shape_dirs,
+};
 use super::solver::{FrameProblem, FrameX, Scratch, Weights};
 use super::{FitError, predict};
 
@@ -26,18 +28,7 @@ impl MarkerModel {
             });
         }
         let nb = num_betas.min(body.num_betas());
-        let j0 = body.shaped_joints(&[]).map_err(FitError::Body)?;
-        let j_template: Vec<Vector3<f64>> = j0.iter().map(|&j| Vector3::from(j)).collect();
-        let mut j_shape: Vec<Vec<Vector3<f64>>> = vec![Vec::new(); NUM_JOINTS];
-        let mut unit = vec![0.0; nb];
-        for b in 0..nb {
-            unit.iter_mut().for_each(|x| *x = 0.0);
-            unit[b] = 1.0;
-            let jb = body.shaped_joints(&unit).map_err(FitError::Body)?;
-            for j in 0..NUM_JOINTS {
-                j_shape[j].push(Vector3::from(jb[j]) - j_template[j]);
-            }
-        }
+        let (j_template, j_shape) = joint_shape_dirs(body, nb)?;
         let parents = *body.parents();
         let carrier = |j: usize| parents[j].unwrap_or(j);
         let chains = joints

@@ -34,6 +34,30 @@ pub fn right_jacobian(theta: Vector3<f64>) -> Matrix3<f64> {
     Matrix3::identity() - k * ((1.0 - t.cos()) / t2) + k * k * ((t - t.sin()) / (t2 * t))
 }
 
+/// Each joint's shape directions, `[joint][beta]`.
+pub type JointShape = Vec<Vec<Vector3<f64>>>;
+
+/// Rest joints at zero betas and each joint's shape directions `[joint][beta]` for the first
+/// `nb` betas (the change of the joint per unit of that beta).
+pub fn joint_shape_dirs(
+    body: &BodyModel,
+    nb: usize,
+) -> Result<(Vec<Vector3<f64>>, JointShape), FitError> {
+    let j0 = body.shaped_joints(&[]).map_err(FitError::Body)?;
+    let j_template: Vec<Vector3<f64>> = j0.iter().map(|&j| Vector3::from(j)).collect();
+    let mut j_shape: Vec<Vec<Vector3<f64>>> = vec![Vec::new(); NUM_JOINTS];
+    let mut unit = vec![0.0; nb];
+    for b in 0..nb {
+        unit.iter_mut().for_each(|x| *x = 0.0);
+        unit[b] = 1.0;
+        let jb = body.shaped_joints(&unit).map_err(FitError::Body)?;
+        for j in 0..NUM_JOINTS {
+            j_shape[j].push(Vector3::from(jb[j]) - j_template[j]);
+        }
+    }
+    Ok((j_template, j_shape))
+}
+
 /// Everything about the body and layout that fitting needs, extracted once.
 #[derive(Debug, Clone)]
 pub struct MarkerModel {
@@ -162,18 +186,7 @@ impl MarkerModel {
             chains.push(chain);
             weights.push(w);
         }
-        let j0 = body.shaped_joints(&[]).map_err(FitError::Body)?;
-        let j_template: Vec<Vector3<f64>> = j0.iter().map(|&j| Vector3::from(j)).collect();
-        let mut j_shape: Vec<Vec<Vector3<f64>>> = vec![Vec::new(); NUM_JOINTS];
-        let mut unit = vec![0.0; nb];
-        for b in 0..nb {
-            unit.iter_mut().for_each(|x| *x = 0.0);
-            unit[b] = 1.0;
-            let jb = body.shaped_joints(&unit).map_err(FitError::Body)?;
-            for j in 0..NUM_JOINTS {
-                j_shape[j].push(Vector3::from(jb[j]) - j_template[j]);
-            }
-        }
+        let (j_template, j_shape) = joint_shape_dirs(body, nb)?;
         Ok(MarkerModel {
             parents: *body.parents(),
             vertex_rest,
