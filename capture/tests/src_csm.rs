@@ -213,3 +213,101 @@ fn absurd_rates_are_refused() {
         assert!(CsmFile::load(&p).is_ok(), "{good}");
     }
 }
+
+/// A one-row file with `n` markers named M0.. and the given row text.
+fn one_row_file(n: usize, row: &str) -> String {
+    let names: Vec<String> = (0..n).map(|m| format!("M{m}")).collect();
+    format!("$Rate 60\n\n$Order\n{}\n\n$Points\n1 {row}\n", names.join(" "))
+}
+
+/// Row text for an occlusion pattern: marker m is visible at (m, 10m, 100m), or a dropout
+/// written as one token (`form[m] == 1`) or three (`form[m] == 3`).
+fn row_text(form: &[u8]) -> String {
+    let mut cells = Vec::new();
+    for (m, f) in form.iter().enumerate() {
+        match f {
+            0 => cells.push(format!("{} {} {}", m, 10 * m, 100 * m)),
+            1 => cells.push("DROPOUT".into()),
+            _ => cells.push("DROPOUT DROPOUT DROPOUT".into()),
+        }
+    }
+    cells.join(" ")
+}
+
+/// Every row of `n` markers where each marker is visible, a one-token or a three-token dropout.
+fn every_form(n: usize) -> Vec<Vec<u8>> {
+    (0..3usize.pow(n as u32))
+        .map(|mut code| {
+            (0..n)
+                .map(|_| {
+                    let f = [0u8, 1, 3][code % 3];
+                    code /= 3;
+                    f
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn assert_read_as(table_row: &[Option<[f64; 3]>], form: &[u8]) {
+    for (m, (got, f)) in table_row.iter().zip(form).enumerate() {
+        let want = (*f == 0).then_some([m as f64, 10.0 * m as f64, 100.0 * m as f64]);
+        assert_eq!(*got, want, "marker {m} of form {form:?}");
+    }
+}
+
+#[test]
+fn neighbouring_single_dropouts_are_two_markers() {
+    // Issue 15 report: two neighbouring one-token dropouts were taken as the start of a
+    // three-token dropout ("expected one or three DROPOUT tokens").
+    let dir = tempfile::tempdir().unwrap();
+    let path = write(dir.path(), "two.csm", &one_row_file(4, &row_text(&[0, 1, 1, 0])));
+    let csm = CsmFile::load(&path).unwrap();
+    assert_read_as(csm.table.row(0).unwrap(), &[0, 1, 1, 0]);
+    // Three neighbouring single dropouts are three markers, not one.
+    let path = write(dir.path(), "three.csm", &one_row_file(4, &row_text(&[1, 1, 1, 0])));
+    let csm = CsmFile::load(&path).unwrap();
+    assert_read_as(csm.table.row(0).unwrap(), &[1, 1, 1, 0]);
+}
+
+#[test]
+fn every_dropout_mixture_is_read_right_or_refused_as_ambiguous() {
+    let dir = tempfile::tempdir().unwrap();
+    let n = 5;
+    let (mut read, mut ambiguous) = (0, 0);
+    for form in every_form(n) {
+        let text = one_row_file(n, &row_text(&form));
+        let uniform = form.iter().all(|f| *f != 3) || form.iter().all(|f| *f != 1);
+        match CsmFile::load(&write(dir.path(), "mix.csm", &text)) {
+            Ok(csm) => {
+                assert_read_as(csm.table.row(0).unwrap(), &form);
+                read += 1;
+            }
+            Err(CsmError::Row { field, message, .. }) if field == "DROPOUT" => {
+                // One form throughout a row is never ambiguous; only a mixture may be.
+                assert!(!uniform, "a one-form row {form:?} was refused: {message}");
+                assert!(message.contains("more than one way"), "{message}");
+                ambiguous += 1;
+            }
+            Err(e) => panic!("form {form:?}: {e}"),
+        }
+    }
+    assert_eq!(read + ambiguous, 243);
+    // Uniform rows: 2^5 one-token and 2^5 three-token patterns sharing the all-visible row.
+    assert!(read >= 63, "only {read} rows read");
+}
+
+#[test]
+fn a_file_mixing_forms_across_rows_reads_every_row() {
+    // One writer per row, rows of both forms in one file.
+    let dir = tempfile::tempdir().unwrap();
+    let forms = [[1u8, 1, 0, 1], [3, 3, 0, 3], [0, 3, 3, 0], [1, 0, 1, 1], [3, 3, 3, 3]];
+    let mut text = "$Rate 60\n\n$Order\nM0 M1 M2 M3\n\n$Points\n".to_string();
+    for (i, form) in forms.iter().enumerate() {
+        text.push_str(&format!("{} {}\n", i + 1, row_text(form)));
+    }
+    let csm = CsmFile::load(&write(dir.path(), "rows.csm", &text)).unwrap();
+    for (i, form) in forms.iter().enumerate() {
+        assert_read_as(csm.table.row(i).unwrap(), form);
+    }
+}

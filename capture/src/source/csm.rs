@@ -4,10 +4,13 @@
 //! `$Comments` with text on the following lines, `$FirstFrame`, `$LastFrame`, `$Spine`,
 //! `$Rate`), then `$Order` followed by the marker names (on one or several lines), then
 //! `$Points` followed by one row per frame: the frame number and `x y z` per marker, in
-//! millimetres. A marker without data is written `DROPOUT` (one token, or three).
+//! millimetres. A marker without data is written `DROPOUT` (one token, or three; the row's
+//! token count tells which, see `csm/row.rs`).
 //!
 //! The file becomes one subject named after `$Actor` (or the file stem). Errors name the file,
 //! the line and the field.
+
+mod row;
 
 use std::collections::HashSet;
 use std::path::Path;
@@ -137,7 +140,7 @@ impl CsmFile {
                         "no header field may follow $Points".into(),
                     ));
                 }
-                let n = parse_row(line, line_no, file, &names, &mut positions)?;
+                let n = row::parse_row(line, line_no, file, &names, &mut positions)?;
                 if let Some(&prev) = frame_numbers.last()
                     && n <= prev
                 {
@@ -271,86 +274,6 @@ impl CsmFile {
 
 fn truncate(s: &str) -> String {
     s.chars().take(40).collect()
-}
-
-fn is_dropout(token: &str) -> bool {
-    token.eq_ignore_ascii_case("DROPOUT")
-}
-
-/// Parses one frame row into `out` (one entry per marker); returns the frame number.
-fn parse_row(
-    line: &str,
-    line_no: usize,
-    file: &str,
-    names: &[String],
-    out: &mut Vec<Option<[f64; 3]>>,
-) -> Result<u32, CsmError> {
-    let err = |field: String, message: String| CsmError::Row {
-        file: file.to_string(),
-        line: line_no,
-        field,
-        message,
-    };
-    let mut tokens = line.split_whitespace().peekable();
-    let first = tokens.next().unwrap_or_default();
-    let frame = first
-        .parse::<u32>()
-        .map_err(|_| err("frame".into(), format!("expected a frame number, found '{first}'")))?;
-    for (m, name) in names.iter().enumerate() {
-        let Some(tok) = tokens.next() else {
-            return Err(err(
-                name.clone(),
-                format!(
-                    "frame {frame}: missing marker '{name}' (marker {} of {}): the row ends",
-                    m + 1,
-                    names.len()
-                ),
-            ));
-        };
-        if is_dropout(tok) {
-            // Either one DROPOUT for the marker or one per coordinate.
-            if tokens.peek().is_some_and(|t| is_dropout(t)) {
-                tokens.next();
-                if !tokens.next().is_some_and(is_dropout) {
-                    return Err(err(
-                        name.clone(),
-                        format!("frame {frame}: expected one or three DROPOUT tokens"),
-                    ));
-                }
-            }
-            out.push(None);
-            continue;
-        }
-        let mut xyz = [0.0f64; 3];
-        for (axis, value) in xyz.iter_mut().enumerate() {
-            let tok = if axis == 0 { Some(tok) } else { tokens.next() };
-            let axis_name = ["x", "y", "z"][axis];
-            let Some(tok) = tok else {
-                return Err(err(
-                    format!("{name}.{axis_name}"),
-                    format!("frame {frame}: missing marker '{name}' {axis_name}: the row ends"),
-                ));
-            };
-            *value = tok.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
-                err(
-                    format!("{name}.{axis_name}"),
-                    format!("frame {frame}: expected a number, found '{tok}'"),
-                )
-            })?;
-        }
-        out.push(Some(xyz));
-    }
-    let extra = tokens.count();
-    if extra > 0 {
-        return Err(err(
-            "columns".into(),
-            format!(
-                "frame {frame}: wrong column count: {extra} values more than the {} markers of $Order hold",
-                names.len()
-            ),
-        ));
-    }
-    Ok(frame)
 }
 
 /// A CSM file played as a marker source at its `$Rate`.
