@@ -5,12 +5,14 @@
 //! everything here runs on replayed, imported or synthetic sources behind the same traits.
 
 pub mod align;
+pub mod c3d;
 pub mod calibrate;
 pub mod clock;
 pub mod control;
 pub mod daemon;
 pub mod emulator;
 pub mod hub;
+pub mod import;
 pub mod live;
 #[cfg(feature = "openxr")]
 pub mod openxr;

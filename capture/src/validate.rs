@@ -62,8 +62,11 @@ pub struct ValidationReport {
     pub manifest_mismatches: Vec<(String, u64, u64)>,
     /// Segment files the manifest lists that are not on disk.
     pub missing_segments: Vec<String>,
+    /// Marker observations that are not occluded (labeled and unlabeled, over all frames).
+    pub visible_markers: u64,
     /// True when there is no schema error, no frame gap, no ordering problem, no row-count
-    /// mismatch and no missing segment.
+    /// mismatch and no missing segment, and a take with marker frames sees some marker (a take
+    /// whose every marker is occluded holds nothing to fit: a misread file, a dead system).
     pub ok: bool,
 }
 
@@ -188,7 +191,9 @@ pub fn validate_take(dir: &Path) -> Result<ValidationReport, TakeError> {
         .map(|f| f.file.clone())
         .collect();
 
+    let visible_markers = visible_markers(&frames);
     let ok = streams.iter().all(|s| s.schema_error.is_none())
+        && (frames.is_empty() || visible_markers > 0)
         && gaps.is_empty()
         && events_out_of_order.is_empty()
         && manifest_mismatches.is_empty()
@@ -206,6 +211,15 @@ pub fn validate_take(dir: &Path) -> Result<ValidationReport, TakeError> {
         events_out_of_order,
         manifest_mismatches,
         missing_segments,
+        visible_markers,
         ok,
     })
+}
+
+/// Marker observations not flagged occluded, over all frames.
+fn visible_markers(frames: &[ViconFrame]) -> u64 {
+    let labeled = |f: &ViconFrame| {
+        f.subjects.iter().flat_map(|s| &s.markers).filter(|m| !m.occluded).count()
+    };
+    frames.iter().map(|f| (labeled(f) + f.unlabeled_markers.len()) as u64).sum()
 }

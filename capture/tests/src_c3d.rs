@@ -252,8 +252,7 @@ fn real_vicon_file_matches_its_raw_bytes() {
             let at = data + f * frame_bytes + p * 16;
             let xyz = [f32_at(at), f32_at(at + 4), f32_at(at + 8)].map(f64::from);
             // The fourth word holds cameras and residual; negative means not seen.
-            let word4 = f32_at(at + 12) as i16;
-            if (word4 & 0xFF) as i8 >= 0 {
+            if f32_at(at + 12) >= 0.0 {
                 assert_eq!(*got, Some(xyz), "frame {f} point {p}");
             } else {
                 assert_eq!(*got, None, "frame {f} point {p}");

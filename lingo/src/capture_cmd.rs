@@ -69,6 +69,41 @@ pub enum CaptureCommand {
     /// Example: lingo capture calibrate takes/2026-12-14-001-warmup --segment HMD
     #[command(verbatim_doc_comment)]
     Calibrate(CalibrateArgs),
+    /// Import a C3D or CSM marker file into a new take, offline (no daemon, no consoles).
+    ///
+    /// The take (TAKES/<date>-<seq>-<file stem>) is written by the recorder like a recorded
+    /// one, its markers in the VICON frame (Z up, millimetres): C3D POINT:UNITS (mm, cm, m)
+    /// and the vertical axis of POINT:Y_SCREEN are honoured, or --up overrides the axis. The
+    /// manifest lists the file's own frame and units, and the scene and marker layout given
+    /// here; C3D EVENT entries become note events. `Subject:Marker` labels become subject
+    /// `Subject` (the one with the most labels) and marker names without the prefix.
+    ///
+    /// Example: lingo capture import trial01.c3d --out takes --scene living_room --up y
+    #[command(verbatim_doc_comment)]
+    Import(ImportArgs),
+}
+
+/// Flags of `lingo capture import`.
+#[derive(Debug, Args)]
+pub struct ImportArgs {
+    /// The marker file: FILE.c3d or FILE.csm.
+    pub file: PathBuf,
+    /// Directory of takes to write the new take under.
+    #[arg(long, value_name = "TAKES")]
+    pub out: PathBuf,
+    /// Scene id the take is of.
+    #[arg(long, value_name = "ID", default_value = "none")]
+    pub scene: String,
+    /// Marker layout: `builtin`, the name of the built-in layout, or a layout JSON file
+    /// (its `name` is recorded).
+    #[arg(long, value_name = "NAME|FILE", default_value = "builtin")]
+    pub layout: String,
+    /// The file's vertical axis (y or z, optionally signed: -y), overriding POINT:Y_SCREEN.
+    #[arg(long, value_name = "y|z")]
+    pub up: Option<String>,
+    /// Actor id for the manifest.
+    #[arg(long, default_value = "unknown")]
+    pub actor: String,
 }
 
 /// Flags of `lingo capture calibrate`.
@@ -175,7 +210,56 @@ pub fn run(cmd: CaptureCommand) -> anyhow::Result<()> {
         CaptureCommand::Replay(args) => replay(args),
         CaptureCommand::Validate { take, json } => validate(&take, json),
         CaptureCommand::Calibrate(args) => calibrate(&args),
+        CaptureCommand::Import(args) => import(&args),
     }
+}
+
+/// The layout name a take records for `--layout` (a built-in name or a layout JSON file).
+fn layout_name(arg: &str) -> anyhow::Result<String> {
+    let builtin = lingo_body::markers::MarkerLayout::builtin();
+    let path = Path::new(arg);
+    if path.is_file() {
+        let layout = lingo_body::markers::MarkerLayout::load(path)
+            .with_context(|| format!("--layout {arg}"))?;
+        return Ok(layout.name);
+    }
+    if arg == "builtin" || arg == builtin.name {
+        return Ok(builtin.name.clone());
+    }
+    anyhow::bail!("--layout {arg}: no such file, and not a built-in layout (`builtin`)")
+}
+
+fn import(args: &ImportArgs) -> anyhow::Result<()> {
+    use lingo_capture::c3d::axes::Axis;
+    use lingo_capture::import::{ImportOptions, import_take};
+    let up = match args.up.as_deref() {
+        None => None,
+        Some(s) => match Axis::parse(s) {
+            Some(a) if a.index != 0 => Some(a),
+            _ => anyhow::bail!("--up {s}: expected y or z (optionally signed, e.g. -y)"),
+        },
+    };
+    if args.scene.trim().is_empty() {
+        anyhow::bail!("--scene: expected a scene id");
+    }
+    let opts = ImportOptions {
+        scene_id: args.scene.clone(),
+        marker_layout: layout_name(&args.layout)?,
+        actor_id: args.actor.clone(),
+        up,
+    };
+    let take = import_take(&args.file, &args.out, &opts)?;
+    println!(
+        "imported {}: {} frames of {} markers, {} events; file frame {} ({})",
+        args.file.display(),
+        take.frames,
+        take.markers,
+        take.events,
+        take.origin.frame,
+        take.origin.units
+    );
+    println!("take {}", take.dir.display());
+    Ok(())
 }
 
 fn calibrate(args: &CalibrateArgs) -> anyhow::Result<()> {
@@ -376,6 +460,9 @@ fn validate(take: &Path, json: bool) -> anyhow::Result<()> {
         }
         for file in &report.missing_segments {
             println!("  {file}: listed in take.json but missing from the take directory");
+        }
+        if report.frame_range.is_some() && report.visible_markers == 0 {
+            println!("  no visible marker: every marker of every frame is occluded");
         }
         println!("{}", if report.ok { "ok" } else { "NOT ok" });
     }

@@ -9,6 +9,14 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use crate::fit::MarkerObs;
 
+/// The key a capture label is matched by against a layout's marker names: without a
+/// `Subject:` prefix (Vicon Nexus writes `Ann:LASI`), in upper case (other systems write
+/// `lasi`), blanks trimmed.
+pub fn label_key(label: &str) -> String {
+    let bare = label.rsplit_once(':').map_or(label, |(_, marker)| marker);
+    bare.trim().to_ascii_uppercase()
+}
+
 /// The store's frame rate, frames per second.
 pub const STORE_FPS: f64 = 30.0;
 
@@ -113,8 +121,11 @@ impl MarkerTrack {
         world: &WorldTransform,
     ) -> Result<MarkerTrack, FramesError> {
         let names: Vec<String> = layout.markers.iter().map(|m| m.name.clone()).collect();
-        let index: std::collections::HashMap<&str, usize> =
-            names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
+        // Keyed by `label_key`; the first of two layout names with one key wins.
+        let mut index = std::collections::HashMap::new();
+        for (i, n) in names.iter().enumerate() {
+            index.entry(label_key(n)).or_insert(i);
+        }
         let mut warnings = Vec::new();
         let Some(first) = frames.first() else {
             return Ok(MarkerTrack {
@@ -138,7 +149,7 @@ impl MarkerTrack {
                 if !subjects_seen.contains(&s.name) {
                     subjects_seen.push(s.name.clone());
                 }
-                let n = s.markers.iter().filter(|m| index.contains_key(m.name.as_str())).count();
+                let n = s.markers.iter().filter(|m| index.contains_key(&label_key(&m.name))).count();
                 if n > 0 && best.as_ref().is_none_or(|(b, _)| n > *b) {
                     best = Some((n, s.name.clone()));
                 }
@@ -185,7 +196,7 @@ impl MarkerTrack {
             capture_ns[k] = Some(f.est_capture_ns);
             let Some(s) = f.subjects.iter().find(|s| s.name == subject) else { continue };
             for m in &s.markers {
-                let Some(&i) = index.get(m.name.as_str()) else { continue };
+                let Some(&i) = index.get(&label_key(&m.name)) else { continue };
                 let zero = m.xyz == [0.0; 3];
                 if m.occluded || zero || !m.xyz.iter().all(|v| v.is_finite()) {
                     continue;
@@ -375,6 +386,50 @@ mod tests {
         assert!((0..3).all(|c| (back[c] - p[c]).abs() < 1e-12), "{back:?}");
         let fixed = WorldTransform::new(None).apply([p[0] * 1000.0, -p[2] * 1000.0, p[1] * 1000.0]);
         assert!((0..3).all(|c| (fixed[c] - p[c]).abs() < 1e-12), "{fixed:?}");
+    }
+
+    #[test]
+    fn labels_match_without_case_or_subject_prefix() {
+        assert_eq!(label_key("Ann:LASI"), "LASI");
+        assert_eq!(label_key(" lasi "), "LASI");
+        assert_eq!(label_key("Ann:Bob:rasi"), "RASI");
+        let layout = MarkerLayout {
+            name: "two".into(),
+            model: String::new(),
+            markers: ["LASI", "RASI"]
+                .map(|n| lingo_body::MarkerSpec { name: n.into(), vertex: 0, offset: 0.0 })
+                .to_vec(),
+        };
+        let marker = |name: &str, x: f64| lingo_schemas::LabeledMarker {
+            name: name.into(),
+            xyz: [x, 0.0, 1000.0],
+            occluded: false,
+        };
+        let subject = |name: &str, markers| lingo_schemas::SubjectFrame {
+            name: name.into(),
+            markers,
+            segments: vec![],
+        };
+        // Bob carries one layout marker, Ann (prefixed, lower case) both: Ann is fitted.
+        let frames: Vec<ViconFrame> = (0..3)
+            .map(|k| ViconFrame {
+                frame_number: k + 1,
+                hardware_frame_number: None,
+                frame_rate_hz: 100.0,
+                timecode: None,
+                host_receive_ns: i64::from(k) * 10_000_000,
+                est_capture_ns: i64::from(k) * 10_000_000,
+                latency_s: 0.0,
+                subjects: vec![
+                    subject("Bob", vec![marker("Bob:LASI", 5000.0)]),
+                    subject("Ann", vec![marker("Ann:lasi", 100.0), marker("Ann:Rasi", 200.0)]),
+                ],
+                unlabeled_markers: vec![],
+            })
+            .collect();
+        let track = MarkerTrack::from_frames(&frames, &layout, &WorldTransform::new(None)).unwrap();
+        let xs: Vec<f64> = track.frames[0].iter().map(|p| p.unwrap()[0]).collect();
+        assert!((xs[0] - 0.1).abs() < 1e-12 && (xs[1] - 0.2).abs() < 1e-12, "Ann's, in order: {xs:?}");
     }
 
     #[test]
