@@ -218,8 +218,7 @@ pub fn validate_take(dir: &Path) -> Result<ValidationReport, TakeError> {
 
 /// Marker observations not flagged occluded, over all frames.
 fn visible_markers(frames: &[ViconFrame]) -> u64 {
-    let labeled = |f: &ViconFrame| {
-        f.subjects.iter().flat_map(|s| &s.markers).filter(|m| !m.occluded).count()
-    };
+    let labeled =
+        |f: &ViconFrame| f.subjects.iter().flat_map(|s| &s.markers).filter(|m| !m.occluded).count();
     frames.iter().map(|f| (labeled(f) + f.unlabeled_markers.len()) as u64).sum()
 }

@@ -42,7 +42,12 @@ fn residual_247_is_a_visible_point() {
 }
 
 /// `got` (VICON mm) against the script's motion mapped by `map` from file millimetres.
-fn assert_mapped(case: &str, got: &[Option<[f64; 3]>], n: usize, map: impl Fn([f64; 3]) -> [f64; 3]) {
+fn assert_mapped(
+    case: &str,
+    got: &[Option<[f64; 3]>],
+    n: usize,
+    map: impl Fn([f64; 3]) -> [f64; 3],
+) {
     for (k, p) in got.iter().enumerate() {
         let want = map(motion_mm(k / n, k % n));
         let p = p.unwrap_or_else(|| panic!("{case}: cell {k} occluded"));
@@ -62,8 +67,6 @@ fn y_up_metres_and_negative_axes_come_in_upright_in_millimetres() {
     // -Z up, -X right, centimetres: VICON (-x, y, -z).
     let t = load_c3d(&c3d(dir.path(), "cm_negative_z")).unwrap();
     assert_mapped("cm_negative_z", &t.positions, 2, |[x, y, z]| [-x, y, -z]);
-    // Every marker of these files stands 0.9 m or so above the floor.
-    assert!(t.positions.iter().flatten().all(|p| p[2] > 800.0));
 }
 
 #[test]

@@ -19,7 +19,8 @@ fn lingo() -> Command {
 fn fixtures() -> Option<tempfile::TempDir> {
     let dir = tempfile::tempdir().unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/c3d-fixtures.py");
-    let Ok(out) = Command::new("python3").arg(script).arg("--no-reference").arg(dir.path()).output()
+    let Ok(out) =
+        Command::new("python3").arg(script).arg("--no-reference").arg(dir.path()).output()
     else {
         lingo_testdata::missing("python3", "install python3");
         return None;
@@ -62,7 +63,11 @@ fn assert_markers(take: &Path, map: impl Fn([f64; 3]) -> [f64; 3]) {
             let want = map(motion_mm(f, p));
             assert!(!m.occluded);
             for a in 0..3 {
-                assert!((m.xyz[a] - want[a]).abs() < 1e-3, "frame {f} marker {p}: {:?} vs {want:?}", m.xyz);
+                assert!(
+                    (m.xyz[a] - want[a]).abs() < 1e-3,
+                    "frame {f} marker {p}: {:?} vs {want:?}",
+                    m.xyz
+                );
             }
         }
     }
@@ -141,14 +146,16 @@ fn bad_arguments_are_refused_with_a_message() {
         (vec!["--up", "x"], "--up x"),
         (vec!["--layout", "no-such-layout"], "--layout no-such-layout"),
     ] {
-        let out = lingo().args(["capture", "import"]).arg(&file).arg("--out").arg(&takes).args(&args);
+        let out =
+            lingo().args(["capture", "import"]).arg(&file).arg("--out").arg(&takes).args(&args);
         let out = out.output().unwrap();
         assert!(!out.status.success());
         assert!(text(&out).contains(needle), "{}", text(&out));
     }
     let bad = dir.path().join("notes.txt");
     std::fs::write(&bad, "x").unwrap();
-    let out = lingo().args(["capture", "import"]).arg(&bad).arg("--out").arg(&takes).output().unwrap();
+    let out =
+        lingo().args(["capture", "import"]).arg(&bad).arg("--out").arg(&takes).output().unwrap();
     assert!(!out.status.success());
     assert!(text(&out).contains("notes.txt"), "{}", text(&out));
 }

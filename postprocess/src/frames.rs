@@ -149,7 +149,8 @@ impl MarkerTrack {
                 if !subjects_seen.contains(&s.name) {
                     subjects_seen.push(s.name.clone());
                 }
-                let n = s.markers.iter().filter(|m| index.contains_key(&label_key(&m.name))).count();
+                let n =
+                    s.markers.iter().filter(|m| index.contains_key(&label_key(&m.name))).count();
                 if n > 0 && best.as_ref().is_none_or(|(b, _)| n > *b) {
                     best = Some((n, s.name.clone()));
                 }
@@ -429,7 +430,10 @@ mod tests {
             .collect();
         let track = MarkerTrack::from_frames(&frames, &layout, &WorldTransform::new(None)).unwrap();
         let xs: Vec<f64> = track.frames[0].iter().map(|p| p.unwrap()[0]).collect();
-        assert!((xs[0] - 0.1).abs() < 1e-12 && (xs[1] - 0.2).abs() < 1e-12, "Ann's, in order: {xs:?}");
+        assert!(
+            (xs[0] - 0.1).abs() < 1e-12 && (xs[1] - 0.2).abs() < 1e-12,
+            "Ann's, in order: {xs:?}"
+        );
     }
 
     #[test]

@@ -55,7 +55,12 @@ pub(crate) struct Fail<'a> {
 impl Fail<'_> {
     /// An error about `field`.
     pub(crate) fn field(&self, field: &str, message: String) -> C3dError {
-        C3dError::Field { file: self.file.to_string(), field: field.to_string(), offset: None, message }
+        C3dError::Field {
+            file: self.file.to_string(),
+            field: field.to_string(),
+            offset: None,
+            message,
+        }
     }
 
     /// An error about `field` at byte `offset`.

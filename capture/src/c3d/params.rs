@@ -54,7 +54,8 @@ impl Parameter {
     pub fn count(&self) -> Option<u32> {
         let first = *self.numbers().first()?;
         let value = if self.kind == 2 && first < 0.0 { first + 65_536.0 } else { first };
-        (value >= 0.0 && value.fract() == 0.0 && value <= f64::from(u32::MAX)).then_some(value as u32)
+        (value >= 0.0 && value.fract() == 0.0 && value <= f64::from(u32::MAX))
+            .then_some(value as u32)
     }
 
     /// The first element as a number.
