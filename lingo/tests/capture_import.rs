@@ -35,8 +35,14 @@ fn text(out: &Output) -> String {
 
 /// Runs `lingo capture import FILE --out TAKES ARGS` and returns the take directory.
 fn import(file: &Path, takes: &Path, args: &[&str]) -> PathBuf {
-    let out = lingo().args(["capture", "import"]).arg(file).arg("--out").arg(takes).args(args);
-    let out = out.output().unwrap();
+    let out = lingo()
+        .args(["capture", "import"])
+        .arg(file)
+        .arg("--out")
+        .arg(takes)
+        .args(args)
+        .output()
+        .unwrap();
     assert!(out.status.success(), "import failed: {}", text(&out));
     let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
     let line = stdout.lines().find_map(|l| l.strip_prefix("take ")).expect("no take line");
@@ -146,9 +152,14 @@ fn bad_arguments_are_refused_with_a_message() {
         (vec!["--up", "x"], "--up x"),
         (vec!["--layout", "no-such-layout"], "--layout no-such-layout"),
     ] {
-        let out =
-            lingo().args(["capture", "import"]).arg(&file).arg("--out").arg(&takes).args(&args);
-        let out = out.output().unwrap();
+        let out = lingo()
+            .args(["capture", "import"])
+            .arg(&file)
+            .arg("--out")
+            .arg(&takes)
+            .args(&args)
+            .output()
+            .unwrap();
         assert!(!out.status.success());
         assert!(text(&out).contains(needle), "{}", text(&out));
     }
