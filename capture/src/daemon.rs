@@ -2,11 +2,11 @@
 //! the control server and its 10 Hz status broadcast.
 //!
 //! [`Daemon::start`] binds the server (127.0.0.1 unless told otherwise), writes the role
-//! tokens to a 0600 file, starts the sources on their runner threads and returns; the caller
-//! reads [`Daemon::addr`] and [`Daemon::token_file`] and then awaits [`Daemon::run`], which
+//! tokens to one 0600 file per role, starts the sources on their runner threads and returns; the caller
+//! reads [`Daemon::addr`] and [`Daemon::token_dir`] and then awaits [`Daemon::run`], which
 //! lasts until the shutdown future resolves (or, with `exit_when_sources_end`, until every
 //! finite source has ended), stops the running take cleanly and reports.
-//! [`run_daemon`] does both and prints `listening ws://ADDR` and `tokens PATH` on stdout.
+//! [`run_daemon`] does both and prints `listening ws://ADDR` and `tokens DIR` on stdout.
 
 use std::collections::VecDeque;
 use std::future::Future;
@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use tokio::sync::{broadcast, watch};
 
 use crate::clock::HostClock;
-use crate::control::{ServerShared, Tokens};
+use crate::control::{ServerLimits, ServerShared, Tokens};
 use crate::hub::Hub;
 use crate::recorder::RecorderConfig;
 use crate::session::{FinishedTake, Session, SessionConfig, TakeRoute};
@@ -100,6 +100,9 @@ pub enum DaemonError {
     /// A take could not start or stop.
     #[error(transparent)]
     Session(#[from] crate::session::SessionError),
+    /// The shutdown (joining the sources, stopping the take) panicked.
+    #[error("daemon shutdown failed: {0}")]
+    Shutdown(String),
 }
 
 /// Where marker frames come from.
@@ -253,8 +256,10 @@ pub struct DaemonConfig {
     pub bind: SocketAddr,
     /// Directory of the takes.
     pub takes_dir: PathBuf,
-    /// Where the role tokens are written (0600); default `<takes_dir>/tokens.json`.
-    pub token_file: Option<PathBuf>,
+    /// The private directory (0700) of the role tokens files, `<role>.token` (0600) each;
+    /// default `<takes_dir>/tokens`. (It replaces `token_file`, one file of all three tokens:
+    /// a console machine now gets only its own role's file.)
+    pub token_dir: Option<PathBuf>,
     /// Marker source: `sim[:SCENE]`, `synthetic[:RATE]`, `replay:TAKE`, `csm:FILE`, `c3d:FILE`
     /// or `vicon:HOST`. No default (empty): the daemon refuses to start without one.
     pub markers: String,
@@ -277,6 +282,8 @@ pub struct DaemonConfig {
     pub planner: Option<PathBuf>,
     /// Recorder settings.
     pub recorder: RecorderSettings,
+    /// Control server limits: handshake deadline, connection caps (`[server]`).
+    pub server: ServerLimits,
     /// Start a take of this name at once (before the sources start, so it holds every frame).
     pub auto_take: Option<String>,
     /// Stop the take and exit once every source has ended (replays and files).
@@ -299,7 +306,7 @@ impl Default for DaemonConfig {
         DaemonConfig {
             bind: SocketAddr::from(([127, 0, 0, 1], 0)),
             takes_dir: PathBuf::from("takes"),
-            token_file: None,
+            token_dir: None,
             markers: String::new(),
             synthetic_markers: 53,
             synthetic_seconds: None,
@@ -310,6 +317,7 @@ impl Default for DaemonConfig {
             marker_layout: "synthetic".into(),
             planner: None,
             recorder: RecorderSettings::default(),
+            server: ServerLimits::default(),
             auto_take: None,
             exit_when_sources_end: false,
             reconnect_initial_ms: 100,
@@ -334,9 +342,9 @@ impl DaemonConfig {
         }
     }
 
-    /// The tokens file path (the configured one, else `<takes_dir>/tokens.json`).
+    /// The tokens directory (the configured one, else `<takes_dir>/tokens`).
     pub fn token_path(&self) -> PathBuf {
-        self.token_file.clone().unwrap_or_else(|| self.takes_dir.join("tokens.json"))
+        self.token_dir.clone().unwrap_or_else(|| self.takes_dir.join("tokens"))
     }
 }
 
@@ -418,7 +426,7 @@ struct RunningSource {
 /// A started daemon: server bound, tokens written, sources running.
 pub struct Daemon {
     addr: SocketAddr,
-    token_file: PathBuf,
+    token_dir: PathBuf,
     tokens: Tokens,
     clock: HostClock,
     session: Arc<Mutex<Session>>,
@@ -653,8 +661,8 @@ impl Daemon {
         let addr =
             listener.local_addr().map_err(|source| DaemonError::Bind { addr: cfg.bind, source })?;
         let tokens = Tokens::generate()?;
-        let token_file = cfg.token_path();
-        tokens.write_file(&token_file)?;
+        let token_dir = cfg.token_path();
+        tokens.write_dir(&token_dir)?;
 
         let marker_frame = markers.info().frame;
         let marker_units = markers.info().units;
@@ -687,6 +695,9 @@ impl Daemon {
             route.clone(),
             broadcast.clone(),
         )));
+        // Answers a crashed predecessor gave (from its take's event log), so that a console
+        // resending an unacknowledged mark does not record it twice.
+        lock(&session).recover_answered();
         if let Some(name) = &cfg.auto_take {
             lock(&session).start_take(name, crate::session::DAEMON_ORIGIN)?;
         }
@@ -759,13 +770,14 @@ impl Daemon {
             broadcast,
             clock: clock.clone(),
             clients: Default::default(),
+            limits: cfg.server.clone(),
         });
         let (stop_server, stop_rx) = watch::channel(false);
         let server = tokio::spawn(crate::control::serve(listener, shared.clone(), stop_rx));
         tracing::info!(%addr, "control server listening");
         Ok(Daemon {
             addr,
-            token_file,
+            token_dir,
             tokens,
             clock,
             session,
@@ -784,9 +796,14 @@ impl Daemon {
         self.addr
     }
 
-    /// The tokens file.
-    pub fn token_file(&self) -> &Path {
-        &self.token_file
+    /// The tokens directory (one `<role>.token` file per role).
+    pub fn token_dir(&self) -> &Path {
+        &self.token_dir
+    }
+
+    /// The tokens file of one role, the one to give that role's console.
+    pub fn token_file(&self, role: lingo_schemas::Role) -> PathBuf {
+        crate::control::auth::role_file(&self.token_dir, role)
     }
 
     /// The host clock every stream and event of this daemon is stamped on.
@@ -883,7 +900,11 @@ impl Daemon {
                 }
             }
         }
-        self.shutdown()
+        // Joining the sources and stopping the take block (joins, fsyncs): not on the runtime.
+        match tokio::task::spawn_blocking(move || self.shutdown()).await {
+            Ok(report) => report,
+            Err(e) => Err(DaemonError::Shutdown(e.to_string())),
+        }
     }
 
     fn shutdown(self) -> Result<DaemonReport, DaemonError> {
@@ -973,7 +994,7 @@ fn lock(session: &Mutex<Session>) -> std::sync::MutexGuard<'_, Session> {
     session.lock().unwrap_or_else(|p| p.into_inner())
 }
 
-/// Starts the daemon, prints `listening ws://ADDR` and `tokens PATH` (one line each, for
+/// Starts the daemon, prints `listening ws://ADDR` and `tokens DIR` (one line each, for
 /// consoles and scripts) and runs it until `shutdown` resolves.
 pub async fn run_daemon(
     cfg: DaemonConfig,
@@ -984,7 +1005,7 @@ pub async fn run_daemon(
     use std::io::Write;
     let mut out = std::io::stdout().lock();
     let _ = writeln!(out, "listening ws://{}", daemon.addr());
-    let _ = writeln!(out, "tokens {}", daemon.token_file().display());
+    let _ = writeln!(out, "tokens {}", daemon.token_dir().display());
     if let Some((take_id, dir)) = lock(&daemon.session).running_take() {
         let _ = writeln!(out, "take {take_id} {}", dir.display());
     }
@@ -1070,7 +1091,7 @@ mod tests {
         std::fs::write(&json_path, r#"{"headset": "none", "colour": 3}"#).unwrap();
         let err = DaemonConfig::load(&json_path).unwrap_err().to_string();
         assert!(err.contains("c.json") && err.contains("colour"), "{err}");
-        assert_eq!(c.token_path(), PathBuf::from("takes/tokens.json"));
+        assert_eq!(c.token_path(), PathBuf::from("takes/tokens"));
         let sim_path = dir.path().join("s.toml");
         std::fs::write(&sim_path, "markers = \"sim\"\n[sim]\nnoise_mm = 2.5\n").unwrap();
         let s = DaemonConfig::load(&sim_path).unwrap();

@@ -7,7 +7,6 @@
 //! channel given at construction. Frames reach the running take's recorder through a
 //! [`TakeRoute`], which the daemon's source sinks share.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -21,6 +20,9 @@ use lingo_schemas::{
 use tokio::sync::broadcast;
 
 use crate::clock::HostClock;
+use crate::control::dedupe::{
+    Answered, AnsweredTable, check_client_id, console_origin, recover_answered,
+};
 use crate::hub::{Hub, RecordSink};
 use crate::recorder::{Recorder, RecorderConfig, RecorderHandle};
 use crate::source::runner::SourceOutput;
@@ -40,6 +42,9 @@ pub enum SessionError {
     /// No take runs.
     #[error("no take is running")]
     NoTake,
+    /// Another take's start is under way.
+    #[error("a take is starting; wait for it")]
+    TakeStarting,
     /// The take directory could not be made.
     #[error("creating take directory {dir}: {source}")]
     Io {
@@ -214,11 +219,140 @@ struct ActiveTake {
     handle: RecorderHandle,
 }
 
-/// The answer remembered for a (client, message id), replayed to a resend.
+/// An `ack` of message `id` with what it did.
+fn ack(id: u64, duplicate: bool, answered: &Answered) -> ServerMessage {
+    ServerMessage::Ack {
+        id,
+        duplicate,
+        event_id: answered.event_id,
+        take_id: answered.take_id.clone(),
+    }
+}
+
+/// Who sent a message whose handling waits on a [`TakeJob`].
 #[derive(Debug, Clone)]
-struct Answered {
-    event_id: Option<u64>,
-    take_id: Option<String>,
+struct Sender {
+    role: Role,
+    client: String,
+    id: u64,
+}
+
+/// What [`Session::dispatch`] made of a message: the reply, or blocking work first.
+pub enum Handled {
+    /// Send this reply.
+    Reply(ServerMessage),
+    /// Run this job (off the async runtime, without the session lock), then
+    /// [`Session::complete`] it for the reply.
+    Blocking(TakeJob),
+}
+
+/// A take's start or stop, the part that blocks: directories, files, fsyncs, the writer's
+/// join.
+pub struct TakeJob {
+    sender: Sender,
+    work: TakeWork,
+}
+
+enum TakeWork {
+    Start(StartingTake),
+    Stop(StoppingTake),
+}
+
+/// A [`TakeJob`] that ran, for [`Session::complete`].
+pub struct JobDone {
+    sender: Sender,
+    outcome: JobOutcome,
+}
+
+enum JobOutcome {
+    Started(Result<OpenedTake, SessionError>),
+    Stopped(Result<FinishedTake, SessionError>),
+}
+
+impl TakeJob {
+    /// Does the blocking work (needs no session).
+    pub fn run(self) -> JobDone {
+        let outcome = match self.work {
+            TakeWork::Start(t) => JobOutcome::Started(t.open()),
+            TakeWork::Stop(t) => JobOutcome::Stopped(t.finish()),
+        };
+        JobDone { sender: self.sender, outcome }
+    }
+}
+
+/// A take being started: what its directory and recorder are made from.
+struct StartingTake {
+    cfg: SessionConfig,
+    clock: HostClock,
+    name: String,
+    origin: String,
+}
+
+/// A take whose directory and recorder exist, not yet attached to the session.
+struct OpenedTake {
+    take_id: String,
+    name: String,
+    dir: PathBuf,
+    origin: String,
+    recorder: Recorder,
+    handle: RecorderHandle,
+}
+
+impl StartingTake {
+    /// Makes the take's directory, manifest and recorder.
+    fn open(self) -> Result<OpenedTake, SessionError> {
+        let cfg = &self.cfg;
+        let take_id = next_take_id(&cfg.takes_dir, unix_now_ns(), &self.name);
+        let dir = cfg.takes_dir.join(&take_id);
+        std::fs::create_dir_all(&dir)
+            .map_err(|source| SessionError::Io { dir: dir.display().to_string(), source })?;
+        let mut sources = cfg.sources.clone();
+        sources.push(SourceInfo {
+            name: "consoles".into(),
+            kind: SourceKind::Console,
+            frame: "none".into(),
+            units: "none".into(),
+            nominal_rate_hz: None,
+        });
+        let manifest = TakeManifest {
+            schema_version: SCHEMA_VERSION.to_string(),
+            take_id: take_id.clone(),
+            scene_id: cfg.scene_id.clone(),
+            actor: ActorInfo { id: cfg.actor_id.clone(), height_m: None, notes: None },
+            marker_layout: cfg.marker_layout.clone(),
+            sources,
+            calibration: None,
+            planner_seed: cfg.planner_seed,
+            start_unix_ns: unix_now_ns(),
+            stop_unix_ns: None,
+            software_version: format!("lingo {}", env!("CARGO_PKG_VERSION")),
+            segments: Vec::new(),
+        };
+        let (recorder, handle) =
+            Recorder::start(&dir, manifest, cfg.recorder.clone(), self.clock.clone()).map_err(
+                |e| SessionError::Recorder { take_id: take_id.clone(), message: e.to_string() },
+            )?;
+        Ok(OpenedTake { take_id, name: self.name, dir, origin: self.origin, recorder, handle })
+    }
+}
+
+/// A take detached from the session whose recorder still has to finish.
+struct StoppingTake {
+    take_id: String,
+    dir: PathBuf,
+    recorder: Recorder,
+}
+
+impl StoppingTake {
+    /// The recorder's final flush, its join and the manifest with the stop time.
+    fn finish(self) -> Result<FinishedTake, SessionError> {
+        self.recorder.stop(unix_now_ns()).map_err(|e| SessionError::Recorder {
+            take_id: self.take_id.clone(),
+            message: e.to_string(),
+        })?;
+        tracing::info!(take_id = self.take_id, "take stopped");
+        Ok(FinishedTake { take_id: self.take_id, dir: self.dir })
+    }
 }
 
 /// The state of one capture session.
@@ -228,7 +362,9 @@ pub struct Session {
     planner: Box<dyn Planner>,
     current: Option<Instruction>,
     take: Option<ActiveTake>,
-    answered: HashMap<(String, u64), Answered>,
+    /// A take's start is under way (its job runs without the session).
+    starting: bool,
+    answered: AnsweredTable,
     route: TakeRoute,
     broadcast: broadcast::Sender<ServerMessage>,
     finished: Vec<FinishedTake>,
@@ -253,7 +389,8 @@ impl Session {
             planner,
             current: None,
             take: None,
-            answered: HashMap::new(),
+            starting: false,
+            answered: AnsweredTable::default(),
             route,
             broadcast,
             finished: Vec::new(),
@@ -341,46 +478,39 @@ impl Session {
     /// Starts a take named `name`: a new directory `<takes>/<date>-<seq>-<name>`, its
     /// recorder, a `take_start` event (and `instruction_shown` for the instruction on display).
     pub fn start_take(&mut self, name: &str, origin: &str) -> Result<String, SessionError> {
+        let starting = self.begin_start(name, origin)?;
+        self.finish_start(starting.open())
+    }
+
+    /// The part of a take's start that needs the session: none may run or be starting.
+    fn begin_start(&mut self, name: &str, origin: &str) -> Result<StartingTake, SessionError> {
         if let Some(t) = &self.take {
             return Err(SessionError::TakeRunning(t.take_id.clone()));
         }
-        let take_id = next_take_id(&self.cfg.takes_dir, unix_now_ns(), name);
-        let dir = self.cfg.takes_dir.join(&take_id);
-        std::fs::create_dir_all(&dir)
-            .map_err(|source| SessionError::Io { dir: dir.display().to_string(), source })?;
-        let mut sources = self.cfg.sources.clone();
-        sources.push(SourceInfo {
-            name: "consoles".into(),
-            kind: SourceKind::Console,
-            frame: "none".into(),
-            units: "none".into(),
-            nominal_rate_hz: None,
-        });
-        let manifest = TakeManifest {
-            schema_version: SCHEMA_VERSION.to_string(),
-            take_id: take_id.clone(),
-            scene_id: self.cfg.scene_id.clone(),
-            actor: ActorInfo { id: self.cfg.actor_id.clone(), height_m: None, notes: None },
-            marker_layout: self.cfg.marker_layout.clone(),
-            sources,
-            calibration: None,
-            planner_seed: self.cfg.planner_seed,
-            start_unix_ns: unix_now_ns(),
-            stop_unix_ns: None,
-            software_version: format!("lingo {}", env!("CARGO_PKG_VERSION")),
-            segments: Vec::new(),
-        };
-        let (recorder, handle) =
-            Recorder::start(&dir, manifest, self.cfg.recorder.clone(), self.clock.clone())
-                .map_err(|e| SessionError::Recorder {
-                    take_id: take_id.clone(),
-                    message: e.to_string(),
-                })?;
+        if self.starting {
+            return Err(SessionError::TakeStarting);
+        }
+        self.starting = true;
+        Ok(StartingTake {
+            cfg: self.cfg.clone(),
+            clock: self.clock.clone(),
+            name: name.to_string(),
+            origin: origin.to_string(),
+        })
+    }
+
+    /// Attaches a take whose directory and recorder [`StartingTake::open`] made.
+    fn finish_start(
+        &mut self,
+        opened: Result<OpenedTake, SessionError>,
+    ) -> Result<String, SessionError> {
+        self.starting = false;
+        let OpenedTake { take_id, name, dir, origin, recorder, handle } = opened?;
         let started_host_ns = self.clock.now_ns();
         self.route.set(Some(handle.clone()));
         self.take = Some(ActiveTake {
             take_id: take_id.clone(),
-            name: name.to_string(),
+            name: name.clone(),
             dir,
             started_host_ns,
             recorder,
@@ -389,8 +519,8 @@ impl Session {
         tracing::info!(take_id, "take started");
         let start = self.event(
             started_host_ns,
-            origin,
-            EventKind::TakeStart { take_id: take_id.clone(), name: name.to_string() },
+            &origin,
+            EventKind::TakeStart { take_id: take_id.clone(), name },
         );
         self.record(start);
         if let Some(instr) = self.current.clone() {
@@ -404,6 +534,13 @@ impl Session {
     /// Stops the running take: a `take_stop` event, then the recorder's final flush and the
     /// manifest with the stop time.
     pub fn stop_take(&mut self, origin: &str) -> Result<FinishedTake, SessionError> {
+        let stopping = self.begin_stop(origin)?;
+        self.finish_stop(stopping.finish())
+    }
+
+    /// The part of a take's stop that needs the session: the `take_stop` event, and the take
+    /// detached from the sources.
+    fn begin_stop(&mut self, origin: &str) -> Result<StoppingTake, SessionError> {
         let Some(t) = self.take.take() else {
             return Err(SessionError::NoTake);
         };
@@ -415,14 +552,21 @@ impl Session {
         self.record(stop);
         self.route.set(None);
         drop(t.handle);
-        t.recorder.stop(unix_now_ns()).map_err(|e| SessionError::Recorder {
-            take_id: t.take_id.clone(),
-            message: e.to_string(),
-        })?;
-        tracing::info!(take_id = t.take_id, "take stopped");
-        let done = FinishedTake { take_id: t.take_id, dir: t.dir };
+        Ok(StoppingTake { take_id: t.take_id, dir: t.dir, recorder: t.recorder })
+    }
+
+    fn finish_stop(
+        &mut self,
+        stopped: Result<FinishedTake, SessionError>,
+    ) -> Result<FinishedTake, SessionError> {
+        let done = stopped?;
         self.finished.push(done.clone());
         Ok(done)
+    }
+
+    /// The running take's writer pause switch (tests and drills: a stalled disk).
+    pub fn writer_pause(&self) -> Option<crate::recorder::WriterPause> {
+        self.take.as_ref().map(|t| t.recorder.pause_hook())
     }
 
     /// Shows the planner's next instruction (recording `instruction_advanced` by `origin` and
@@ -445,24 +589,38 @@ impl Session {
     }
 
     /// Acts on one accepted console message received at `host_ns` from a client of `role`,
-    /// and returns the reply for the sender (an `ack` or an `error`).
+    /// and returns the reply for the sender (an `ack` or an `error`). A take's start or stop
+    /// runs here, on the caller's thread; the control server uses [`Session::dispatch`] to run
+    /// it off the async runtime and without the session's lock.
     pub fn handle(&mut self, role: Role, msg: ClientMessage, host_ns: i64) -> ServerMessage {
-        let key = (msg.client.clone(), msg.id);
-        if let Some(prev) = self.answered.get(&key) {
-            return ServerMessage::Ack {
-                id: msg.id,
-                duplicate: true,
-                event_id: prev.event_id,
-                take_id: prev.take_id.clone(),
-            };
+        match self.dispatch(role, msg, host_ns) {
+            Handled::Reply(reply) => reply,
+            Handled::Blocking(job) => {
+                let done = job.run();
+                self.complete(done)
+            }
         }
-        let error =
-            |code, message: String| ServerMessage::Error { id: Some(msg.id), code, message };
+    }
+
+    /// Like [`Session::handle`], but a take's start or stop comes back as a [`TakeJob`] to be
+    /// run (blocking: directories, files, fsyncs, the writer's join) without the session, and
+    /// then given to [`Session::complete`] for the reply.
+    pub fn dispatch(&mut self, role: Role, msg: ClientMessage, host_ns: i64) -> Handled {
+        let error = |code, message: String| {
+            Handled::Reply(ServerMessage::Error { id: Some(msg.id), code, message })
+        };
         if !role.may_send(&msg.body) {
             return error(
                 ErrorCode::Forbidden,
                 format!("role {} may not send {}", role.as_str(), msg.body.type_name()),
             );
+        }
+        if let Err(why) = check_client_id(&msg.client) {
+            return error(ErrorCode::BadRequest, why);
+        }
+        let now = std::time::Instant::now();
+        if let Some(prev) = self.answered.get(role, &msg.client, msg.id, now) {
+            return Handled::Reply(ack(msg.id, true, prev));
         }
         if msg.body.needs_take() && self.take.is_none() {
             return error(
@@ -470,9 +628,10 @@ impl Session {
                 format!("{} needs a running take; none runs", msg.body.type_name()),
             );
         }
-        let origin = role.as_str();
+        let origin = console_origin(role, &msg.client, msg.id);
+        let sender = Sender { role, client: msg.client.clone(), id: msg.id };
         let answered = match msg.body {
-            ClientBody::Ping => Answered { event_id: None, take_id: None },
+            ClientBody::Ping => return Handled::Reply(ack(msg.id, false, &Answered::default())),
             ClientBody::StartTake { name } => {
                 if name.trim().is_empty() {
                     return error(
@@ -480,39 +639,80 @@ impl Session {
                         "start_take needs a non-empty name".into(),
                     );
                 }
-                match self.start_take(&name, origin) {
-                    Ok(id) => Answered { event_id: None, take_id: Some(id) },
-                    Err(e) => return error(ErrorCode::BadRequest, e.to_string()),
-                }
+                return match self.begin_start(&name, &origin) {
+                    Ok(t) => Handled::Blocking(TakeJob { sender, work: TakeWork::Start(t) }),
+                    Err(e) => error(ErrorCode::BadRequest, e.to_string()),
+                };
             }
-            ClientBody::StopTake => match self.stop_take(origin) {
-                Ok(done) => Answered { event_id: None, take_id: Some(done.take_id) },
-                Err(e) => return error(ErrorCode::BadRequest, e.to_string()),
-            },
+            ClientBody::StopTake => {
+                return match self.begin_stop(&origin) {
+                    Ok(t) => Handled::Blocking(TakeJob { sender, work: TakeWork::Stop(t) }),
+                    Err(e) => error(ErrorCode::BadRequest, e.to_string()),
+                };
+            }
             ClientBody::Advance => {
-                Answered { event_id: self.advance(host_ns, origin), take_id: None }
+                Answered { event_id: self.advance(host_ns, &origin), take_id: None }
             }
             ClientBody::LocomotionHint { direction } => {
-                self.record_client(host_ns, origin, EventKind::LocomotionHint { direction })
+                self.record_client(host_ns, &origin, EventKind::LocomotionHint { direction })
             }
             ClientBody::Grasp { hand, object_id } => {
-                self.record_client(host_ns, origin, EventKind::Grasp { hand, object_id })
+                self.record_client(host_ns, &origin, EventKind::Grasp { hand, object_id })
             }
             ClientBody::Release { hand, object_id } => {
-                self.record_client(host_ns, origin, EventKind::Release { hand, object_id })
+                self.record_client(host_ns, &origin, EventKind::Release { hand, object_id })
             }
             ClientBody::Correction { of, action } => {
-                self.record_client(host_ns, origin, EventKind::Correction { corrects: of, action })
+                self.record_client(host_ns, &origin, EventKind::Correction { corrects: of, action })
             }
         };
-        let reply = ServerMessage::Ack {
-            id: msg.id,
-            duplicate: false,
-            event_id: answered.event_id,
-            take_id: answered.take_id.clone(),
+        let reply = ack(msg.id, false, &answered);
+        self.answered.insert(role, &sender.client, msg.id, answered, now);
+        Handled::Reply(reply)
+    }
+
+    /// The reply to a [`TakeJob`] that ran, with the take attached (start) or listed as
+    /// finished (stop); a successful one is remembered for resends.
+    pub fn complete(&mut self, done: JobDone) -> ServerMessage {
+        let JobDone { sender, outcome } = done;
+        let answered = match outcome {
+            JobOutcome::Started(opened) => {
+                self.finish_start(opened).map(|id| Answered { event_id: None, take_id: Some(id) })
+            }
+            JobOutcome::Stopped(stopped) => self
+                .finish_stop(stopped)
+                .map(|d| Answered { event_id: None, take_id: Some(d.take_id) }),
         };
-        self.answered.insert(key, answered);
-        reply
+        match answered {
+            Ok(answered) => {
+                let reply = ack(sender.id, false, &answered);
+                let now = std::time::Instant::now();
+                self.answered.insert(sender.role, &sender.client, sender.id, answered, now);
+                reply
+            }
+            Err(e) => ServerMessage::Error {
+                id: Some(sender.id),
+                code: ErrorCode::BadRequest,
+                message: e.to_string(),
+            },
+        }
+    }
+
+    /// A [`TakeJob`] whose thread panicked: a start no longer holds the session's place.
+    pub fn job_lost(&mut self) {
+        self.starting = false;
+    }
+
+    /// Refills the table of answered messages from the newest take's event log under the
+    /// takes directory (after a daemon restart); returns how many it recovered.
+    pub fn recover_answered(&mut self) -> usize {
+        let takes = self.cfg.takes_dir.clone();
+        recover_answered(&takes, &mut self.answered, std::time::Instant::now())
+    }
+
+    /// Answered messages remembered now.
+    pub fn answered_len(&self) -> usize {
+        self.answered.len()
     }
 
     fn record_client(&mut self, host_ns: i64, origin: &str, kind: EventKind) -> Answered {

@@ -8,6 +8,7 @@ use std::time::Duration;
 
 use futures_util::{SinkExt, StreamExt};
 use lingo_capture::control::Tokens;
+use lingo_capture::control::dedupe::origin_role;
 use lingo_capture::daemon::{Daemon, DaemonConfig, DaemonReport};
 use lingo_capture::take::TakeReader;
 use lingo_schemas::control::MAX_CLIENT_MESSAGE_BYTES;
@@ -63,7 +64,7 @@ async fn start(takes: &Path) -> Running {
     };
     let daemon = Daemon::start(cfg).await.unwrap();
     let addr = daemon.addr();
-    let tokens = Tokens::read_file(daemon.token_file()).unwrap();
+    let tokens = Tokens::read_dir(daemon.token_dir()).unwrap();
     assert_eq!(&tokens, daemon.tokens());
     let (stop, rx) = oneshot::channel::<()>();
     let task = tokio::spawn(async move {
@@ -247,11 +248,14 @@ async fn ctl_acceptance_1_three_roles_record_a_complete_take() {
     ];
     let start = events.iter().find(|e| e.kind.name() == "take_start").unwrap();
     let stop = events.iter().find(|e| e.kind.name() == "take_stop").unwrap();
-    assert_eq!((start.origin.as_str(), stop.origin.as_str()), ("controller", "controller"));
+    assert_eq!(
+        (origin_role(&start.origin), origin_role(&stop.origin)),
+        ("controller", "controller")
+    );
     let mut last_ns = start.host_ns;
     for (id, origin, kind) in expect {
         let e = find(id);
-        assert_eq!((e.origin.as_str(), e.kind.name()), (origin, kind), "{e:?}");
+        assert_eq!((origin_role(&e.origin), e.kind.name()), (origin, kind), "{e:?}");
         assert!(e.host_ns >= last_ns && e.host_ns <= stop.host_ns, "{e:?} out of order");
         last_ns = e.host_ns;
     }

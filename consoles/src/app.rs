@@ -37,7 +37,7 @@ pub struct LaunchOptions {
     pub role: Role,
     /// Server URL, `ws://HOST:PORT`.
     pub url: String,
-    /// The daemon's tokens file.
+    /// This role's tokens file (`<role>.token`) or the daemon's tokens directory.
     pub token_file: PathBuf,
     /// Scene: a built-in name or a `.glb`/`.gltf`/`.obj`/`.spec.json` path.
     pub scene: Option<String>,

@@ -29,8 +29,9 @@ use tokio_tungstenite::tungstenite::http::HeaderValue;
 /// Where the client finds its token.
 #[derive(Debug, Clone)]
 pub enum TokenSource {
-    /// The daemon's tokens file (`{"actor": .., "controller": .., "assistant": ..}`), read
-    /// again before every connection attempt, so a restarted daemon's new tokens are picked up.
+    /// This role's tokens file (`<role>.token`, `{"role": .., "token": ..}`) or the daemon's
+    /// tokens directory (only `<role>.token` in it is read), read again before every
+    /// connection attempt, so a restarted daemon's new tokens are picked up.
     File(PathBuf),
     /// A token given directly (tests).
     Literal(String),
@@ -247,21 +248,41 @@ fn set_state(shared: &Mutex<Shared>, state: Connection) {
     notify(shared);
 }
 
-/// The token to present, or why there is none.
+/// The token to present, or why there is none. A file is this role's tokens file
+/// (`{"role", "token"}`, which must name this role), a directory is the daemon's tokens
+/// directory (only `<role>.token` is read), and a combined `{actor, controller, assistant}`
+/// file of an older daemon gives its entry for this role.
 fn read_token(source: &TokenSource, role: Role) -> Result<String, String> {
     match source {
         TokenSource::Literal(t) => Ok(t.clone()),
         TokenSource::File(path) => {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| format!("cannot read tokens file {}: {e}", path.display()))?;
+            let file = if path.is_dir() {
+                path.join(format!("{}.token", role.as_str()))
+            } else {
+                path.clone()
+            };
+            let text = std::fs::read_to_string(&file)
+                .map_err(|e| format!("cannot read tokens file {}: {e}", file.display()))?;
             let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
                 format!(
-                    "tokens file {} is not JSON ({e}); expected the daemon's tokens.json",
-                    path.display()
+                    "tokens file {} is not JSON ({e}); expected the daemon's {}.token",
+                    file.display(),
+                    role.as_str()
                 )
             })?;
+            if let (Some(r), Some(t)) = (value.get("role"), value.get("token")) {
+                return match (r.as_str(), t.as_str()) {
+                    (Some(r), Some(t)) if r == role.as_str() => Ok(t.to_string()),
+                    (Some(r), _) => Err(format!(
+                        "tokens file {} is the {r}'s, not the {}'s",
+                        file.display(),
+                        role.as_str()
+                    )),
+                    _ => Err(format!("tokens file {} has no token", file.display())),
+                };
+            }
             value.get(role.as_str()).and_then(|v| v.as_str()).map(str::to_string).ok_or_else(|| {
-                format!("tokens file {} has no '{}' token", path.display(), role.as_str())
+                format!("tokens file {} has no '{}' token", file.display(), role.as_str())
             })
         }
     }
@@ -345,9 +366,10 @@ async fn connect_and_serve(
             return Err(if resp.status().as_u16() == 401 {
                 Connection::Refused {
                     reason: format!(
-                        "the daemon refused the {} token ({}): check --token-file points at this daemon's tokens.json",
+                        "the daemon refused the {} token ({}): check --token-file points at this daemon's {}.token",
                         cfg.role.as_str(),
                         if body.is_empty() { "no reason given".into() } else { body },
+                        cfg.role.as_str(),
                     ),
                 }
             } else {
@@ -455,6 +477,17 @@ mod tests {
     #[test]
     fn tokens_file_gives_the_role_token_or_a_clear_reason() {
         let dir = tempfile::tempdir().unwrap();
+        // A role file, and the directory holding it.
+        let role_file = dir.path().join("controller.token");
+        std::fs::write(&role_file, r#"{"role":"controller","token":"c2"}"#).unwrap();
+        let src = TokenSource::File(role_file.clone());
+        assert_eq!(read_token(&src, Role::Controller).unwrap(), "c2");
+        let err = read_token(&src, Role::Assistant).unwrap_err();
+        assert!(err.contains("controller's, not the assistant's"), "{err}");
+        let in_dir = TokenSource::File(dir.path().to_path_buf());
+        assert_eq!(read_token(&in_dir, Role::Controller).unwrap(), "c2");
+        assert!(read_token(&in_dir, Role::Actor).unwrap_err().contains("actor.token"));
+        // A combined file of an older daemon.
         let path = dir.path().join("tokens.json");
         std::fs::write(&path, r#"{"actor":"a1","controller":"c2","assistant":"s3"}"#).unwrap();
         let src = TokenSource::File(path.clone());

@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 use egui::Key;
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
+use lingo_capture::control::dedupe::origin_role;
 use lingo_capture::daemon::{Daemon, DaemonConfig, DaemonReport};
 use lingo_capture::take::TakeReader;
 use lingo_consoles::client::{Client, ClientConfig, TokenSource};
@@ -84,7 +85,7 @@ impl Running {
                 Err(e) => panic!("daemon start: {e}"),
             }
         };
-        let (addr, token_file) = (daemon.addr(), daemon.token_file().to_path_buf());
+        let (addr, token_file) = (daemon.addr(), daemon.token_dir().to_path_buf());
         let (stop, rx) = tokio::sync::oneshot::channel::<()>();
         let task = rt.spawn(async move {
             daemon
@@ -259,7 +260,7 @@ fn three_consoles_run_a_take_end_to_end() {
     let start = kinds(&events, "take_start");
     assert_eq!(start.len(), 1);
     assert!(matches!(&start[0].kind, EventKind::TakeStart { name, .. } if name == "e2e"));
-    assert_eq!(start[0].origin, "controller");
+    assert_eq!(origin_role(&start[0].origin), "controller");
     let advanced: Vec<String> = kinds(&events, "instruction_advanced")
         .into_iter()
         .map(|e| match e.kind {
@@ -280,7 +281,7 @@ fn three_consoles_run_a_take_end_to_end() {
     let releases = kinds(&events, "release");
     assert_eq!((grasps.len(), releases.len()), (1, 1));
     assert_eq!(grasps[0].kind, EventKind::Grasp { hand: Hand::Left, object_id: object.clone() });
-    assert_eq!(grasps[0].origin, "assistant");
+    assert_eq!(origin_role(&grasps[0].origin), "assistant");
     assert_eq!(releases[0].kind, EventKind::Release { hand: Hand::Left, object_id: object });
     // The undo is a correction naming the release, which stays recorded.
     let corrections = kinds(&events, "correction");
@@ -449,7 +450,7 @@ fn a_wrong_token_is_shown_in_words_and_the_console_keeps_running() {
     asst.step();
 
     // The token of another role: the console says which it got.
-    let tokens = lingo_capture::control::Tokens::read_file(&d.token_file).unwrap();
+    let tokens = lingo_capture::control::Tokens::read_dir(&d.token_file).unwrap();
     let mut actor = console(config(&d.url(), TokenSource::Literal(tokens.controller), Role::Actor));
     wait_until(&mut [&mut actor], "role mismatch shown", |h| {
         h.query_by_label_contains("the controller token; this is the actor console").is_some()

@@ -17,9 +17,10 @@ pub enum CaptureCommand {
     /// Run the capture daemon: sources -> crash-safe take recorder, plus the WebSocket control
     /// server for the actor, controller and assistant consoles.
     ///
-    /// On start it prints `listening ws://ADDR` and `tokens PATH` (one line each). PATH is a
-    /// 0600 JSON file {actor, controller, assistant} with one fresh random token per role;
-    /// consoles send theirs as `Authorization: Bearer TOKEN` (or `?token=TOKEN`). The
+    /// On start it prints `listening ws://ADDR` and `tokens DIR` (one line each). DIR is a
+    /// private (0700) directory with one 0600 file per role, ROLE.token = {role, token}, each
+    /// holding one fresh random token: give each console machine only its own role's file.
+    /// Consoles send theirs as `Authorization: Bearer TOKEN` (or `?token=TOKEN`). The
     /// controller starts and stops takes (`start_take{name}` makes takes/<date>-<seq>-<name>/),
     /// advances instructions and sends locomotion hints; the assistant marks grasp/release;
     /// the actor receives. Status goes to every console at 10 Hz. Ctrl-C (or SIGTERM) stops
@@ -97,8 +98,9 @@ pub struct CalibrateArgs {
 #[derive(Debug, Args)]
 pub struct ServeArgs {
     /// Config file, TOML (or JSON if it ends in .json), with the keys of the flags below
-    /// (bind, takes_dir, token_file, markers, headset, scene_id, planner, auto_take,
-    /// [recorder] flush_interval_ms, segment_max_bytes, segment_max_age_s, queue_capacity).
+    /// (bind, takes_dir, token_dir, markers, headset, scene_id, planner, auto_take,
+    /// [recorder] flush_interval_ms, segment_max_bytes, segment_max_age_s, queue_capacity,
+    /// [server] handshake_timeout_ms, max_connections, max_handshaking, max_per_role).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Address of the control server [default: 127.0.0.1:0, a free port; the chosen one is
@@ -108,9 +110,10 @@ pub struct ServeArgs {
     /// Directory of the takes [default: takes].
     #[arg(long, value_name = "DIR")]
     pub takes: Option<PathBuf>,
-    /// Where to write the role tokens (mode 0600) [default: TAKES/tokens.json].
-    #[arg(long, value_name = "FILE")]
-    pub token_file: Option<PathBuf>,
+    /// Private directory (0700) for the role tokens, one ROLE.token file (0600) per role
+    /// [default: TAKES/tokens]. (Replaces --token-file, one file of every role's token.)
+    #[arg(long, value_name = "DIR")]
+    pub token_dir: Option<PathBuf>,
     /// Marker source: sim[:SCENE] (a simulated actor performing a seeded plan; length from
     /// --synthetic-seconds) | synthetic[:RATE_HZ] | replay:TAKE_DIR | csm:FILE | c3d:FILE |
     /// vicon:HOST[:PORT][?mode=pull] (a VICON DataStream server, port 801, ServerPush; needs a
@@ -245,8 +248,8 @@ fn serve_config(args: ServeArgs) -> anyhow::Result<DaemonConfig> {
     if let Some(v) = args.takes {
         cfg.takes_dir = v;
     }
-    if let Some(v) = args.token_file {
-        cfg.token_file = Some(v);
+    if let Some(v) = args.token_dir {
+        cfg.token_dir = Some(v);
     }
     if let Some(v) = args.markers {
         cfg.markers = v;
@@ -396,7 +399,7 @@ fn replay(args: ReplayArgs) -> anyhow::Result<()> {
         .prefix("lingo-replay-")
         .tempdir()
         .context("creating a private directory for the replay's tokens")?;
-    let token_file = token_dir.path().join("tokens.json");
+    let tokens = token_dir.path().join("tokens");
     let out = match args.out {
         Some(o) => o,
         None => args
@@ -409,7 +412,7 @@ fn replay(args: ReplayArgs) -> anyhow::Result<()> {
     let cfg = DaemonConfig {
         bind: args.bind,
         // Beside, not over, the tokens of a daemon serving the same takes directory.
-        token_file: Some(token_file.clone()),
+        token_dir: Some(tokens),
         takes_dir: out,
         markers: format!("replay:{take}"),
         headset: if has_headset { format!("replay:{take}") } else { "none".into() },

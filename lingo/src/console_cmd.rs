@@ -22,7 +22,7 @@ pub struct ConsoleArgs {
 enum ConsoleCmd {
     /// The actor's console: the instruction in large text, the next step, progress and, for
     /// walks, a mini-map with the goal. Example:
-    /// `lingo console actor --connect ws://127.0.0.1:7000 --token-file takes/tokens.json`
+    /// `lingo console actor --connect ws://127.0.0.1:7000 --token-file takes/tokens/actor.token`
     Actor(ConnectArgs),
     /// The controller's console: takes (F5 start, F8 stop), next instruction (N), locomotion
     /// hints (arrow keys, Q/E turn, X stop), live status, alerts and the top-down view.
@@ -43,15 +43,19 @@ struct ConnectArgs {
     /// The daemon's control server, as `lingo capture serve` prints it (`listening ws://…`).
     #[arg(long, value_name = "ws://HOST:PORT")]
     connect: String,
-    /// The daemon's tokens file (0600 JSON, `tokens PATH` in the daemon's output; default
-    /// `<takes_dir>/tokens.json`). Read again on every reconnect.
+    /// This role's tokens file, `ROLE.token` in the daemon's tokens directory (`tokens DIR` in
+    /// its output; default `<takes_dir>/tokens`), or that directory (only `ROLE.token` is
+    /// read). A combined tokens.json of an older daemon still works (only this role's entry
+    /// is read). Read again on every reconnect.
     #[arg(long, value_name = "FILE")]
     token_file: PathBuf,
     /// Scene for the map and the assistant's objects: a built-in room (`living_room`) or a
     /// `.glb`/`.obj`/`.spec.json` path. Without it the map shows only the actor.
     #[arg(long, value_name = "SCENE")]
     scene: Option<String>,
-    /// Stable client id (default `<role>-<random>`); keep it to resume a console's ids.
+    /// Client id (default `<role>-<random>`, fresh each start). Message ids restart at 1 with
+    /// every console start, so reusing an id makes the daemon take new messages for resends
+    /// of answered ones (it remembers answers for hours, and across its restarts).
     #[arg(long)]
     client_id: Option<String>,
     /// Window size in points, `WxH`.
@@ -147,13 +151,16 @@ pub fn run_session(a: &SessionArgs) -> Result<()> {
         let daemon = Daemon::start(cfg).await?;
         let url = format!("ws://{}", daemon.addr());
         println!("listening {url}");
-        println!("tokens {}", daemon.token_file().display());
+        println!("tokens {}", daemon.token_dir().display());
         let mut children = Vec::new();
         for role in Role::ALL {
             let child = std::process::Command::new(&exe)
                 .args(["console", role.as_str(), "--connect", &url, "--token-file"])
-                .arg(daemon.token_file())
-                .args(["--scene", &a.scene, "--client-id", role.as_str()])
+                .arg(daemon.token_file(role))
+                // Each console's own random client id: message ids restart at 1 with every
+                // console, and a fixed id would match answers the daemon recovered from the
+                // last take's log (a new start_take taken for a resend).
+                .args(["--scene", &a.scene])
                 .spawn()
                 .with_context(|| format!("starting the {} console", role.as_str()))?;
             println!("started the {} console (pid {})", role.as_str(), child.id());

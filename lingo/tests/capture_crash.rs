@@ -75,7 +75,7 @@ async fn capture_crash_sigkill_then_repair_loses_at_most_the_flush_window() {
     }
     let (addr, token_file) = (addr.unwrap(), token_file.unwrap());
     assert!(addr.starts_with("ws://127.0.0.1:"), "{addr}");
-    let tokens = Tokens::read_file(&token_file).unwrap();
+    let tokens = Tokens::read_dir(&token_file).unwrap();
 
     let mut req = addr.as_str().into_client_request().unwrap();
     req.headers_mut().insert(

@@ -27,7 +27,9 @@ pub struct SessionEvent {
     pub id: u64,
     /// Host monotonic clock when the daemon accepted the event, ns.
     pub host_ns: i64,
-    /// Who produced it: a console role (`controller`, `assistant`, `actor`) or a source/daemon.
+    /// Who produced it: for a console message `ROLE/CLIENT/ID` (the sender's role, e.g.
+    /// `assistant`, its client id and the message id, so that a restarted daemon can answer a
+    /// resend from the log), else a source's name, `daemon`, `recorder` or `calibration`.
     pub origin: String,
     /// What happened (flattened in JSON: `{"id":..,"kind":"grasp","hand":"left",..}`).
     #[serde(flatten)]

@@ -9,6 +9,7 @@
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
+use std::time::Instant;
 
 use futures_util::{SinkExt, StreamExt};
 use lingo_schemas::control::{MAX_CLIENT_MESSAGE_BYTES, ProtocolError, parse_client_message};
@@ -22,8 +23,11 @@ use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
 
 use crate::clock::HostClock;
 use crate::control::auth::{Tokens, presented_token};
+use crate::control::limits::{
+    AcceptBackoff, Admitted, ServerLimits, Slots, connection_budget, open_fds, soft_fd_limit,
+};
 use crate::control::oversize::{OversizeGuard, OversizeLog};
-use crate::session::Session;
+use crate::session::{Handled, Session};
 
 /// Largest message the WebSocket layer is given; larger than [`MAX_CLIENT_MESSAGE_BYTES`] so
 /// that a message just over the protocol's limit is read whole. A longer one is cut as it
@@ -43,25 +47,49 @@ pub struct ServerShared {
     pub clock: HostClock,
     /// Consoles connected now.
     pub clients: AtomicU32,
+    /// Handshake deadline and connection caps.
+    pub limits: ServerLimits,
 }
 
-/// Accepts consoles on `listener` until `shutdown` turns true.
+/// Accepts consoles on `listener` until `shutdown` turns true, within the connection limits
+/// of `shared.limits` and the descriptor budget (see [`crate::control::limits`]).
 pub async fn serve(
     listener: TcpListener,
     shared: Arc<ServerShared>,
     mut shutdown: watch::Receiver<bool>,
 ) {
+    let budget = connection_budget(&shared.limits, soft_fd_limit(), open_fds());
+    let slots = Slots::new(&shared.limits, budget);
+    tracing::info!(connections = budget, "control server connection cap");
+    let mut backoff = AcceptBackoff::default();
     loop {
         tokio::select! {
             accepted = listener.accept() => match accepted {
                 Ok((stream, peer)) => {
+                    let ended = backoff.succeeded();
+                    if ended > 1 {
+                        tracing::warn!("accept recovered after {ended} failures");
+                    }
+                    // Over a cap: closed at once (the descriptor is freed by the drop).
+                    let Some(admitted) = slots.admit() else {
+                        tracing::debug!(%peer, held = slots.held(), "connection over the cap closed");
+                        continue;
+                    };
                     let shared = shared.clone();
                     let stop = shutdown.clone();
-                    tokio::spawn(async move { connection(stream, peer, shared, stop).await });
+                    tokio::spawn(async move {
+                        connection(stream, peer, admitted, shared, stop).await;
+                    });
                 }
                 Err(e) => {
-                    tracing::warn!("accept failed: {e}");
-                    tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+                    let (wait, log) = backoff.failed(Instant::now());
+                    if log {
+                        tracing::warn!(
+                            failures = backoff.failures(),
+                            "accept failed: {e}; retrying with backoff (up to 1 s)"
+                        );
+                    }
+                    tokio::time::sleep(wait).await;
                 }
             },
             changed = shutdown.changed() => {
@@ -82,15 +110,16 @@ fn authenticate(tokens: &Tokens, request: &Request) -> Result<Role, &'static str
     tokens.role_of(&token).ok_or("wrong token")
 }
 
-fn unauthorized(reason: &str) -> ErrorResponse {
+fn refused(status: StatusCode, reason: &str) -> ErrorResponse {
     let mut resp = ErrorResponse::new(Some(reason.to_string()));
-    *resp.status_mut() = StatusCode::UNAUTHORIZED;
+    *resp.status_mut() = status;
     resp
 }
 
 async fn connection(
     stream: TcpStream,
     peer: SocketAddr,
+    mut admitted: Admitted,
     shared: Arc<ServerShared>,
     mut shutdown: watch::Receiver<bool>,
 ) {
@@ -98,13 +127,22 @@ async fn connection(
     let mut role = None;
     let callback = |req: &Request, resp: Response| -> Result<Response, ErrorResponse> {
         match authenticate(&shared.tokens, req) {
-            Ok(r) => {
+            Ok(r) if admitted.claim_role(r) => {
                 role = Some(r);
                 Ok(resp)
             }
+            Ok(r) => {
+                let reason = format!(
+                    "{} consoles of role {} are connected already (the cap)",
+                    admitted.role_cap(),
+                    r.as_str()
+                );
+                tracing::warn!(%peer, reason, "console refused");
+                Err(refused(StatusCode::SERVICE_UNAVAILABLE, &reason))
+            }
             Err(reason) => {
                 tracing::warn!(%peer, reason, "console refused");
-                Err(unauthorized(reason))
+                Err(refused(StatusCode::UNAUTHORIZED, reason))
             }
         }
     };
@@ -115,15 +153,20 @@ async fn connection(
     let config = WebSocketConfig::default()
         .max_message_size(Some(2 * MAX_WS_MESSAGE_BYTES))
         .max_frame_size(Some(2 * MAX_WS_MESSAGE_BYTES));
-    let ws = match tokio_tungstenite::accept_hdr_async_with_config(stream, callback, Some(config))
-        .await
-    {
-        Ok(ws) => ws,
-        Err(e) => {
+    let deadline = shared.limits.handshake_timeout();
+    let handshake = tokio_tungstenite::accept_hdr_async_with_config(stream, callback, Some(config));
+    let ws = match tokio::time::timeout(deadline, handshake).await {
+        Ok(Ok(ws)) => ws,
+        Ok(Err(e)) => {
             tracing::debug!(%peer, "handshake failed: {e}");
             return;
         }
+        Err(_) => {
+            tracing::debug!(%peer, ?deadline, "no handshake within the deadline: closed");
+            return;
+        }
     };
+    admitted.handshake_done();
     let Some(role) = role else { return };
     tracing::info!(%peer, role = role.as_str(), "console connected");
     shared.clients.fetch_add(1, Ordering::Relaxed);
@@ -155,10 +198,10 @@ async fn connection(
                         }
                         .to_reply())
                     }
-                    Ok(Message::Text(text)) => Some(answer(&shared, role, text.as_str())),
+                    Ok(Message::Text(text)) => Some(answer(&shared, role, text.as_str()).await),
                     // Text frames arrive as binary (see `oversize`): UTF-8 is checked here.
                     Ok(Message::Binary(bytes)) => Some(match std::str::from_utf8(&bytes) {
-                        Ok(text) => answer(&shared, role, text),
+                        Ok(text) => answer(&shared, role, text).await,
                         Err(_) => ProtocolError {
                             id: None,
                             code: ErrorCode::BadJson,
@@ -202,8 +245,10 @@ fn lock(session: &Mutex<Session>) -> std::sync::MutexGuard<'_, Session> {
     session.lock().unwrap_or_else(|p| p.into_inner())
 }
 
-/// The reply to one text message: parse, stamp on the host clock, act.
-fn answer(shared: &ServerShared, role: Role, text: &str) -> ServerMessage {
+/// The reply to one text message: parse, stamp on the host clock, act. A take's start or
+/// stop does its blocking part (files, fsyncs, the writer's join) on tokio's blocking pool
+/// without the session lock, so the runtime and the other consoles carry on meanwhile.
+async fn answer(shared: &ServerShared, role: Role, text: &str) -> ServerMessage {
     let host_ns = shared.clock.now_ns();
     if text.len() > MAX_CLIENT_MESSAGE_BYTES {
         // Checked before parsing so that a huge message costs no JSON work.
@@ -214,9 +259,26 @@ fn answer(shared: &ServerShared, role: Role, text: &str) -> ServerMessage {
         }
         .to_reply();
     }
-    match parse_client_message(text) {
-        Ok(msg) => lock(&shared.session).handle(role, msg, host_ns),
-        Err(e) => e.to_reply(),
+    let msg = match parse_client_message(text) {
+        Ok(msg) => msg,
+        Err(e) => return e.to_reply(),
+    };
+    let id = msg.id;
+    let job = match lock(&shared.session).dispatch(role, msg, host_ns) {
+        Handled::Reply(reply) => return reply,
+        Handled::Blocking(job) => job,
+    };
+    match tokio::task::spawn_blocking(move || job.run()).await {
+        Ok(done) => lock(&shared.session).complete(done),
+        Err(e) => {
+            tracing::error!("take start/stop failed: {e}");
+            lock(&shared.session).job_lost();
+            ServerMessage::Error {
+                id: Some(id),
+                code: ErrorCode::BadRequest,
+                message: format!("the take's start or stop failed: {e}"),
+            }
+        }
     }
 }
 
