@@ -173,32 +173,40 @@ async fn long_client_ids_are_refused_and_pings_do_not_grow_the_answered_table() 
     let mut actor = console(d.addr, &d.tokens, Role::Actor).await;
     let before = d.session().answered_len();
     const PINGS: u64 = 3_000;
-    // Sent in a pipeline, then the replies read: one round trip per ping would take longer.
-    for k in 0..PINGS {
-        let client = format!("{k:05}{}", "x".repeat(15 * 1024));
-        let text = serde_json::to_string(&ClientMessage::new(k, client, ClientBody::Ping)).unwrap();
-        actor.feed(Message::text(text)).await.unwrap();
-    }
-    actor.flush().await.unwrap();
+    const CHUNK: u64 = 100;
+    // Sent in pipelined chunks, each chunk's replies read before the next: one round trip per
+    // ping would take longer, and unread replies must not fill the socket buffers.
     let mut refused = 0;
-    for k in 0..PINGS {
-        match reply_to(&mut actor, k).await {
-            ServerMessage::Error { code: ErrorCode::BadRequest, message, .. } => {
-                assert!(message.contains("client id"), "{message}");
-                refused += 1;
+    for chunk in 0..PINGS / CHUNK {
+        let ids = chunk * CHUNK..(chunk + 1) * CHUNK;
+        for k in ids.clone() {
+            let client = format!("{k:05}{}", "x".repeat(15 * 1024));
+            let msg = ClientMessage::new(k, client, ClientBody::Ping);
+            actor.feed(Message::text(serde_json::to_string(&msg).unwrap())).await.unwrap();
+        }
+        actor.flush().await.unwrap();
+        for k in ids {
+            match reply_to(&mut actor, k).await {
+                ServerMessage::Error { code: ErrorCode::BadRequest, message, .. } => {
+                    assert!(message.contains("client id"), "{message}");
+                    refused += 1;
+                }
+                other => panic!("a 15 KB client id was accepted: {other:?}"),
             }
-            other => panic!("a 15 KB client id was accepted: {other:?}"),
         }
     }
     assert_eq!(refused, PINGS);
     // Pings with short, distinct client ids are answered and not remembered (they do nothing).
-    for k in 0..PINGS {
-        let msg = ClientMessage::new(k, format!("actor-{k}"), ClientBody::Ping);
-        actor.feed(Message::text(serde_json::to_string(&msg).unwrap())).await.unwrap();
-    }
-    actor.flush().await.unwrap();
-    for k in 0..PINGS {
-        acked(&reply_to(&mut actor, k).await);
+    for chunk in 0..PINGS / CHUNK {
+        let ids = chunk * CHUNK..(chunk + 1) * CHUNK;
+        for k in ids.clone() {
+            let msg = ClientMessage::new(k, format!("actor-{k}"), ClientBody::Ping);
+            actor.feed(Message::text(serde_json::to_string(&msg).unwrap())).await.unwrap();
+        }
+        actor.flush().await.unwrap();
+        for k in ids {
+            acked(&reply_to(&mut actor, k).await);
+        }
     }
     let after = d.session().answered_len();
     assert_eq!(after, before, "pings are not remembered");

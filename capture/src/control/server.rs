@@ -137,7 +137,7 @@ async fn connection(
                     admitted.role_cap(),
                     r.as_str()
                 );
-                tracing::warn!(%peer, reason, "console refused");
+                tracing::warn!(%peer, reason = %reason, "console refused");
                 Err(refused(StatusCode::SERVICE_UNAVAILABLE, &reason))
             }
             Err(reason) => {
