@@ -238,6 +238,10 @@ struct Sender {
 }
 
 /// What [`Session::dispatch`] made of a message: the reply, or blocking work first.
+#[allow(
+    clippy::large_enum_variant,
+    reason = "made once per message and matched at once; boxing the reply would only add an allocation"
+)]
 pub enum Handled {
     /// Send this reply.
     Reply(ServerMessage),
@@ -254,8 +258,8 @@ pub struct TakeJob {
 }
 
 enum TakeWork {
-    Start(StartingTake),
-    Stop(StoppingTake),
+    Start(Box<StartingTake>),
+    Stop(Box<StoppingTake>),
 }
 
 /// A [`TakeJob`] that ran, for [`Session::complete`].
@@ -265,7 +269,7 @@ pub struct JobDone {
 }
 
 enum JobOutcome {
-    Started(Result<OpenedTake, SessionError>),
+    Started(Box<Result<OpenedTake, SessionError>>),
     Stopped(Result<FinishedTake, SessionError>),
 }
 
@@ -273,7 +277,7 @@ impl TakeJob {
     /// Does the blocking work (needs no session).
     pub fn run(self) -> JobDone {
         let outcome = match self.work {
-            TakeWork::Start(t) => JobOutcome::Started(t.open()),
+            TakeWork::Start(t) => JobOutcome::Started(Box::new(t.open())),
             TakeWork::Stop(t) => JobOutcome::Stopped(t.finish()),
         };
         JobDone { sender: self.sender, outcome }
@@ -640,13 +644,17 @@ impl Session {
                     );
                 }
                 return match self.begin_start(&name, &origin) {
-                    Ok(t) => Handled::Blocking(TakeJob { sender, work: TakeWork::Start(t) }),
+                    Ok(t) => {
+                        Handled::Blocking(TakeJob { sender, work: TakeWork::Start(Box::new(t)) })
+                    }
                     Err(e) => error(ErrorCode::BadRequest, e.to_string()),
                 };
             }
             ClientBody::StopTake => {
                 return match self.begin_stop(&origin) {
-                    Ok(t) => Handled::Blocking(TakeJob { sender, work: TakeWork::Stop(t) }),
+                    Ok(t) => {
+                        Handled::Blocking(TakeJob { sender, work: TakeWork::Stop(Box::new(t)) })
+                    }
                     Err(e) => error(ErrorCode::BadRequest, e.to_string()),
                 };
             }
@@ -677,7 +685,7 @@ impl Session {
         let JobDone { sender, outcome } = done;
         let answered = match outcome {
             JobOutcome::Started(opened) => {
-                self.finish_start(opened).map(|id| Answered { event_id: None, take_id: Some(id) })
+                self.finish_start(*opened).map(|id| Answered { event_id: None, take_id: Some(id) })
             }
             JobOutcome::Stopped(stopped) => self
                 .finish_stop(stopped)
