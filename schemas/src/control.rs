@@ -182,6 +182,9 @@ pub enum ErrorCode {
     /// The message is JSON of a known type but a field is missing or wrong, or the request
     /// cannot be done now (e.g. start while a take runs).
     BadRequest,
+    /// The event was not recorded: the take's recorder failed (e.g. a full disk) or its
+    /// event queue is full.
+    NotRecorded,
 }
 
 /// A protocol-level failure, ready to send back as an `error` reply.
@@ -411,6 +414,12 @@ pub struct RecorderStatus {
     pub lag_ms: f64,
     /// Bytes written so far in this take.
     pub bytes_written: u64,
+    /// Host time of the recorder's last completed sync, ns (-1 before the first).
+    #[serde(default)]
+    pub last_durable_host_ns: i64,
+    /// The recorder's error once it has failed: it records nothing more of the take.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failure: Option<String>,
 }
 
 #[cfg(test)]

@@ -216,6 +216,15 @@ pub enum EventKind {
         /// File being written, if known.
         path: Option<String>,
     },
+    /// The recorder failed (a write error such as a full disk) and records nothing more of
+    /// the take; sent to the consoles, which show it in red.
+    RecorderFailed {
+        /// The writer's error (names the file).
+        reason: String,
+        /// Time from the recorder's last durable sync to the failure, ns: rows received in it
+        /// (and everything after) are lost.
+        since_durable_ns: i64,
+    },
     /// A free-text note from a console.
     Note {
         /// The note.
@@ -246,6 +255,7 @@ impl EventKind {
             Self::SourceGap { .. } => "source_gap",
             Self::LateFrame { .. } => "late_frame",
             Self::DiskStall { .. } => "disk_stall",
+            Self::RecorderFailed { .. } => "recorder_failed",
             Self::Note { .. } => "note",
             Self::Correction { .. } => "correction",
         }
@@ -254,8 +264,8 @@ impl EventKind {
 
 /// Every `kind` string, for error messages and documentation.
 pub const KIND_NAMES: &str = "instruction_shown|instruction_advanced|grasp|release|\
-locomotion_hint|take_start|take_stop|source_up|source_down|source_gap|late_frame|disk_stall|note|\
-correction";
+locomotion_hint|take_start|take_stop|source_up|source_down|source_gap|late_frame|disk_stall|\
+recorder_failed|note|correction";
 
 /// The Arrow schema of session events.
 pub fn schema() -> SchemaRef {
@@ -389,6 +399,11 @@ impl Row {
             EventKind::DiskStall { stall_ns, path } => {
                 Row { duration_ns: Some(*stall_ns), path: path.clone(), ..Row::default() }
             }
+            EventKind::RecorderFailed { reason, since_durable_ns } => Row {
+                reason: Some(reason.clone()),
+                duration_ns: Some(*since_durable_ns),
+                ..Row::default()
+            },
             EventKind::Note { text } => Row { text: Some(text.clone()), ..Row::default() },
             EventKind::Correction { corrects, action } => {
                 let mut row = Row {
@@ -576,6 +591,10 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<SessionEvent>, Schem
                 stall_ns: i(duration, "duration_ns")?,
                 path: os(path, "path")?,
             },
+            "recorder_failed" => EventKind::RecorderFailed {
+                reason: s(reason, "reason")?,
+                since_durable_ns: i(duration, "duration_ns")?,
+            },
             "note" => EventKind::Note { text: s(text, "text")? },
             "correction" => {
                 let action = match s(correction, "correction")?.as_str() {
@@ -648,6 +667,10 @@ pub fn validate(rows: &[SessionEvent]) -> Result<(), SchemaError> {
             }
             EventKind::DiskStall { stall_ns, .. } => {
                 require(*stall_ns >= 0, TABLE, row, "duration_ns", stall_ns, ">= 0 ns")?;
+            }
+            EventKind::RecorderFailed { since_durable_ns, .. } => {
+                let d = since_durable_ns;
+                require(*d >= 0, TABLE, row, "duration_ns", d, ">= 0 ns")?;
             }
             EventKind::Correction { corrects, .. } => {
                 require(*corrects != e.id, TABLE, row, "corrects", corrects, "another event's id")?;

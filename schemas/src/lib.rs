@@ -36,7 +36,8 @@ pub use event::{CorrectionAction, EventKind, Instruction, LocomotionDirection, S
 pub use hand::Hand;
 pub use headset::{HeadsetSample, LocationFlags};
 pub use manifest::{
-    ActorInfo, Calibration, SegmentFile, SourceInfo, SourceKind, StreamSegments, TakeManifest,
+    ActorInfo, Calibration, RecorderFailure, RepairCut, SegmentFile, SourceInfo, SourceKind,
+    StreamSegments, TakeManifest,
 };
 pub use record::Record;
 pub use store::{ClipRow, FrameRow, GoalKind, ObjectPose, Stage};

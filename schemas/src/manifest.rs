@@ -44,6 +44,54 @@ pub struct TakeManifest {
     pub software_version: String,
     /// The segment files written, per stream.
     pub segments: Vec<StreamSegments>,
+    /// Wall-clock time of the host clock's origin, Unix ns (UTC): every host time of the take
+    /// (`host_receive_ns`, `est_capture_ns`, event `host_ns`) maps to UTC as
+    /// `unix_ns = host_epoch_unix_ns + host_ns`. The host clock starts with the daemon, not
+    /// with the take, so this is not `start_unix_ns`. `None` in takes written before 1.1.
+    #[serde(default)]
+    pub host_epoch_unix_ns: Option<i64>,
+    /// Set when the recorder failed during the take (a write error such as a full disk): the
+    /// rows after `last_durable_host_ns` were not recorded. `None` when it never failed.
+    #[serde(default)]
+    pub recorder_failure: Option<RecorderFailure>,
+    /// What `lingo capture repair` cut from the segments, one entry per cut, in order.
+    #[serde(default)]
+    pub repairs: Vec<RepairCut>,
+}
+
+/// A recorder that failed during a take: what failed and how far the take is durable.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecorderFailure {
+    /// The writer's error (names the file).
+    pub error: String,
+    /// Host time of the last completed sync before the failure, ns (-1 when nothing was
+    /// synced); rows received after it are lost.
+    pub last_durable_host_ns: i64,
+    /// Host time the failure was seen, ns.
+    pub failed_host_ns: i64,
+}
+
+/// One cut `repair` made to a segment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RepairCut {
+    /// The segment file.
+    pub file: String,
+    /// Byte offset where the cut starts (the segment's new length).
+    pub offset: u64,
+    /// Bytes cut (moved to the side file `<segment>.cut`).
+    pub bytes: u64,
+    /// Whole batches cut because they were damaged (a torn tail holds no whole batch).
+    pub batches_cut: u64,
+    /// Rows the cut batches' headers state.
+    pub rows_cut: u64,
+    /// VICON frame numbers lost, `[first, last]` per cut between two kept batches (a markers
+    /// segment only; what a cut tail lost is unknown).
+    #[serde(default)]
+    pub frames_cut: Vec<[u64; 2]>,
+    /// Why (truncated tail, invalid bytes, checksum mismatch at batch N).
+    pub reason: String,
+    /// When the repair ran, Unix ns (UTC).
+    pub repaired_unix_ns: i64,
 }
 
 /// The actor of a take.

@@ -49,6 +49,9 @@ fn manifest() -> TakeManifest {
         planner_seed: u64::MAX,
         start_unix_ns: 1_765_670_500_000_000_000,
         stop_unix_ns: Some(1_765_670_800_000_000_000),
+        host_epoch_unix_ns: Some(1_765_670_499_000_000_000),
+        recorder_failure: None,
+        repairs: Vec::new(),
         software_version: "lingo 0.1.0".into(),
         segments: vec![StreamSegments {
             stream: "markers".into(),

@@ -195,6 +195,9 @@ pub fn write_take(root: &Path, spec: &TakeSpec) -> PathBuf {
         planner_seed: 1,
         start_unix_ns: 1_700_000_000_000_000_000,
         stop_unix_ns: Some(1_700_000_004_000_000_000),
+        host_epoch_unix_ns: None,
+        recorder_failure: None,
+        repairs: Vec::new(),
         software_version: "test".into(),
         segments: vec![
             seg("markers", "markers-000.arrows", frames.len()),

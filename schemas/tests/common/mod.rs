@@ -225,6 +225,10 @@ pub fn session_events() -> Vec<SessionEvent> {
         EventKind::DiskStall { stall_ns: 0, path: None },
         EventKind::SourceDown { source: "headset".into(), reason: Some("usb reset".into()) },
         EventKind::SourceDown { source: "vicon".into(), reason: None },
+        EventKind::RecorderFailed {
+            reason: "markers-000.arrows: No space left on device".into(),
+            since_durable_ns: 48_000_000,
+        },
         EventKind::Note { text: "actor sneezed".into() },
         EventKind::Correction { corrects: 7, action: CorrectionAction::Undo },
         EventKind::Correction { corrects: 7, action: CorrectionAction::Retime { host_ns: -5 } },
