@@ -2,8 +2,9 @@
 //!
 //! All host times in a take (`host_receive_ns`, `est_capture_ns`, event `host_ns`) are
 //! nanoseconds on this clock. It is `CLOCK_MONOTONIC`-like (never jumps with NTP), counted
-//! from the clock's creation; the take manifest records the wall time of that origin so that
-//! host times can be mapped to UTC afterwards.
+//! from the clock's creation (the daemon's start, not a take's); the take manifest records the
+//! wall time of that origin as `host_epoch_unix_ns`, so that any host time maps to UTC as
+//! `unix_ns = host_epoch_unix_ns + host_ns`.
 
 use std::sync::Arc;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};

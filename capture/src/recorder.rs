@@ -20,6 +20,14 @@
 //! schema. The manifest is written atomically (temp file, fsync, rename, directory fsync) at
 //! start and at stop. Nothing already written is ever rewritten or truncated by the recorder.
 //!
+//! Every message written is logged with its CRC32C in the take's `checksums.crc32c`, synced
+//! with the segments ([`crate::take::checksums`]).
+//!
+//! A write error (a full disk) stops the writer: the failure and the host time of the last
+//! durable sync go into [`RecorderStats::failure`], into the manifest (`recorder_failure`, at
+//! once and again at stop) and to [`RecorderConfig::on_failure`]; rows and events offered
+//! afterwards are refused with [`Backpressure::Stopped`].
+//!
 //! Recorder-generated events take ids from [`RECORDER_EVENT_ID_BASE`] upwards, so they never
 //! collide with control-message ids.
 
@@ -38,14 +46,15 @@ use arrow_ipc::MetadataVersion;
 use arrow_ipc::writer::{IpcWriteOptions, StreamWriter};
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 use lingo_schemas::{
-    EventKind, HeadsetSample, Record, SchemaError, SegmentFile, SessionEvent, SourceKind,
-    StreamSegments, TakeManifest, ViconFrame,
+    EventKind, HeadsetSample, Record, RecorderFailure, SchemaError, SegmentFile, SessionEvent,
+    SourceKind, StreamSegments, TakeManifest, ViconFrame,
 };
 use serde::Serialize;
 
 pub use histogram::{LatencyHistogram, LatencySummary};
 
 use crate::clock::HostClock;
+use crate::take::checksums::{CHECKSUM_FILE, MessageSum, log_line};
 use crate::take::{
     Stream, TakeDir, TakeError, create_dir_durable, sync_dir, write_manifest_atomic,
 };
@@ -73,6 +82,44 @@ pub struct RecorderConfig {
     /// the interval tick. Lowest source-to-durable latency, at the cost of one sync per few
     /// rows; `flush_interval` stays the upper bound.
     pub sync_when_idle: bool,
+    /// Fault injection (tests and drills): once armed, segment writes fail as on a full disk.
+    pub fault: WriteFault,
+    /// Called once, from the writer thread, when the writer fails (e.g. to tell the consoles).
+    pub on_failure: Option<FailureNotice>,
+}
+
+/// A callback for a failed recorder; see [`RecorderConfig::on_failure`].
+#[derive(Clone)]
+pub struct FailureNotice(pub Arc<dyn Fn(&RecorderFailure) + Send + Sync>);
+
+impl std::fmt::Debug for FailureNotice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("FailureNotice(..)")
+    }
+}
+
+/// A switch that makes every later write to the take's files fail with "no space left on
+/// device", for tests and drills of a full disk. Clones share the switch.
+#[derive(Debug, Clone, Default)]
+pub struct WriteFault {
+    armed: Arc<AtomicBool>,
+}
+
+impl WriteFault {
+    /// From now on, writes fail.
+    pub fn fail_writes(&self) {
+        self.armed.store(true, Ordering::SeqCst);
+    }
+
+    fn check(&self) -> std::io::Result<()> {
+        if self.armed.load(Ordering::Relaxed) {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::StorageFull,
+                "no space left on device (injected fault)",
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for RecorderConfig {
@@ -85,6 +132,8 @@ impl Default for RecorderConfig {
             event_queue_capacity: 4_096,
             stall_threshold: Duration::from_millis(500),
             sync_when_idle: false,
+            fault: WriteFault::default(),
+            on_failure: None,
         }
     }
 }
@@ -183,7 +232,8 @@ pub struct RecorderStats {
     /// How long the write in progress has been running, ms (0 when none): a live stall
     /// shows here before its `disk_stall` event can be written.
     pub write_in_progress_ms: f64,
-    /// The writer's error, if it failed (it then drops everything).
+    /// The writer's error, if it failed (it then drops everything; `last_durable_host_ns`
+    /// is how far the take is on disk).
     pub failure: Option<String>,
 }
 
@@ -301,7 +351,7 @@ struct Shared {
     failed: AtomicBool,
     gaps: Mutex<Gaps>,
     latency: Mutex<LatencyHistogram>,
-    failure: Mutex<Option<String>>,
+    failure: Mutex<Option<RecorderFailure>>,
 }
 
 /// Locks a mutex, taking the data even if another thread panicked while holding it (the
@@ -372,12 +422,17 @@ impl RecorderHandle {
         self.offer(Item::Headset(sample), Stream::Headset, index)
     }
 
-    /// Queues a session event (own queue, so frames cannot crowd events out).
+    /// Queues a session event (own queue, so frames cannot crowd events out). A failed
+    /// recorder refuses it with [`Backpressure::Stopped`].
     pub fn record_event(&self, event: SessionEvent) -> Result<(), Backpressure> {
-        let result = match self.events.try_send(event) {
-            Ok(()) => Ok(()),
-            Err(TrySendError::Full(_)) => Err(Backpressure::QueueFull),
-            Err(TrySendError::Disconnected(_)) => Err(Backpressure::Stopped),
+        let result = if self.shared.failed.load(Ordering::Acquire) {
+            Err(Backpressure::Stopped)
+        } else {
+            match self.events.try_send(event) {
+                Ok(()) => Ok(()),
+                Err(TrySendError::Full(_)) => Err(Backpressure::QueueFull),
+                Err(TrySendError::Disconnected(_)) => Err(Backpressure::Stopped),
+            }
         };
         if result.is_err() {
             self.shared.note_drop(Stream::Events, 0);
@@ -422,7 +477,7 @@ fn stats_of(shared: &Shared, queue_depth: usize, event_queue_depth: usize) -> Re
             i64::MAX => 0.0,
             started => (now - started).max(0) as f64 / 1e6,
         },
-        failure: lock(&shared.failure).clone(),
+        failure: lock(&shared.failure).as_ref().map(|f| f.error.clone()),
     }
 }
 
@@ -504,13 +559,22 @@ impl Recorder {
             latency: Mutex::new(LatencyHistogram::new()),
             failure: Mutex::new(None),
         });
-        let markers =
-            SegmentedStream::<ViconFrame>::open(&dir, Stream::Markers, |f| f.host_receive_ns)?;
-        let headset =
-            SegmentedStream::<HeadsetSample>::open(&dir, Stream::Headset, |s| s.host_receive_ns)?;
-        let events = SegmentedStream::<SessionEvent>::open(&dir, Stream::Events, |e| e.host_ns)?;
+        let mut sum_log = ChecksumLog::create(&dir, cfg.fault.clone())?;
+        let fault = &cfg.fault;
+        let mut markers = SegmentedStream::<ViconFrame>::open(&dir, Stream::Markers, fault, |f| {
+            f.host_receive_ns
+        })?;
+        let mut headset =
+            SegmentedStream::<HeadsetSample>::open(&dir, Stream::Headset, fault, |s| {
+                s.host_receive_ns
+            })?;
+        let mut events =
+            SegmentedStream::<SessionEvent>::open(&dir, Stream::Events, fault, |e| e.host_ns)?;
+        sum_log.append(&mut [&mut markers.sums, &mut headset.sums, &mut events.sums])?;
         let mut start_manifest = manifest.clone();
         start_manifest.stop_unix_ns = None;
+        start_manifest.host_epoch_unix_ns = Some(clock.origin_unix_ns());
+        start_manifest.recorder_failure = None;
         start_manifest.segments = vec![markers.listing(), headset.listing(), events.listing()];
         write_manifest_atomic(take_dir, &start_manifest)?;
 
@@ -530,6 +594,8 @@ impl Recorder {
             headset_source,
             next_event_id: RECORDER_EVENT_ID_BASE,
             closed_bytes: 0,
+            sum_log,
+            manifest: start_manifest.clone(),
         };
         let thread = std::thread::Builder::new()
             .name("lingo-recorder".into())
@@ -592,6 +658,7 @@ impl Recorder {
         update(&mut manifest);
         manifest.stop_unix_ns = Some(stop_unix_ns.max(manifest.start_unix_ns));
         manifest.segments = outcome.segments.clone();
+        manifest.recorder_failure = lock(&self.handle.shared.failure).clone();
         write_manifest_atomic(self.dir.root(), &manifest)?;
         if let Some(e) = outcome.error {
             return Err(e);
@@ -616,15 +683,39 @@ impl Drop for Recorder {
     }
 }
 
-/// A `File` that counts the bytes written through it.
+/// A `File` that counts the bytes written through it and keeps the CRC32C of the bytes since
+/// the last [`CountingFile::take_sum`] (one message, as the writer syncs after each).
 struct CountingFile {
     file: File,
     bytes: u64,
+    mark: u64,
+    crc: u32,
+    fault: WriteFault,
+}
+
+impl CountingFile {
+    fn new(file: File, fault: WriteFault) -> Self {
+        CountingFile { file, bytes: 0, mark: 0, crc: 0, fault }
+    }
+
+    /// The checksum of the bytes written since the last call (`None` if there were none).
+    fn take_sum(&mut self) -> Option<MessageSum> {
+        let sum = (self.bytes > self.mark).then_some(MessageSum {
+            start: self.mark,
+            end: self.bytes,
+            crc: self.crc,
+        });
+        self.mark = self.bytes;
+        self.crc = 0;
+        sum
+    }
 }
 
 impl Write for CountingFile {
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.fault.check()?;
         let n = self.file.write(buf)?;
+        self.crc = crc32c::crc32c_append(self.crc, &buf[..n]);
         self.bytes += n as u64;
         Ok(n)
     }
@@ -650,11 +741,20 @@ struct SegmentedStream<T: Record> {
     current_closed: bool,
     rows: Vec<T>,
     host_ns: fn(&T) -> i64,
+    fault: WriteFault,
+    /// Checksums of messages written and synced, not yet in the checksum log.
+    sums: Vec<(String, MessageSum)>,
 }
 
 impl<T: Record> SegmentedStream<T> {
-    fn open(dir: &TakeDir, stream: Stream, host_ns: fn(&T) -> i64) -> Result<Self, RecorderError> {
-        let (path, writer) = create_segment::<T>(dir, stream, 0)?;
+    fn open(
+        dir: &TakeDir,
+        stream: Stream,
+        fault: &WriteFault,
+        host_ns: fn(&T) -> i64,
+    ) -> Result<Self, RecorderError> {
+        let (path, mut writer) = create_segment::<T>(dir, stream, 0, fault)?;
+        let schema = writer.get_mut().get_mut().take_sum();
         Ok(SegmentedStream {
             stream,
             dir: dir.clone(),
@@ -667,7 +767,17 @@ impl<T: Record> SegmentedStream<T> {
             current_closed: false,
             rows: Vec::new(),
             host_ns,
+            fault: fault.clone(),
+            sums: schema.map(|m| (stream.segment_file_name(0), m)).into_iter().collect(),
         })
+    }
+
+    /// Queues the checksum of the message just written and synced.
+    fn note_sum(&mut self) {
+        let name = self.file_name();
+        if let Some(m) = self.writer.get_mut().get_mut().take_sum() {
+            self.sums.push((name, m));
+        }
     }
 
     fn file_name(&self) -> String {
@@ -706,6 +816,7 @@ impl<T: Record> SegmentedStream<T> {
             .write(&batch)
             .map_err(|source| RecorderError::Arrow { file: file.clone(), source })?;
         self.sync()?;
+        self.note_sum();
         let took = started.elapsed();
         let hosts: Vec<i64> = self.rows.iter().map(self.host_ns).collect();
         self.segment_rows += self.rows.len() as u64;
@@ -724,6 +835,8 @@ impl<T: Record> SegmentedStream<T> {
         let file = self.path.display().to_string();
         self.writer.finish().map_err(|source| RecorderError::Arrow { file, source })?;
         self.sync()?;
+        // The end-of-stream marker is no message; it is not logged.
+        let _ = self.writer.get_mut().get_mut().take_sum();
         self.closed.push(SegmentFile { file: self.file_name(), rows: self.segment_rows });
         self.current_closed = true;
         Ok(())
@@ -733,10 +846,11 @@ impl<T: Record> SegmentedStream<T> {
     fn rotate(&mut self) -> Result<(), RecorderError> {
         self.close()?;
         let next = self.index + 1;
-        let (path, writer) = create_segment::<T>(&self.dir, self.stream, next)?;
+        let (path, writer) = create_segment::<T>(&self.dir, self.stream, next, &self.fault)?;
         self.index = next;
         self.path = path;
         self.writer = writer;
+        self.note_sum();
         self.opened = Instant::now();
         self.segment_rows = 0;
         self.current_closed = false;
@@ -751,6 +865,7 @@ fn create_segment<T: Record>(
     dir: &TakeDir,
     stream: Stream,
     index: u32,
+    fault: &WriteFault,
 ) -> Result<(PathBuf, SegmentWriter), RecorderError> {
     let path = dir.segment_path(stream, index);
     if path.exists() {
@@ -763,7 +878,7 @@ fn create_segment<T: Record>(
         .truncate(true)
         .open(&tmp)
         .map_err(|e| io_err(&tmp, e))?;
-    let buffered = BufWriter::with_capacity(1 << 20, CountingFile { file, bytes: 0 });
+    let buffered = BufWriter::with_capacity(1 << 20, CountingFile::new(file, fault.clone()));
     // 8-byte buffer alignment (the format's minimum) instead of the default 64: a batch of a
     // few frames has dozens of nested buffers, and 64-byte padding would double its size.
     let arrow_err = |source| RecorderError::Arrow { file: tmp.display().to_string(), source };
@@ -775,6 +890,45 @@ fn create_segment<T: Record>(
     std::fs::rename(&tmp, &path).map_err(|e| io_err(&path, e))?;
     sync_dir(dir.root())?;
     Ok((path, writer))
+}
+
+/// The take's checksum log, appended and synced after the segments at every flush.
+struct ChecksumLog {
+    path: PathBuf,
+    file: File,
+    fault: WriteFault,
+}
+
+impl ChecksumLog {
+    fn create(dir: &TakeDir, fault: WriteFault) -> Result<Self, RecorderError> {
+        let path = dir.root().join(CHECKSUM_FILE);
+        let file = OpenOptions::new()
+            .create_new(true)
+            .append(true)
+            .open(&path)
+            .map_err(|e| io_err(&path, e))?;
+        Ok(ChecksumLog { path, file, fault })
+    }
+
+    /// Writes and syncs the queued checksums of every stream.
+    fn append(
+        &mut self,
+        queues: &mut [&mut Vec<(String, MessageSum)>],
+    ) -> Result<(), RecorderError> {
+        let mut text = String::new();
+        for q in queues.iter_mut() {
+            for (file, sum) in q.drain(..) {
+                text.push_str(&log_line(&file, &sum));
+            }
+        }
+        if text.is_empty() {
+            return Ok(());
+        }
+        let path = &self.path;
+        self.fault.check().map_err(|e| io_err(path, e))?;
+        self.file.write_all(text.as_bytes()).map_err(|e| io_err(path, e))?;
+        self.file.sync_data().map_err(|e| io_err(path, e))
+    }
 }
 
 struct Writer {
@@ -791,6 +945,9 @@ struct Writer {
     next_event_id: u64,
     /// Bytes of the segments already closed.
     closed_bytes: u64,
+    sum_log: ChecksumLog,
+    /// The manifest as written at start (rewritten with the failure if the writer fails).
+    manifest: TakeManifest,
 }
 
 /// Most rows taken from a queue in one go before checking the flush deadline.
@@ -799,13 +956,46 @@ const DRAIN_CHUNK: usize = 4096;
 impl Writer {
     fn run(mut self) -> WriterOutcome {
         let error = self.run_loop().err();
-        if let Some(e) = &error {
-            tracing::error!("recorder writer failed: {e}");
-            *lock(&self.shared.failure) = Some(e.to_string());
-            self.shared.failed.store(true, Ordering::SeqCst);
-        }
         let segments = vec![self.markers.listing(), self.headset.listing(), self.events.listing()];
+        if let Some(e) = &error {
+            self.note_failure(e, &segments);
+        }
         WriterOutcome { segments, error, cpu_s: thread_cpu_seconds() }
+    }
+
+    /// Records a failure: in the shared state (refusing rows from now on), in the manifest at
+    /// once (best effort: the disk may be full) and to the failure callback.
+    fn note_failure(&self, e: &RecorderError, segments: &[StreamSegments]) {
+        tracing::error!("recorder writer failed: {e}");
+        let failure = RecorderFailure {
+            error: e.to_string(),
+            last_durable_host_ns: self.shared.last_durable_host_ns.load(Ordering::Relaxed),
+            failed_host_ns: self.shared.clock.now_ns(),
+        };
+        *lock(&self.shared.failure) = Some(failure.clone());
+        self.shared.failed.store(true, Ordering::SeqCst);
+        let mut manifest = self.manifest.clone();
+        manifest.segments = segments.to_vec();
+        manifest.recorder_failure = Some(failure.clone());
+        if let Err(m) = write_manifest_atomic(self.dir_root(), &manifest) {
+            tracing::error!("recording the failure in the manifest failed too: {m}");
+        }
+        if let Some(notice) = &self.cfg.on_failure {
+            (notice.0)(&failure);
+        }
+    }
+
+    fn dir_root(&self) -> &Path {
+        self.markers.dir.root()
+    }
+
+    /// Writes and syncs the checksums of the messages written since the last call.
+    fn log_sums(&mut self) -> Result<(), RecorderError> {
+        self.sum_log.append(&mut [
+            &mut self.markers.sums,
+            &mut self.headset.sums,
+            &mut self.events.sums,
+        ])
     }
 
     fn run_loop(&mut self) -> Result<(), RecorderError> {
@@ -954,6 +1144,8 @@ impl Writer {
             self.shared.events_written.fetch_add(hosts.len() as u64, Ordering::Relaxed);
             note(took, &self.events.path);
         }
+        // Rows count as durable once their checksums are too.
+        self.log_sums()?;
         let durable_ns = self.shared.clock.now_ns();
         if !latencies.is_empty() {
             let mut hist = lock(&self.shared.latency);
@@ -1002,7 +1194,7 @@ impl Writer {
             self.closed_bytes += self.events.segment_bytes();
             self.events.rotate()?;
         }
-        Ok(())
+        self.log_sums()
     }
 
     fn finish(&mut self) -> Result<(), RecorderError> {

@@ -22,7 +22,7 @@ use tokio::sync::broadcast;
 
 use crate::clock::HostClock;
 use crate::hub::{Hub, RecordSink};
-use crate::recorder::{Recorder, RecorderConfig, RecorderHandle};
+use crate::recorder::{Backpressure, FailureNotice, Recorder, RecorderConfig, RecorderHandle};
 use crate::source::runner::SourceOutput;
 
 /// Origin of events the daemon itself writes (instruction shown, take start/stop).
@@ -184,15 +184,10 @@ impl TakeRoute {
         Some(event)
     }
 
-    /// Records an event built by the caller (id and stamp already set).
-    fn record_prepared(&self, event: SessionEvent) -> bool {
-        match self.current() {
-            Some(h) => {
-                let _ = h.record_event(event);
-                true
-            }
-            None => false,
-        }
+    /// Records an event built by the caller (id and stamp already set): `None` when no take
+    /// runs, else whether the recorder took it.
+    fn record_prepared(&self, event: SessionEvent) -> Option<Result<(), Backpressure>> {
+        self.current().map(|h| h.record_event(event))
     }
 }
 
@@ -233,6 +228,9 @@ pub struct Session {
     broadcast: broadcast::Sender<ServerMessage>,
     finished: Vec<FinishedTake>,
     shown: u32,
+    /// Why the last event [`Session::record_client`] tried was not recorded (taken by
+    /// `handle`, which answers with an error instead of an ack).
+    refused: Option<String>,
 }
 
 /// Longest plan whose length the session reports (a longer or endless planner reports none).
@@ -258,6 +256,7 @@ impl Session {
             broadcast,
             finished: Vec::new(),
             shown: 0,
+            refused: None,
         }
     }
 
@@ -317,6 +316,8 @@ impl Session {
                         queue_depth: s.queue_depth as u64,
                         lag_ms: s.lag_ms,
                         bytes_written: s.bytes_written,
+                        last_durable_host_ns: s.last_durable_host_ns,
+                        failure: s.failure,
                     }),
                 )
             }
@@ -328,9 +329,19 @@ impl Session {
         let _ = self.broadcast.send(msg);
     }
 
-    fn record(&self, event: SessionEvent) {
-        if self.route.record_prepared(event.clone()) {
-            self.emit(ServerMessage::Event { event });
+    /// Records an event of the running take and shows it to the consoles; an event the
+    /// recorder refused is not shown (it is not in the take).
+    fn record(&self, event: SessionEvent) -> Result<(), Backpressure> {
+        match self.route.record_prepared(event.clone()) {
+            Some(Ok(())) => {
+                self.emit(ServerMessage::Event { event });
+                Ok(())
+            }
+            Some(Err(e)) => {
+                tracing::error!(event_id = event.id, "event not recorded: {e}");
+                Err(e)
+            }
+            None => Ok(()),
         }
     }
 
@@ -367,15 +378,18 @@ impl Session {
             planner_seed: self.cfg.planner_seed,
             start_unix_ns: unix_now_ns(),
             stop_unix_ns: None,
+            host_epoch_unix_ns: None,
+            recorder_failure: None,
+            repairs: Vec::new(),
             software_version: format!("lingo {}", env!("CARGO_PKG_VERSION")),
             segments: Vec::new(),
         };
+        let mut recorder_cfg = self.cfg.recorder.clone();
+        recorder_cfg.on_failure = Some(failure_notice(self.broadcast.clone(), self.route.clone()));
         let (recorder, handle) =
-            Recorder::start(&dir, manifest, self.cfg.recorder.clone(), self.clock.clone())
-                .map_err(|e| SessionError::Recorder {
-                    take_id: take_id.clone(),
-                    message: e.to_string(),
-                })?;
+            Recorder::start(&dir, manifest, recorder_cfg, self.clock.clone()).map_err(|e| {
+                SessionError::Recorder { take_id: take_id.clone(), message: e.to_string() }
+            })?;
         let started_host_ns = self.clock.now_ns();
         self.route.set(Some(handle.clone()));
         self.take = Some(ActiveTake {
@@ -392,11 +406,11 @@ impl Session {
             origin,
             EventKind::TakeStart { take_id: take_id.clone(), name: name.to_string() },
         );
-        self.record(start);
+        let _ = self.record(start);
         if let Some(instr) = self.current.clone() {
             let shown =
                 self.event(started_host_ns, DAEMON_ORIGIN, EventKind::InstructionShown(instr));
-            self.record(shown);
+            let _ = self.record(shown);
         }
         Ok(take_id)
     }
@@ -412,7 +426,7 @@ impl Session {
             origin,
             EventKind::TakeStop { take_id: t.take_id.clone(), name: t.name.clone() },
         );
-        self.record(stop);
+        let _ = self.record(stop);
         self.route.set(None);
         drop(t.handle);
         t.recorder.stop(unix_now_ns()).map_err(|e| SessionError::Recorder {
@@ -436,9 +450,9 @@ impl Session {
         {
             let adv = self.event(host_ns, origin, EventKind::InstructionAdvanced(instr.clone()));
             event_id = Some(adv.id);
-            self.record(adv);
+            let _ = self.record(adv);
             let shown = self.event(host_ns, DAEMON_ORIGIN, EventKind::InstructionShown(instr));
-            self.record(shown);
+            let _ = self.record(shown);
         }
         self.emit(self.instruction_message());
         event_id
@@ -505,6 +519,9 @@ impl Session {
                 self.record_client(host_ns, origin, EventKind::Correction { corrects: of, action })
             }
         };
+        if let Some(why) = self.refused.take() {
+            return error(ErrorCode::NotRecorded, why);
+        }
         let reply = ServerMessage::Ack {
             id: msg.id,
             duplicate: false,
@@ -518,9 +535,33 @@ impl Session {
     fn record_client(&mut self, host_ns: i64, origin: &str, kind: EventKind) -> Answered {
         let event = self.event(host_ns, origin, kind);
         let id = event.id;
-        self.record(event);
+        if let Err(e) = self.record(event) {
+            let failure = self.take.as_ref().and_then(|t| t.handle.stats().failure);
+            self.refused = Some(match failure {
+                Some(f) => format!("event {id} was not recorded: the recorder failed: {f}"),
+                None => format!("event {id} was not recorded: {e}"),
+            });
+        }
         Answered { event_id: Some(id), take_id: None }
     }
+}
+
+/// Tells the consoles that the take's recorder failed: a `recorder_failed` event (not in the
+/// take: its disk is what failed), sent from the writer thread.
+fn failure_notice(broadcast: broadcast::Sender<ServerMessage>, route: TakeRoute) -> FailureNotice {
+    FailureNotice(Arc::new(move |f: &lingo_schemas::RecorderFailure| {
+        let since = if f.last_durable_host_ns < 0 { 0 } else { f.last_durable_host_ns };
+        let event = SessionEvent {
+            id: route.next_event_id(),
+            host_ns: f.failed_host_ns,
+            origin: "recorder".into(),
+            kind: EventKind::RecorderFailed {
+                reason: f.error.clone(),
+                since_durable_ns: (f.failed_host_ns - since).max(0),
+            },
+        };
+        let _ = broadcast.send(ServerMessage::Event { event });
+    }))
 }
 
 /// Wall-clock now, Unix ns.

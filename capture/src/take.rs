@@ -5,12 +5,23 @@
 //! takes/<take-id>/markers-NNN.arrows   Arrow IPC stream segments, one row per VICON frame
 //! takes/<take-id>/headset-NNN.arrows   one row per headset sample
 //! takes/<take-id>/events-NNN.arrows    one row per session event
+//! takes/<take-id>/checksums.crc32c     one line per IPC message written: file, span, CRC32C
 //! ```
+//!
+//! Host times in the segments map to UTC through the manifest as
+//! `unix_ns = host_epoch_unix_ns + host_ns` (`start_unix_ns` is the take's start, not the
+//! host clock's origin).
 //!
 //! Every segment is a complete Arrow IPC *stream* (one schema message, then record batches,
 //! then, after a clean stop, the end-of-stream marker). A segment whose tail was cut off by a
 //! crash is detected by walking the IPC framing ([`scan_segment`]) and reported as needing
 //! repair ([`TakeError::NeedsRepair`]); `repair` cuts it at the last whole batch.
+//!
+//! Every message the recorder writes is also logged with its CRC32C in `checksums.crc32c`
+//! ([`checksums`]); the reader checks each batch against it as it decodes, and a damaged
+//! batch is [`TakeError::Damaged`], naming the segment and the batch.
+
+pub mod checksums;
 
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom, Write};
@@ -21,6 +32,8 @@ use arrow_ipc::reader::StreamReader;
 use lingo_schemas::{
     HeadsetSample, ManifestError, Record, SchemaError, SessionEvent, TakeManifest, ViconFrame,
 };
+
+use checksums::{CheckedReader, Mismatch, SegmentSums, TakeSums};
 
 /// File name of the manifest inside a take directory.
 pub const MANIFEST_FILE: &str = "take.json";
@@ -128,6 +141,18 @@ pub enum TakeError {
         offset: u64,
         /// The decoding error (names row and field).
         source: Box<SchemaError>,
+    },
+    /// A message's bytes differ from the checksum the recorder logged for them.
+    #[error("{file}: {what} at byte {offset} is damaged: {reason}")]
+    Damaged {
+        /// The segment.
+        file: String,
+        /// Which message: `schema message` or `batch N` (0-based within the segment).
+        what: String,
+        /// Byte offset of the message.
+        offset: u64,
+        /// The checksums that differ.
+        reason: String,
     },
     /// Segment numbering has a hole (e.g. `markers-000` and `markers-002` but no `001`).
     #[error("{dir}: stream `{stream}` is missing segment {missing}")]
@@ -546,27 +571,46 @@ pub fn check_scan(scan: &SegmentScan) -> Result<(), TakeError> {
 }
 
 /// Decodes, one by one, the record batches of the whole messages of a scanned segment file
-/// and hands each to `f` with its index and the byte offset of its message. Errors name the
-/// file and the offset of the batch that fails.
+/// and hands each to `f` with its index and the byte offset of its message. Each message with
+/// a logged checksum in `sums` is checked as it is read. Errors name the file and the offset
+/// of the batch that fails.
 pub fn for_each_batch(
     path: &Path,
     scan: &SegmentScan,
+    sums: Option<&SegmentSums>,
     mut f: impl FnMut(usize, u64, RecordBatch) -> Result<(), TakeError>,
 ) -> Result<(), TakeError> {
     let file = &scan.file;
     let handle = File::open(path).map_err(|e| TakeError::io(path, e))?;
     let limited = BufReader::with_capacity(1 << 20, handle.take(scan.valid_end()));
-    let mut reader = StreamReader::try_new(limited, None).map_err(|e| TakeError::Unreadable {
+    let empty = SegmentSums::default();
+    let mut checked = CheckedReader::new(limited, sums.unwrap_or(&empty));
+    let damaged = |m: Mismatch, what: String| TakeError::Damaged {
         file: file.clone(),
-        offset: 0,
-        reason: e.to_string(),
-    })?;
+        what,
+        offset: m.start,
+        reason: format!("crc32c logged {:08x}, found {:08x}", m.expected, m.found),
+    };
+    let opened = StreamReader::try_new(&mut checked, None);
+    let mut reader = match opened {
+        Ok(r) => r,
+        Err(e) => {
+            if let Some(m) = checked.mismatch() {
+                return Err(damaged(m, "schema message".into()));
+            }
+            let reason = e.to_string();
+            return Err(TakeError::Unreadable { file: file.clone(), offset: 0, reason });
+        }
+    };
     let offsets = scan.messages.iter().filter(|m| m.kind == MessageKind::RecordBatch);
     for (k, span) in offsets.enumerate() {
         let offset = span.start;
         match reader.next() {
             Some(Ok(batch)) => f(k, offset, batch)?,
             Some(Err(e)) => {
+                if let Some(m) = reader.get_ref().mismatch() {
+                    return Err(damaged(m, format!("batch {k}")));
+                }
                 return Err(TakeError::Corrupt {
                     file: file.clone(),
                     offset,
@@ -585,6 +629,69 @@ pub fn for_each_batch(
     Ok(())
 }
 
+/// A message of a segment whose bytes differ from their logged checksum.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct DamagedMessage {
+    /// The segment file.
+    pub file: String,
+    /// Batch index within the segment (`None` for the schema message).
+    pub batch: Option<usize>,
+    /// Byte range of the message.
+    pub start: u64,
+    /// End of the message.
+    pub end: u64,
+    /// Rows its header states (0 for the schema message).
+    pub rows: u64,
+}
+
+/// What checking a segment against its logged checksums found.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct SegmentCheck {
+    /// Messages whose checksum matches.
+    pub verified: usize,
+    /// Messages whose bytes differ from the logged checksum.
+    pub damaged: Vec<DamagedMessage>,
+    /// Batch indices with no logged checksum (a crash between a batch's sync and its log
+    /// line leaves the last ones so).
+    pub unchecked: Vec<usize>,
+}
+
+/// Reads every whole message of a scanned segment and compares its CRC32C with `sums`.
+pub fn verify_segment(
+    path: &Path,
+    scan: &SegmentScan,
+    sums: &SegmentSums,
+) -> Result<SegmentCheck, TakeError> {
+    let mut file = File::open(path).map_err(|e| TakeError::io(path, e))?;
+    let mut check = SegmentCheck::default();
+    let mut batch = 0usize;
+    let mut buf = Vec::new();
+    for m in &scan.messages {
+        let index = (m.kind == MessageKind::RecordBatch).then_some(batch);
+        batch += usize::from(index.is_some());
+        let Some(logged) = sums.get(m.start).filter(|s| s.end == m.end) else {
+            check.unchecked.extend(index);
+            continue;
+        };
+        buf.resize(usize::try_from(m.end - m.start).unwrap_or(0), 0);
+        file.seek(SeekFrom::Start(m.start))
+            .and_then(|_| file.read_exact(&mut buf))
+            .map_err(|e| TakeError::io(path, e))?;
+        if checksums::crc_of(&buf) == logged.crc {
+            check.verified += 1;
+        } else {
+            check.damaged.push(DamagedMessage {
+                file: scan.file.clone(),
+                batch: index,
+                start: m.start,
+                end: m.end,
+                rows: m.rows,
+            });
+        }
+    }
+    Ok(check)
+}
+
 /// One segment as opened: its path, framing and rows.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct SegmentInfo {
@@ -596,6 +703,8 @@ pub struct SegmentInfo {
     pub scan: SegmentScan,
     /// Rows in its batches (from the batch headers).
     pub rows: u64,
+    /// Its logged checksums; `None` when the take has no checksum log (written before it).
+    pub sums: Option<SegmentSums>,
 }
 
 impl SegmentInfo {
@@ -603,7 +712,7 @@ impl SegmentInfo {
     pub fn read_rows<T: Record>(&self) -> Result<Vec<T>, TakeError> {
         let mut out = Vec::new();
         let file = self.path.display().to_string();
-        for_each_batch(&self.path, &self.scan, |k, offset, batch| {
+        for_each_batch(&self.path, &self.scan, self.sums.as_ref(), |k, offset, batch| {
             let rows = T::from_record_batch(&batch).map_err(|source| TakeError::Schema {
                 file: file.clone(),
                 batch: k,
@@ -633,13 +742,16 @@ impl TakeReader {
     pub fn open(dir: impl AsRef<Path>) -> Result<TakeReader, TakeError> {
         let dir = TakeDir::new(dir.as_ref());
         let manifest = TakeManifest::load(&dir.manifest_path())?;
+        let sums = TakeSums::load(dir.root())?;
         let mut segments = Vec::new();
         for stream in Stream::ALL {
             for path in dir.segments(stream)? {
                 let scan = scan_segment_file(&path)?;
                 check_scan(&scan)?;
                 let rows = scan.messages.iter().map(|m| m.rows).sum();
-                segments.push(SegmentInfo { stream, path, scan, rows });
+                let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+                let sums = sums.as_ref().map(|s| s.segment(name));
+                segments.push(SegmentInfo { stream, path, scan, rows, sums });
             }
         }
         Ok(TakeReader { dir, manifest, segments })
@@ -653,6 +765,12 @@ impl TakeReader {
     /// The manifest.
     pub fn manifest(&self) -> &TakeManifest {
         &self.manifest
+    }
+
+    /// True when the take has a checksum log (takes written before it have none).
+    pub fn has_checksums(&self) -> bool {
+        self.segments.iter().any(|s| s.sums.is_some())
+            || self.dir.root().join(checksums::CHECKSUM_FILE).is_file()
     }
 
     /// The segments, per stream in index order.

@@ -4,14 +4,21 @@
 //! stream is checked with the schemas' `validate` (finite values, unit quaternions, monotonic
 //! times, unique event ids), VICON frame numbers are checked for holes, and every hole is
 //! matched against the `source_gap` events that explain it (a drop the recorder or the
-//! runner saw and recorded). The report is serde-serialisable for JSON output.
+//! runner saw and recorded) or the frames a repair recorded as cut. Before any row is
+//! decoded, every message is checked against the take's checksum log: a damaged batch is
+//! reported by segment and batch index (old takes without a log say "no checksums"). A
+//! recorder failure recorded in the manifest fails validation. The report is
+//! serde-serialisable for JSON output.
 
 use std::path::Path;
 
-use lingo_schemas::{EventKind, HeadsetSample, Record, SessionEvent, SourceKind, ViconFrame};
+use lingo_schemas::{
+    EventKind, HeadsetSample, Record, RecorderFailure, RepairCut, SessionEvent, SourceKind,
+    ViconFrame,
+};
 use serde::Serialize;
 
-use crate::take::{Stream, TakeError, TakeReader};
+use crate::take::{DamagedMessage, Stream, TakeError, TakeReader, verify_segment};
 
 /// A hole in a source's frame numbers.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -24,7 +31,8 @@ pub struct FrameGap {
     pub last_missing: u64,
     /// Missing frame count.
     pub count: u64,
-    /// True when `source_gap` events cover every missing frame of this hole.
+    /// True when `source_gap` events (or the frames a repair recorded as cut) cover every
+    /// missing frame of this hole.
     pub explained: bool,
 }
 
@@ -62,9 +70,47 @@ pub struct ValidationReport {
     pub manifest_mismatches: Vec<(String, u64, u64)>,
     /// Segment files the manifest lists that are not on disk.
     pub missing_segments: Vec<String>,
-    /// True when there is no schema error, no frame gap, no ordering problem, no row-count
-    /// mismatch and no missing segment.
+    /// `verified` (every message checked against the checksum log) or `no checksums` (a take
+    /// written before the log existed: nothing could be checked).
+    pub checksums: String,
+    /// Messages whose bytes differ from their logged checksum.
+    pub damaged_batches: Vec<DamagedMessage>,
+    /// Batches with no logged checksum (segment file, batch index): the last batches of a
+    /// take that crashed between a batch's sync and its log line.
+    pub unchecked_batches: Vec<(String, usize)>,
+    /// The recorder's failure, as the manifest records it.
+    pub recorder_failure: Option<RecorderFailure>,
+    /// What repairs cut, as the manifest records it.
+    pub repairs: Vec<RepairCut>,
+    /// True when no batch is damaged, the recorder did not fail, and there is no schema
+    /// error, frame gap (explained or not), ordering problem, row-count mismatch, missing segment,
+    /// or (in a cleanly stopped take with a checksum log) unchecked batch.
     pub ok: bool,
+}
+
+/// What the checksum pass found over a whole take.
+struct Integrity {
+    checksums: String,
+    damaged: Vec<DamagedMessage>,
+    unchecked: Vec<(String, usize)>,
+}
+
+fn check_integrity(reader: &TakeReader) -> Result<Integrity, TakeError> {
+    if !reader.has_checksums() {
+        let checksums = "no checksums (take written before checksum logs)".to_string();
+        return Ok(Integrity { checksums, damaged: Vec::new(), unchecked: Vec::new() });
+    }
+    let mut damaged = Vec::new();
+    let mut unchecked = Vec::new();
+    let mut verified = 0;
+    for info in reader.segments() {
+        let sums = info.sums.clone().unwrap_or_default();
+        let check = verify_segment(&info.path, &info.scan, &sums)?;
+        verified += check.verified;
+        damaged.extend(check.damaged);
+        unchecked.extend(check.unchecked.into_iter().map(|k| (info.scan.file.clone(), k)));
+    }
+    Ok(Integrity { checksums: format!("verified ({verified} messages)"), damaged, unchecked })
 }
 
 fn schema_check<T: Record>(rows: &[T]) -> Option<String> {
@@ -109,6 +155,10 @@ fn covered(first: u64, last: u64, sorted: &[(u64, u64)]) -> bool {
 /// Validates the take at `dir` (see the module docs).
 pub fn validate_take(dir: &Path) -> Result<ValidationReport, TakeError> {
     let reader = TakeReader::open(dir)?;
+    let integrity = check_integrity(&reader)?;
+    if !integrity.damaged.is_empty() {
+        return Ok(damaged_report(&reader, integrity));
+    }
     let manifest = reader.manifest();
     let frames: Vec<ViconFrame> = reader.vicon_frames()?;
     let samples: Vec<HeadsetSample> = reader.headset_samples()?;
@@ -152,6 +202,7 @@ pub fn validate_take(dir: &Path) -> Result<ValidationReport, TakeError> {
         })
         .collect();
     let mut sorted = recorded.clone();
+    sorted.extend(manifest.repairs.iter().flat_map(|r| r.frames_cut.iter().map(|c| (c[0], c[1]))));
     sorted.sort_unstable();
     for gap in &mut gaps {
         gap.explained = covered(gap.first_missing, gap.last_missing, &sorted);
@@ -188,8 +239,11 @@ pub fn validate_take(dir: &Path) -> Result<ValidationReport, TakeError> {
         .map(|f| f.file.clone())
         .collect();
 
+    let unchecked_matter = manifest.stop_unix_ns.is_some() && !integrity.unchecked.is_empty();
     let ok = streams.iter().all(|s| s.schema_error.is_none())
         && gaps.is_empty()
+        && manifest.recorder_failure.is_none()
+        && !unchecked_matter
         && events_out_of_order.is_empty()
         && manifest_mismatches.is_empty()
         && missing_segments.is_empty();
@@ -206,6 +260,43 @@ pub fn validate_take(dir: &Path) -> Result<ValidationReport, TakeError> {
         events_out_of_order,
         manifest_mismatches,
         missing_segments,
+        checksums: integrity.checksums,
+        damaged_batches: integrity.damaged,
+        unchecked_batches: integrity.unchecked,
+        recorder_failure: manifest.recorder_failure.clone(),
+        repairs: manifest.repairs.clone(),
         ok,
     })
+}
+
+/// The report of a take with damaged batches: row counts from the batch headers only (the
+/// rows are not decoded), not ok.
+fn damaged_report(reader: &TakeReader, integrity: Integrity) -> ValidationReport {
+    let manifest = reader.manifest();
+    let streams = Stream::ALL
+        .iter()
+        .map(|&s| StreamSummary {
+            stream: s,
+            segments: reader.stream_segments(s).count(),
+            rows: reader.row_count(s),
+            schema_error: None,
+        })
+        .collect();
+    ValidationReport {
+        take_id: manifest.take_id.clone(),
+        stopped_cleanly: manifest.stop_unix_ns.is_some(),
+        streams,
+        frame_gaps: Vec::new(),
+        gap_events: 0,
+        frame_range: None,
+        events_out_of_order: Vec::new(),
+        manifest_mismatches: Vec::new(),
+        missing_segments: Vec::new(),
+        checksums: integrity.checksums,
+        damaged_batches: integrity.damaged,
+        unchecked_batches: integrity.unchecked,
+        recorder_failure: manifest.recorder_failure.clone(),
+        repairs: manifest.repairs.clone(),
+        ok: false,
+    }
 }

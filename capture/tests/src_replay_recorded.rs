@@ -47,6 +47,9 @@ fn a_recorded_synthetic_take_replays_frame_for_frame() {
         planner_seed: 0,
         start_unix_ns: clock.origin_unix_ns() + clock.now_ns(),
         stop_unix_ns: None,
+        host_epoch_unix_ns: None,
+        recorder_failure: None,
+        repairs: Vec::new(),
         software_version: "lingo test".into(),
         segments: vec![],
     };
