@@ -23,6 +23,34 @@ fn bench_accounting_matches_the_take_it_wrote() {
     assert_eq!(r.latency.count, r.frames_written + r.headset_written);
     assert!(r.latency.p50_ms <= r.latency.p99_ms && r.latency.p99_ms <= r.latency.max_ms);
     assert!(r.bytes_per_s > 0.0);
+    // The disk under the take is named and its own sync latency measured in the same run.
+    let fs = r.disk.filesystem.as_ref().expect("the take directory's filesystem is named");
+    assert!(!fs.fstype.is_empty() && !fs.device.is_empty(), "{fs:?}");
+    assert_eq!(r.disk.fdatasync.count, 200);
+    assert!(r.disk.fdatasync.p50_ms <= r.disk.fdatasync.p99_ms);
+    let ratio = r.p99_over_disk_p99.expect("a ratio to the disk's p99");
+    let expected = r.latency.p99_ms / r.disk.fdatasync.p99_ms;
+    assert!((ratio - expected).abs() <= 1e-9 * expected.max(1.0), "{ratio} vs {expected}");
+    if fs.fstype == "tmpfs" {
+        assert!(r.disk.sync_is_noop, "tmpfs syncs reach no device");
+    }
+}
+
+#[test]
+fn a_memory_filesystem_is_no_durability_figure() {
+    // issue 15 item 21: on tmpfs the bench reported its latency target met, though fsync
+    // there does nothing. /dev/shm is tmpfs on Linux; skip where it is not.
+    let shm = std::path::Path::new("/dev/shm");
+    let on_tmpfs =
+        lingo_capture::recorder::bench::filesystem_of(shm).is_some_and(|f| f.fstype == "tmpfs");
+    if !on_tmpfs {
+        println!("skipped: /dev/shm is not a tmpfs here");
+        return;
+    }
+    let tmp = tempfile::tempdir_in(shm).unwrap();
+    let d = lingo_capture::recorder::bench::probe_disk(tmp.path(), 50).unwrap();
+    assert!(d.sync_is_noop, "{d:?}");
+    assert_eq!(d.filesystem.unwrap().fstype, "tmpfs");
 }
 
 #[test]

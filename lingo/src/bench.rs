@@ -400,6 +400,66 @@ fn scene_pelvis(scene: &lingo_scene::Scene) -> [f32; 3] {
         .unwrap_or_else(|| scene.spec.bounds.center())
 }
 
+/// One JSON line per figure of a capture run. A latency target counts as met only where
+/// syncs reach a device (not on tmpfs).
+fn capture_lines(
+    machine: &Machine,
+    r: &lingo_capture::recorder::bench::RecorderBenchReport,
+    config: &serde_json::Value,
+    tag: &str,
+) {
+    let line = |bench: &str, value: f64, unit: &str, target: Option<f64>, met: Option<bool>| {
+        let fig = Figure {
+            bench,
+            value,
+            unit,
+            stat: "run",
+            target,
+            met,
+            samples: r.latency.count as usize,
+            detail: Some(config.clone()),
+            machine,
+        };
+        println!("{}", serde_json::to_string(&fig).unwrap_or_default());
+    };
+    let durable = !r.disk.sync_is_noop;
+    let name = |what: &str| format!("capture.{tag}.{what}");
+    let lost = r.frames_lost as f64;
+    line(&name("frames_lost"), lost, "frames", Some(0.0), Some(lost == 0.0));
+    let headset_lost = r.headset_offered.saturating_sub(r.headset_written) as f64;
+    line(&name("headset_offered"), r.headset_offered as f64, "samples", None, None);
+    line(&name("headset_written"), r.headset_written as f64, "samples", None, None);
+    line(&name("headset_lost"), headset_lost, "samples", Some(0.0), Some(headset_lost == 0.0));
+    line(&name("late_offers"), r.late_offers as f64, "frames", None, None);
+    let l = &r.latency;
+    line(&name("durable_latency_p50"), l.p50_ms, "ms", None, None);
+    let met = durable.then_some(l.p99_ms < 2.0);
+    line(&name("durable_latency_p99"), l.p99_ms, "ms", Some(2.0), met);
+    line(&name("durable_latency_p999"), l.p999_ms, "ms", None, None);
+    line(&name("durable_latency_max"), l.max_ms, "ms", None, None);
+    line(&name("disk_fdatasync_p50"), r.disk.fdatasync.p50_ms, "ms", None, None);
+    line(&name("disk_fdatasync_p99"), r.disk.fdatasync.p99_ms, "ms", None, None);
+    if let Some(ratio) = r.p99_over_disk_p99 {
+        line(&name("durable_p99_over_disk_fdatasync_p99"), ratio, "ratio", None, None);
+    }
+    line(&name("disk_stalls"), r.disk_stalls as f64, "stalls", Some(0.0), Some(r.disk_stalls == 0));
+    line(&name("frames_held_back"), r.frames_held_back as f64, "rows", None, None);
+    line(&name("cpu"), r.cpu_s_per_s, "cpu_s/s", None, None);
+    line(&name("bytes_per_s"), r.bytes_per_s, "B/s", None, None);
+    let fs = r.disk.filesystem.as_ref();
+    eprintln!(
+        "capture {tag}: take dir on {} ({}, mounted at {}); disk fdatasync p50 {:.3} ms p99 {:.3} ms; recorder p99 {:.3} ms = {} x the disk's p99{}",
+        fs.map_or("?", |f| f.fstype.as_str()),
+        fs.map_or("?", |f| f.device.as_str()),
+        fs.map_or("?", |f| f.mount_point.as_str()),
+        r.disk.fdatasync.p50_ms,
+        r.disk.fdatasync.p99_ms,
+        l.p99_ms,
+        r.p99_over_disk_p99.map_or("?".into(), |x| format!("{x:.2}")),
+        if durable { "" } else { "; NOT a durability figure: fsync reaches no device here" },
+    );
+}
+
 /// The capture benchmark: one JSON line per figure and flush interval.
 fn bench_capture(machine: &Machine, args: &BenchArgs) -> Result<()> {
     let scratch = match &args.capture_dir {
@@ -421,6 +481,7 @@ fn bench_capture(machine: &Machine, args: &BenchArgs) -> Result<()> {
             &dir,
             Duration::from_millis(flush_ms),
         )?;
+        let fs = r.disk.filesystem.as_ref();
         let config = serde_json::json!({
             "flush_interval_ms": r.flush_interval_ms,
             "marker_rate_hz": r.marker_rate_hz,
@@ -429,29 +490,18 @@ fn bench_capture(machine: &Machine, args: &BenchArgs) -> Result<()> {
             "seconds": r.elapsed_s,
             "frames_offered": r.frames_offered,
             "frames_written": r.frames_written,
+            "take_dir": dir.display().to_string(),
+            "filesystem": fs.map(|f| f.fstype.clone()),
+            "device": fs.map(|f| f.device.clone()),
+            "mount_point": fs.map(|f| f.mount_point.clone()),
+            "sync_is_noop": r.disk.sync_is_noop,
+            "durability": if r.disk.sync_is_noop {
+                "NOT a durability figure: fsync on this filesystem reaches no device"
+            } else {
+                "durable on the device named"
+            },
         });
-        let line = |bench: &str, value: f64, unit: &str, target: Option<f64>, met: Option<bool>| {
-            let fig = Figure {
-                bench,
-                value,
-                unit,
-                stat: "run",
-                target,
-                met,
-                samples: r.latency.count as usize,
-                detail: Some(config.clone()),
-                machine,
-            };
-            println!("{}", serde_json::to_string(&fig).unwrap_or_default());
-        };
-        let tag = format!("flush_{flush_ms}ms");
-        let lost = r.frames_lost as f64;
-        line(&format!("capture.{tag}.frames_lost"), lost, "frames", Some(0.0), Some(lost == 0.0));
-        line(&format!("capture.{tag}.durable_latency_p50"), r.latency.p50_ms, "ms", None, None);
-        let p99 = r.latency.p99_ms;
-        line(&format!("capture.{tag}.durable_latency_p99"), p99, "ms", Some(2.0), Some(p99 < 2.0));
-        line(&format!("capture.{tag}.cpu"), r.cpu_s_per_s, "cpu_s/s", None, None);
-        line(&format!("capture.{tag}.bytes_per_s"), r.bytes_per_s, "B/s", None, None);
+        capture_lines(machine, &r, &config, &format!("flush_{flush_ms}ms"));
     }
     Ok(())
 }

@@ -324,9 +324,11 @@ fn repair(take: &Path, json: bool) -> anyhow::Result<()> {
     for s in &report.segments {
         match &s.reason {
             Some(reason) => println!(
-                "{}: cut {} bytes after {} whole batches ({} bytes kept): {reason}; cut bytes in {}",
+                "{}: cut {} bytes and {} damaged batches ({} rows), kept {} whole batches ({} bytes): {reason}; cut bytes in {}",
                 s.file,
                 s.bytes_cut,
+                s.batches_cut,
+                s.rows_cut,
                 s.batches_kept,
                 s.bytes_kept,
                 s.cut_file.as_deref().unwrap_or("-"),
@@ -340,6 +342,10 @@ fn repair(take: &Path, json: bool) -> anyhow::Result<()> {
         println!("{}: nothing to repair", report.dir);
     } else {
         println!("{}: cut {} bytes in all", report.dir, report.bytes_cut());
+        match &report.manifest_note {
+            Some(note) => println!("  {note}"),
+            None => println!("  take.json updated: row counts and the cuts (`repairs`)"),
+        }
     }
     Ok(())
 }
@@ -376,6 +382,29 @@ fn validate(take: &Path, json: bool) -> anyhow::Result<()> {
         }
         for file in &report.missing_segments {
             println!("  {file}: listed in take.json but missing from the take directory");
+        }
+        println!("  checksums: {}", report.checksums);
+        for d in &report.damaged_batches {
+            let what = d.batch.map_or("the schema message".to_string(), |k| format!("batch {k}"));
+            println!(
+                "  {}: {what} (bytes {}..{}, {} rows) is DAMAGED: its bytes differ from their checksum",
+                d.file, d.start, d.end, d.rows
+            );
+        }
+        for (file, k) in &report.unchecked_batches {
+            println!("  {file}: batch {k} has no checksum (a crash before its log line)");
+        }
+        if let Some(f) = &report.recorder_failure {
+            println!(
+                "  RECORDER FAILED at host {} ns: {}; durable only up to host {} ns",
+                f.failed_host_ns, f.error, f.last_durable_host_ns
+            );
+        }
+        for r in &report.repairs {
+            println!(
+                "  repaired {}: cut {} bytes from byte {} ({} batches, {} rows): {}",
+                r.file, r.bytes, r.offset, r.batches_cut, r.rows_cut, r.reason
+            );
         }
         println!("{}", if report.ok { "ok" } else { "NOT ok" });
     }

@@ -4,9 +4,17 @@
 //! recorder into a real take directory. Reports frames offered, written and lost, source-to-
 //! durable latency (host receive stamp to `fsync` done), CPU seconds per second and bytes per
 //! second.
+//!
+//! A latency to durable means nothing without the disk under it, so each run also names the
+//! take directory's filesystem and device (from `/proc/self/mountinfo`) and measures that
+//! disk's own `fdatasync` latency (write plus `fdatasync` of a 4 KiB block, repeated) before
+//! recording: the recorder's p99 is reported as a ratio to the disk's p99, the physical floor.
+//! On tmpfs (or wherever a sync takes under [`NOOP_SYNC_NS`]) the figures are marked as no
+//! durability figures.
 
-use std::path::Path;
-use std::time::Duration;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 use lingo_schemas::{
     ActorInfo, EventKind, HeadsetSample, LabeledMarker, LocationFlags, SCHEMA_VERSION,
@@ -14,7 +22,10 @@ use lingo_schemas::{
 };
 use serde::Serialize;
 
-use super::{LatencySummary, Recorder, RecorderConfig, RecorderError, process_cpu_seconds};
+use super::{
+    LatencyHistogram, LatencySummary, Recorder, RecorderConfig, RecorderError, io_err,
+    process_cpu_seconds,
+};
 use crate::clock::HostClock;
 
 /// What one benchmark run measured.
@@ -59,6 +70,99 @@ pub struct RecorderBenchReport {
     pub bytes_per_s: f64,
     /// Disk stalls seen.
     pub disk_stalls: u64,
+    /// Rows that waited in the queues during stalls.
+    pub frames_held_back: u64,
+    /// The disk under the take directory and its own sync latency.
+    pub disk: DiskSync,
+    /// The recorder's p99 source-to-durable latency over the disk's p99 `fdatasync` latency
+    /// (`None` when the disk's p99 is 0).
+    pub p99_over_disk_p99: Option<f64>,
+}
+
+/// A sync faster than this (20 µs) did not reach a device: the filesystem's fsync is a no-op.
+pub const NOOP_SYNC_NS: u64 = 20_000;
+
+/// Filesystems whose fsync never reaches a device.
+const MEMORY_FILESYSTEMS: [&str; 3] = ["tmpfs", "ramfs", "devtmpfs"];
+
+/// The filesystem holding a directory, from `/proc/self/mountinfo`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Filesystem {
+    /// Filesystem type (`ext4`, `tmpfs`, ...).
+    pub fstype: String,
+    /// Its source device (`/dev/nvme0n1p2`, or a name such as `tmpfs`).
+    pub device: String,
+    /// Where it is mounted.
+    pub mount_point: String,
+}
+
+/// The disk's own sync latency, measured in the same run as the recorder.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DiskSync {
+    /// The filesystem of the take directory, if `/proc/self/mountinfo` names it.
+    pub filesystem: Option<Filesystem>,
+    /// Write plus `fdatasync` of one 4 KiB block, repeated.
+    pub fdatasync: LatencySummary,
+    /// True when syncs do not reach a device (a memory filesystem, or syncs under
+    /// [`NOOP_SYNC_NS`]): then no latency here is a durability figure.
+    pub sync_is_noop: bool,
+}
+
+/// Parses `/proc/self/mountinfo` text: the mount whose point is the longest prefix of `path`
+/// (an absolute, canonical path).
+pub fn filesystem_in(mountinfo: &str, path: &Path) -> Option<Filesystem> {
+    let mut best: Option<(usize, Filesystem)> = None;
+    for line in mountinfo.lines() {
+        let Some((left, right)) = line.split_once(" - ") else { continue };
+        let Some(point) = left.split(' ').nth(4) else { continue };
+        let mount_point = point.replace("\\040", " ");
+        let mut r = right.split(' ');
+        let (Some(fstype), Some(device)) = (r.next(), r.next()) else { continue };
+        if !path.starts_with(&mount_point) {
+            continue;
+        }
+        let len = mount_point.len();
+        // Later lines over the same point are mounted on top: they win a tie.
+        if best.as_ref().is_none_or(|(l, _)| len >= *l) {
+            let fs = Filesystem {
+                fstype: fstype.to_string(),
+                device: device.to_string(),
+                mount_point: mount_point.clone(),
+            };
+            best = Some((len, fs));
+        }
+    }
+    best.map(|(_, fs)| fs)
+}
+
+/// The filesystem holding `dir`.
+pub fn filesystem_of(dir: &Path) -> Option<Filesystem> {
+    let canonical = std::fs::canonicalize(dir).ok()?;
+    let text = std::fs::read_to_string("/proc/self/mountinfo").ok()?;
+    filesystem_in(&text, &canonical)
+}
+
+/// Measures `samples` writes plus `fdatasync`s of a 4 KiB block in a scratch file in `dir`
+/// (removed afterwards), and names the filesystem.
+pub fn probe_disk(dir: &Path, samples: usize) -> Result<DiskSync, RecorderError> {
+    let path: PathBuf = dir.join(".lingo-fdatasync-probe");
+    let mut file = std::fs::File::create(&path).map_err(|e| io_err(&path, e))?;
+    let block = [0x5Au8; 4096];
+    let mut hist = LatencyHistogram::new();
+    for _ in 0..samples.max(1) {
+        let t = Instant::now();
+        file.write_all(&block).map_err(|e| io_err(&path, e))?;
+        file.sync_data().map_err(|e| io_err(&path, e))?;
+        hist.record(u64::try_from(t.elapsed().as_nanos()).unwrap_or(u64::MAX));
+    }
+    drop(file);
+    let _ = std::fs::remove_file(&path);
+    let filesystem = filesystem_of(dir);
+    let memory =
+        filesystem.as_ref().is_some_and(|f| MEMORY_FILESYSTEMS.contains(&f.fstype.as_str()));
+    let fdatasync = hist.summary();
+    let sync_is_noop = memory || (fdatasync.p50_ms * 1e6) < NOOP_SYNC_NS as f64;
+    Ok(DiskSync { filesystem, fdatasync, sync_is_noop })
 }
 
 /// The manifest of a benchmark take.
@@ -94,6 +198,9 @@ pub fn bench_manifest(
         planner_seed: 0,
         start_unix_ns: clock.origin_unix_ns(),
         stop_unix_ns: None,
+        host_epoch_unix_ns: Some(clock.origin_unix_ns()),
+        recorder_failure: None,
+        repairs: Vec::new(),
         software_version: format!("lingo {}", env!("CARGO_PKG_VERSION")),
         segments: Vec::new(),
     }
@@ -164,6 +271,8 @@ pub fn bench_recorder_with(
             "bench: seconds and marker rate must be > 0, headset rate >= 0".into(),
         ));
     }
+    std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+    let disk = probe_disk(dir, 200)?;
     let clock = HostClock::new();
     let take_id = format!("bench-{}", clock.origin_unix_ns());
     let take_dir = dir.join(&take_id);
@@ -233,6 +342,8 @@ pub fn bench_recorder_with(
         _ => f64::NAN,
     };
     let stats = summary.stats;
+    let disk_p99 = disk.fdatasync.p99_ms;
+    let p99_over_disk_p99 = (disk_p99 > 0.0).then(|| stats.durable_latency.p99_ms / disk_p99);
     Ok(RecorderBenchReport {
         seconds,
         elapsed_s,
@@ -253,5 +364,27 @@ pub fn bench_recorder_with(
         writer_cpu_s_per_s: summary.writer_cpu_s.map(|c| c / elapsed_s),
         bytes_per_s: stats.bytes_written as f64 / elapsed_s,
         disk_stalls: stats.disk_stalls,
+        frames_held_back: stats.frames_held_back,
+        disk,
+        p99_over_disk_p99,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_longest_mount_prefix_names_the_filesystem() {
+        let info = "22 28 0:21 / /proc rw - proc proc rw\n\
+28 1 254:0 / / rw,relatime - ext4 /dev/vda rw\n\
+31 28 0:28 / /tmp rw - tmpfs tmpfs rw,size=4k\n\
+40 28 259:2 / /data\\040disk rw - xfs /dev/nvme0n1p2 rw\n";
+        let fs = |p: &str| filesystem_in(info, Path::new(p)).map(|f| (f.fstype, f.device));
+        assert_eq!(fs("/tmp/x/take"), Some(("tmpfs".into(), "tmpfs".into())));
+        assert_eq!(fs("/home/u"), Some(("ext4".into(), "/dev/vda".into())));
+        assert_eq!(fs("/data disk/takes"), Some(("xfs".into(), "/dev/nvme0n1p2".into())));
+        // A path merely sharing a string prefix is not under the mount.
+        assert_eq!(fs("/tmpfoo"), Some(("ext4".into(), "/dev/vda".into())));
+    }
 }
