@@ -229,6 +229,11 @@ pub fn top_bar(ui: &mut egui::Ui, model: &ConsoleModel) {
             ui.separator();
             connection_badge(ui, model);
         });
+        // On every console, actor's included: a take whose recorder failed records nothing.
+        if let Some(f) = model.recorder_failure() {
+            let text = format!("RECORDER FAILED: recording stopped ({f})");
+            ui.label(egui::RichText::new(text).color(theme::BAD).strong());
+        }
     });
 }
 

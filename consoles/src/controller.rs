@@ -179,6 +179,10 @@ fn status(c: &mut Console, ui: &mut egui::Ui) {
                         r.frames_written, r.frames_dropped, r.queue_depth
                     ));
                     ui.label(RichText::new(format!("recorder lag {:.0} ms", r.lag_ms)).color(lag));
+                    if let Some(f) = &r.failure {
+                        let text = format!("recorder FAILED: {f}");
+                        ui.label(RichText::new(text).color(theme::BAD).strong());
+                    }
                 }
                 None => {
                     ui.label(RichText::new("recorder idle (no take)").color(theme::MUTED));

@@ -87,6 +87,24 @@ impl ConsoleModel {
         self.status.as_ref()?.take.as_ref().map(|t| t.take_id.as_str())
     }
 
+    /// The recorder's failure, if the running take's recorder failed (from the status) or
+    /// a `recorder_failed` event came after the newest take start: the take records nothing
+    /// more, which every console shows in red.
+    pub fn recorder_failure(&self) -> Option<String> {
+        let from_status = self.status.as_ref().and_then(|s| s.recorder.as_ref()?.failure.clone());
+        if from_status.is_some() {
+            return from_status;
+        }
+        for e in self.events.iter().rev() {
+            match &e.kind {
+                EventKind::TakeStart { .. } => return None,
+                EventKind::RecorderFailed { reason, .. } => return Some(reason.clone()),
+                _ => {}
+            }
+        }
+        None
+    }
+
     /// The newest live view (markers and headset pose).
     pub fn live(&self) -> Option<&LiveView> {
         self.status.as_ref()?.live.as_deref()
@@ -198,6 +216,9 @@ impl ConsoleModel {
             Connection::Lost { reason } => out.push(format!("connection lost: {reason}")),
             Connection::Refused { reason } => out.push(format!("refused: {reason}")),
         }
+        if let Some(f) = self.recorder_failure() {
+            out.push(format!("RECORDER FAILED, nothing more is recorded: {f}"));
+        }
         if let Some(s) = &self.status {
             for src in &s.sources {
                 if !src.up {
@@ -235,6 +256,20 @@ mod tests {
         ServerMessage::Event {
             event: SessionEvent { id, host_ns: id as i64 * 10, origin: "assistant".into(), kind },
         }
+    }
+
+    #[test]
+    fn a_recorder_failed_event_is_an_alert_until_the_next_take_starts() {
+        let mut m = ConsoleModel::new(Role::Actor);
+        assert!(m.recorder_failure().is_none());
+        let kind = EventKind::RecorderFailed { reason: "disk full".into(), since_durable_ns: 5 };
+        m.apply(ev(1, kind));
+        assert_eq!(m.recorder_failure().as_deref(), Some("disk full"));
+        assert!(
+            m.alerts().iter().any(|a| a.contains("RECORDER FAILED") && a.contains("disk full"))
+        );
+        m.apply(ev(2, EventKind::TakeStart { take_id: "t2".into(), name: "next".into() }));
+        assert!(m.recorder_failure().is_none());
     }
 
     #[test]

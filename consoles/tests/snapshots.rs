@@ -115,3 +115,29 @@ fn assistant_snapshot() {
     assert_eq!(count(&img, theme::LEFT_HAND, w / 2, w, 0, h / 3), 0);
     check_against_reference(Role::Assistant, &img);
 }
+
+/// Red pixels in the top band (the top bar) of a console's image.
+fn red_in_top_band(img: &Image) -> usize {
+    count(img, theme::BAD, 0, img.width, 0, 90)
+}
+
+#[test]
+fn a_failed_recorder_is_a_red_line_on_every_console() {
+    // issue 15 item 2: a failed recorder showed nowhere; the take looked as if it ran on.
+    let spec = lingo_scene::builtin::spec("living_room").unwrap();
+    for role in Role::ALL {
+        let mut c = sample_console(role, &spec);
+        let before = red_in_top_band(&render_console(&mut c, DEFAULT_SIZE));
+        let status = c.model.status.as_mut().unwrap();
+        status.recorder.as_mut().unwrap().failure =
+            Some("markers-000.arrows: No space left on device (os error 28)".into());
+        let img = render_console(&mut c, DEFAULT_SIZE);
+        let after = red_in_top_band(&img);
+        assert!(
+            after > before + 300,
+            "{}: red pixels in the top bar {before} -> {after}",
+            role.as_str()
+        );
+        assert!(c.model.alerts().iter().any(|a| a.contains("RECORDER FAILED")));
+    }
+}
