@@ -20,8 +20,9 @@ const GROUPS: u32 = 6;
 const PER_GROUP: u32 = 20;
 const MARKERS: usize = 10;
 
-/// A cleanly stopped take whose markers segment holds exactly `GROUPS` batches of
-/// `PER_GROUP` frames (each group is waited on until it is durable). Returns the frames.
+/// A cleanly stopped take whose markers segment holds at least `GROUPS` batches (each group
+/// of `PER_GROUP` frames is waited on until it is durable; a flush tick may split one).
+/// Returns the frames, numbered by their index.
 fn record(dir: &Path) -> Vec<ViconFrame> {
     let clock = HostClock::new();
     let (recorder, handle) =
@@ -51,8 +52,14 @@ fn batches(dir: &Path) -> (Vec<u8>, Vec<MessageSpan>) {
     let scan = scan_segment("markers", &bytes);
     let spans: Vec<MessageSpan> =
         scan.messages.into_iter().filter(|m| m.kind == MessageKind::RecordBatch).collect();
-    assert_eq!(spans.len(), GROUPS as usize, "one batch per group");
+    assert!(spans.len() >= GROUPS as usize, "at least one batch per group");
     (bytes, spans)
+}
+
+/// The frame indices (= frame numbers) batch `k` holds, from the batch headers.
+fn rows_of(spans: &[MessageSpan], k: usize) -> std::ops::Range<usize> {
+    let start: u64 = spans[..k].iter().map(|m| m.rows).sum();
+    start as usize..(start + spans[k].rows) as usize
 }
 
 /// Where a message's body starts (after the prefix and the metadata flatbuffer).
@@ -62,9 +69,8 @@ fn body_start(bytes: &[u8], span: &MessageSpan) -> usize {
     s + 8 + meta
 }
 
-fn without(frames: &[ViconFrame], group: u32) -> Vec<ViconFrame> {
-    let lost = group * PER_GROUP..(group + 1) * PER_GROUP;
-    frames.iter().filter(|f| !lost.contains(&f.frame_number)).cloned().collect()
+fn without(frames: &[ViconFrame], lost: std::ops::Range<usize>) -> Vec<ViconFrame> {
+    frames.iter().filter(|f| !lost.contains(&(f.frame_number as usize))).cloned().collect()
 }
 
 #[test]
@@ -75,9 +81,11 @@ fn flipped_bytes_in_a_batch_are_named_by_the_reader_validate_and_repair() {
     let dir = tmp.path().join("flip");
     let frames = record(&dir);
     let (mut bytes, spans) = batches(&dir);
-    // The first marker's x of frame 45 (batch 2), flipped in its lowest bit over 100 bytes:
-    // every value stays finite, so no schema check can notice.
-    let target = &frames[45].subjects[0].markers[0].xyz[0].to_le_bytes();
+    // The first marker's x of a frame in the middle of batch 2, flipped in its lowest bit
+    // over 100 bytes: every value stays finite, so no schema check can notice.
+    let lost = rows_of(&spans, 2);
+    let mid = (lost.start + lost.end) / 2;
+    let target = &frames[mid].subjects[0].markers[0].xyz[0].to_le_bytes();
     let body = body_start(&bytes, &spans[2]);
     let at =
         body + bytes[body..spans[2].end as usize].windows(8).position(|w| w == target).unwrap();
@@ -101,15 +109,17 @@ fn flipped_bytes_in_a_batch_are_named_by_the_reader_validate_and_repair() {
 
     let r = repair_take(&dir).unwrap();
     let seg = r.segments.iter().find(|s| s.file.ends_with("markers-000.arrows")).unwrap();
-    assert_eq!((seg.batches_cut, seg.rows_cut, seg.batches_kept), (1, 20, 5), "{seg:?}");
+    let n = spans.len();
+    let rows = lost.len() as u64;
+    assert_eq!((seg.batches_cut, seg.rows_cut, seg.batches_kept), (1, rows, n - 1), "{seg:?}");
     assert!(r.manifest_updated);
     // Every whole batch before and after the damaged one is kept, exactly.
     let reader = TakeReader::open(&dir).unwrap();
-    assert_eq!(reader.vicon_frames().unwrap(), without(&frames, 2));
+    assert_eq!(reader.vicon_frames().unwrap(), without(&frames, lost.clone()));
     let m = TakeManifest::load(&dir.join("take.json")).unwrap();
     assert_eq!(m.repairs.len(), 1);
-    assert_eq!(m.repairs[0].frames_cut, vec![[40, 59]]);
-    assert_eq!(m.repairs[0].rows_cut, 20);
+    assert_eq!(m.repairs[0].frames_cut, vec![[lost.start as u64, lost.end as u64 - 1]]);
+    assert_eq!(m.repairs[0].rows_cut, rows);
     // Validation now finds intact checksums and the hole, which the repair explains.
     let after = validate_take(&dir).unwrap();
     assert!(after.damaged_batches.is_empty() && after.checksums.starts_with("verified"));
@@ -137,9 +147,10 @@ fn a_middle_batch_that_does_not_decode_is_cut_and_the_later_batches_kept() {
 
         let r = repair_take(&dir).unwrap();
         let seg = r.segments.iter().find(|s| s.file.ends_with("markers-000.arrows")).unwrap();
-        assert_eq!((seg.batches_cut, seg.batches_kept), (1, 5), "log {with_log}: {seg:?}");
+        let n = spans.len();
+        assert_eq!((seg.batches_cut, seg.batches_kept), (1, n - 1), "log {with_log}: {seg:?}");
         let kept = TakeReader::open(&dir).unwrap().vicon_frames().unwrap();
-        assert_eq!(kept, without(&frames, 3), "log {with_log}");
+        assert_eq!(kept, without(&frames, rows_of(&spans, 3)), "log {with_log}");
         let report = validate_take(&dir).unwrap();
         assert!(report.manifest_mismatches.is_empty(), "{report:?}");
         assert!(report.frame_gaps.iter().all(|g| g.explained), "{report:?}");
@@ -159,10 +170,11 @@ fn broken_framing_in_the_middle_resumes_at_the_next_logged_message() {
     assert!(matches!(TakeReader::open(&dir), Err(TakeError::Corrupt { .. })));
     let r = repair_take(&dir).unwrap();
     let seg = r.segments.iter().find(|s| s.file.ends_with("markers-000.arrows")).unwrap();
-    assert_eq!(seg.batches_kept, 5, "{seg:?}");
+    assert_eq!(seg.batches_kept, spans.len() - 1, "{seg:?}");
     let cut = std::fs::read(seg.cut_file.as_ref().unwrap()).unwrap();
     assert_eq!(cut, &bytes[s..spans[1].end as usize], "exactly the broken message is set aside");
-    assert_eq!(TakeReader::open(&dir).unwrap().vicon_frames().unwrap(), without(&frames, 1));
+    let kept = TakeReader::open(&dir).unwrap().vicon_frames().unwrap();
+    assert_eq!(kept, without(&frames, rows_of(&spans, 1)));
 }
 
 #[test]
@@ -173,7 +185,7 @@ fn a_cleanly_stopped_take_with_a_torn_tail_is_repaired_and_then_validates() {
     let dir = tmp.path().join("torn");
     let frames = record(&dir);
     let (bytes, spans) = batches(&dir);
-    let last = spans[GROUPS as usize - 1];
+    let last = spans[spans.len() - 1];
     let cut_at = (last.start + last.end) as usize / 2;
     std::fs::write(markers_path(&dir), &bytes[..cut_at]).unwrap();
     assert!(matches!(validate_take(&dir), Err(TakeError::NeedsRepair { .. })));
@@ -181,15 +193,15 @@ fn a_cleanly_stopped_take_with_a_torn_tail_is_repaired_and_then_validates() {
     assert!(r.manifest_updated && !r.was_clean());
     let report = validate_take(&dir).unwrap();
     assert!(report.ok, "{report:?}");
-    let kept = (GROUPS - 1) * PER_GROUP;
-    assert_eq!(report.streams[0].rows, u64::from(kept));
+    let kept = rows_of(&spans, spans.len() - 1).start as u64;
+    assert_eq!(report.streams[0].rows, kept);
     assert_eq!(
         TakeReader::open(&dir).unwrap().vicon_frames().unwrap(),
         frames[..kept as usize].to_vec()
     );
     let m = TakeManifest::load(&dir.join("take.json")).unwrap();
     let listed = &m.segments.iter().find(|s| s.stream == "markers").unwrap().files[0];
-    assert_eq!(listed.rows, u64::from(kept));
+    assert_eq!(listed.rows, kept);
     assert_eq!(m.repairs.len(), 1);
     assert_eq!(m.repairs[0].offset, last.start);
     assert_eq!(m.repairs[0].bytes, cut_at as u64 - last.start);
@@ -214,7 +226,7 @@ fn a_recorded_take_has_a_checksum_for_every_message() {
     record(&dir);
     let report = validate_take(&dir).unwrap();
     assert!(report.ok && report.unchecked_batches.is_empty(), "{report:?}");
-    // 3 schema messages, the 6 marker batches and at least one event batch.
+    // 3 schema messages, the marker batches (one or more per group) and an event batch.
     let n: usize = report
         .checksums
         .trim_start_matches("verified (")
