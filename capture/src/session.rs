@@ -24,7 +24,7 @@ use crate::control::dedupe::{
     Answered, AnsweredTable, check_client_id, console_origin, recover_answered,
 };
 use crate::hub::{Hub, RecordSink};
-use crate::recorder::{Recorder, RecorderConfig, RecorderHandle};
+use crate::recorder::{Backpressure, FailureNotice, Recorder, RecorderConfig, RecorderHandle};
 use crate::source::runner::SourceOutput;
 
 /// Origin of events the daemon itself writes (instruction shown, take start/stop).
@@ -189,15 +189,10 @@ impl TakeRoute {
         Some(event)
     }
 
-    /// Records an event built by the caller (id and stamp already set).
-    fn record_prepared(&self, event: SessionEvent) -> bool {
-        match self.current() {
-            Some(h) => {
-                let _ = h.record_event(event);
-                true
-            }
-            None => false,
-        }
+    /// Records an event built by the caller (id and stamp already set): `None` when no take
+    /// runs, else whether the recorder took it.
+    fn record_prepared(&self, event: SessionEvent) -> Option<Result<(), Backpressure>> {
+        self.current().map(|h| h.record_event(event))
     }
 }
 
@@ -290,6 +285,7 @@ struct StartingTake {
     clock: HostClock,
     name: String,
     origin: String,
+    on_failure: FailureNotice,
 }
 
 /// A take whose directory and recorder exist, not yet attached to the session.
@@ -329,11 +325,16 @@ impl StartingTake {
             planner_seed: cfg.planner_seed,
             start_unix_ns: unix_now_ns(),
             stop_unix_ns: None,
+            host_epoch_unix_ns: None,
+            recorder_failure: None,
+            repairs: Vec::new(),
             software_version: format!("lingo {}", env!("CARGO_PKG_VERSION")),
             segments: Vec::new(),
         };
+        let mut recorder_cfg = cfg.recorder.clone();
+        recorder_cfg.on_failure = Some(self.on_failure);
         let (recorder, handle) =
-            Recorder::start(&dir, manifest, cfg.recorder.clone(), self.clock.clone()).map_err(
+            Recorder::start(&dir, manifest, recorder_cfg, self.clock.clone()).map_err(
                 |e| SessionError::Recorder { take_id: take_id.clone(), message: e.to_string() },
             )?;
         Ok(OpenedTake { take_id, name: self.name, dir, origin: self.origin, recorder, handle })
@@ -373,6 +374,9 @@ pub struct Session {
     broadcast: broadcast::Sender<ServerMessage>,
     finished: Vec<FinishedTake>,
     shown: u32,
+    /// Why the last event [`Session::record_client`] tried was not recorded (taken by
+    /// `handle`, which answers with an error instead of an ack).
+    refused: Option<String>,
 }
 
 /// Longest plan whose length the session reports (a longer or endless planner reports none).
@@ -399,6 +403,7 @@ impl Session {
             broadcast,
             finished: Vec::new(),
             shown: 0,
+            refused: None,
         }
     }
 
@@ -458,6 +463,8 @@ impl Session {
                         queue_depth: s.queue_depth as u64,
                         lag_ms: s.lag_ms,
                         bytes_written: s.bytes_written,
+                        last_durable_host_ns: s.last_durable_host_ns,
+                        failure: s.failure,
                     }),
                 )
             }
@@ -469,9 +476,19 @@ impl Session {
         let _ = self.broadcast.send(msg);
     }
 
-    fn record(&self, event: SessionEvent) {
-        if self.route.record_prepared(event.clone()) {
-            self.emit(ServerMessage::Event { event });
+    /// Records an event of the running take and shows it to the consoles; an event the
+    /// recorder refused is not shown (it is not in the take).
+    fn record(&self, event: SessionEvent) -> Result<(), Backpressure> {
+        match self.route.record_prepared(event.clone()) {
+            Some(Ok(())) => {
+                self.emit(ServerMessage::Event { event });
+                Ok(())
+            }
+            Some(Err(e)) => {
+                tracing::error!(event_id = event.id, "event not recorded: {e}");
+                Err(e)
+            }
+            None => Ok(()),
         }
     }
 
@@ -500,6 +517,7 @@ impl Session {
             clock: self.clock.clone(),
             name: name.to_string(),
             origin: origin.to_string(),
+            on_failure: failure_notice(self.broadcast.clone(), self.route.clone()),
         })
     }
 
@@ -526,11 +544,11 @@ impl Session {
             &origin,
             EventKind::TakeStart { take_id: take_id.clone(), name },
         );
-        self.record(start);
+        let _ = self.record(start);
         if let Some(instr) = self.current.clone() {
             let shown =
                 self.event(started_host_ns, DAEMON_ORIGIN, EventKind::InstructionShown(instr));
-            self.record(shown);
+            let _ = self.record(shown);
         }
         Ok(take_id)
     }
@@ -553,7 +571,7 @@ impl Session {
             origin,
             EventKind::TakeStop { take_id: t.take_id.clone(), name: t.name.clone() },
         );
-        self.record(stop);
+        let _ = self.record(stop);
         self.route.set(None);
         drop(t.handle);
         Ok(StoppingTake { take_id: t.take_id, dir: t.dir, recorder: t.recorder })
@@ -584,9 +602,9 @@ impl Session {
         {
             let adv = self.event(host_ns, origin, EventKind::InstructionAdvanced(instr.clone()));
             event_id = Some(adv.id);
-            self.record(adv);
+            let _ = self.record(adv);
             let shown = self.event(host_ns, DAEMON_ORIGIN, EventKind::InstructionShown(instr));
-            self.record(shown);
+            let _ = self.record(shown);
         }
         self.emit(self.instruction_message());
         event_id
@@ -674,6 +692,9 @@ impl Session {
                 self.record_client(host_ns, &origin, EventKind::Correction { corrects: of, action })
             }
         };
+        if let Some(why) = self.refused.take() {
+            return error(ErrorCode::NotRecorded, why);
+        }
         let reply = ack(msg.id, false, &answered);
         self.answered.insert(role, &sender.client, msg.id, answered, now);
         Handled::Reply(reply)
@@ -726,9 +747,33 @@ impl Session {
     fn record_client(&mut self, host_ns: i64, origin: &str, kind: EventKind) -> Answered {
         let event = self.event(host_ns, origin, kind);
         let id = event.id;
-        self.record(event);
+        if let Err(e) = self.record(event) {
+            let failure = self.take.as_ref().and_then(|t| t.handle.stats().failure);
+            self.refused = Some(match failure {
+                Some(f) => format!("event {id} was not recorded: the recorder failed: {f}"),
+                None => format!("event {id} was not recorded: {e}"),
+            });
+        }
         Answered { event_id: Some(id), take_id: None }
     }
+}
+
+/// Tells the consoles that the take's recorder failed: a `recorder_failed` event (not in the
+/// take: its disk is what failed), sent from the writer thread.
+fn failure_notice(broadcast: broadcast::Sender<ServerMessage>, route: TakeRoute) -> FailureNotice {
+    FailureNotice(Arc::new(move |f: &lingo_schemas::RecorderFailure| {
+        let since = if f.last_durable_host_ns < 0 { 0 } else { f.last_durable_host_ns };
+        let event = SessionEvent {
+            id: route.next_event_id(),
+            host_ns: f.failed_host_ns,
+            origin: "recorder".into(),
+            kind: EventKind::RecorderFailed {
+                reason: f.error.clone(),
+                since_durable_ns: (f.failed_host_ns - since).max(0),
+            },
+        };
+        let _ = broadcast.send(ServerMessage::Event { event });
+    }))
 }
 
 /// Wall-clock now, Unix ns.
