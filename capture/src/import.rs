@@ -149,6 +149,9 @@ fn manifest(take_id: &str, loaded: &Loaded, opts: &ImportOptions) -> TakeManifes
         planner_seed: 0,
         start_unix_ns: unix_now_ns(),
         stop_unix_ns: None,
+        host_epoch_unix_ns: None,
+        recorder_failure: None,
+        repairs: Vec::new(),
         software_version: format!("lingo {}", env!("CARGO_PKG_VERSION")),
         segments: Vec::new(),
     }

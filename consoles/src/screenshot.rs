@@ -123,6 +123,8 @@ pub fn sample_session(spec: &InteractionSpec) -> Vec<ServerMessage> {
             queue_depth: 4,
             lag_ms: 38.0,
             bytes_written: 7_340_032,
+            last_durable_host_ns: 144_800_000_000,
+            failure: None,
         }),
         instruction: Some(walk.clone()),
         calibration: None,

@@ -164,7 +164,7 @@ fn readable_events(take: &Path) -> Vec<SessionEvent> {
     let mut out = Vec::new();
     for path in dir.segments(Stream::Events).unwrap_or_default() {
         let Ok(scan) = scan_segment_file(&path) else { continue };
-        let read = for_each_batch(&path, &scan, |_, _, batch| {
+        let read = for_each_batch(&path, &scan, None, |_, _, batch| {
             if let Ok(rows) = SessionEvent::from_record_batch(&batch) {
                 out.extend(rows);
             }
