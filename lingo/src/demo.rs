@@ -258,6 +258,7 @@ fn train_demo(store: &Path, run: &Path) -> Result<()> {
         device: "cpu".into(),
         resume: false,
         require_minilm: false,
+        source: Vec::new(),
         json: false,
     };
     let t = Instant::now();

@@ -14,6 +14,7 @@ mod console_cmd;
 mod demo;
 mod eval_cmd;
 mod files;
+mod import_cmd;
 mod machine;
 mod plan_cmd;
 mod postprocess_cmd;
@@ -73,6 +74,10 @@ enum Command {
     /// Turn raw takes into the Parquet store: marker clean-up, body fit, objects, clips,
     /// paraphrases, mirroring (idempotent, resumable, sharded).
     Postprocess(postprocess_cmd::PostprocessArgs),
+    /// Import datasets into the store: the LINGO release, AMASS npz (with HumanML3D texts),
+    /// BVH files; a bad file is reported and the others imported.
+    #[command(subcommand)]
+    Import(import_cmd::ImportCommand),
     /// Train the motion diffusion model and its stage scheduler from a store (CPU, or GPU
     /// with the `vulkan` feature): checkpoints, metrics, loss plot, exact --resume.
     Train(train_cmd::TrainArgs),
@@ -108,6 +113,7 @@ fn main() -> ExitCode {
         Command::Plan(args) => plan_cmd::run(&args),
         Command::Console(args) => console_cmd::run(&args),
         Command::Postprocess(args) => postprocess_cmd::run(&args),
+        Command::Import(cmd) => import_cmd::run(cmd),
         Command::Train(args) => train_cmd::run(&args),
         Command::Synth(args) => synth_cmd::run(&args),
         Command::Eval(args) => eval_cmd::run(&args),

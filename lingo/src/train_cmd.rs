@@ -6,6 +6,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result};
 use lingo_model::{DeviceKind, ModelConfig};
+use lingo_postprocess::store::TakeSource;
 use lingo_train::{TrainOptions, TrainSummary};
 
 /// Arguments of `lingo train`.
@@ -51,9 +52,20 @@ pub struct TrainArgs {
     /// Fail instead of falling back to the hashed text encoder when MiniLM is missing.
     #[arg(long)]
     pub require_minilm: bool,
+    /// Train only on takes from these sources (comma-separated or repeated): sim, capture,
+    /// lingo-release, amass, bvh [default: all].
+    #[arg(long, value_delimiter = ',', value_parser = parse_source)]
+    pub source: Vec<TakeSource>,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+fn parse_source(text: &str) -> Result<TakeSource, String> {
+    TakeSource::parse(text).ok_or_else(|| {
+        let names: Vec<&str> = TakeSource::ALL.iter().map(|s| s.as_str()).collect();
+        format!("unknown source '{text}', expected one of {}", names.join(", "))
+    })
 }
 
 /// The options for a train run from the arguments.
@@ -74,6 +86,7 @@ pub fn options(args: &TrainArgs, progress: bool) -> Result<TrainOptions> {
         threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
         stop: Arc::new(AtomicBool::new(false)),
         text_fallback: !args.require_minilm,
+        sources: args.source.clone(),
     })
 }
 

@@ -6,13 +6,15 @@
 //! [`cleanup`] repairs them, [`frames`] resamples them to 30 fps, [`fit`] fits the body,
 //! [`objects`] binds grasped objects to hands, [`clips`] cuts clips at instruction advances,
 //! [`text`] adds paraphrases, [`mirror`] doubles everything left/right, and [`store`] writes
-//! it; [`reader`] is the training side. The store layout is documented in `STORE.md`.
+//! it; [`reader`] is the training side. [`import`] writes the same store from the LINGO release,
+//! AMASS (with HumanML3D texts) and BVH files. The store layout is documented in `STORE.md`.
 
 pub mod cleanup;
 pub mod clips;
 pub mod events;
 pub mod fit;
 pub mod frames;
+pub mod import;
 pub mod mirror;
 pub mod objects;
 pub mod pipeline;

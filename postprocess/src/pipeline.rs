@@ -27,8 +27,8 @@ use crate::frames::{
 use crate::mirror::{marker_mirror_map, mirror_clip, mirror_frame};
 use crate::objects::{Binding, ObjectInit, Pose, bind_objects};
 use crate::store::{
-    StorePaths, TakeOutput, TakeState, check_id, remove_stale_staging, write_builtin_scene,
-    write_manifest, write_take,
+    StorePaths, TakeOutput, TakeSource, TakeState, check_id, remove_stale_staging,
+    write_builtin_scene, write_manifest, write_take,
 };
 use crate::takes::{RawTake, content_hash, list_takes};
 use crate::text::{Paraphraser, TextConfig};
@@ -247,6 +247,15 @@ impl TakeReport {
     /// A take that failed before it was read.
     fn failed(dir: &Path, error: String) -> TakeReport {
         TakeReport { error: Some(error), ..TakeReport::new(dir) }
+    }
+}
+
+/// `sim` for a take whose markers came from the simulated actor, else `capture`.
+fn take_source(m: &lingo_schemas::TakeManifest) -> TakeSource {
+    if m.sources.iter().any(|s| s.kind == lingo_schemas::SourceKind::Simulated) {
+        TakeSource::Sim
+    } else {
+        TakeSource::Capture
     }
 }
 
@@ -693,6 +702,8 @@ impl<'a> Pipeline<'a> {
                 frames: n,
                 clips: clips.len(),
                 mirrored: self.settings.mirror,
+                source: take_source(m),
+                source_mirrored: false,
             },
             frames,
             mirrored_frames,

@@ -19,7 +19,7 @@ use std::sync::Mutex;
 
 use lingo_schemas::{ClipRow, FrameRow, SchemaVersion};
 
-use crate::store::{StoreError, StoreManifest, StorePaths, io, read_parquet};
+use crate::store::{StoreError, StoreManifest, StorePaths, TakeSource, io, read_parquet};
 
 /// Frames of one copy of a take, shared between callers.
 type SharedFrames = std::sync::Arc<Vec<FrameRow>>;
@@ -47,6 +47,14 @@ impl Store {
             });
         }
         Ok(Store { paths, manifest, cache: Mutex::new(HashMap::new()) })
+    }
+
+    /// Keeps only the takes whose source is one of `sources` (every take when it is empty);
+    /// clips and frames are then read from those takes alone.
+    pub fn retain_sources(&mut self, sources: &[TakeSource]) {
+        if !sources.is_empty() {
+            self.manifest.takes.retain(|t| sources.contains(&t.source));
+        }
     }
 
     /// The manifest.

@@ -31,6 +31,12 @@ use serde::{Deserialize, Serialize};
 pub const STORE_LAYOUT_VERSION: u32 = 1;
 /// The store manifest's file name.
 pub const MANIFEST_FILE: &str = "manifest.json";
+/// The scene id of motion without a scene (AMASS, BVH imports): training reads it as free
+/// space with no scene token, and the store holds no `scenes/none/`.
+pub const NO_SCENE: &str = "none";
+/// The scene grid file of a scene given as occupancy (the LINGO release), in
+/// `scenes/<scene>/`: `lingo_scene::grid::OccupancyGrid::save`'s format.
+pub const SCENE_GRID_FILE: &str = "occupancy.grid";
 /// Rows per Parquet row group for frames (about one minute at 30 fps).
 pub const FRAME_ROW_GROUP: usize = 2048;
 
@@ -213,6 +219,65 @@ pub struct TakeState {
     pub clips: usize,
     /// Whether mirrored copies were written.
     pub mirrored: bool,
+    /// Where the take's motion came from (`capture` for state files older than the field).
+    #[serde(default)]
+    pub source: TakeSource,
+    /// The source data already holds mirrored copies as takes of their own (the LINGO
+    /// release), so none was written here (`mirrored` is then false).
+    #[serde(default)]
+    pub source_mirrored: bool,
+}
+
+/// Where a take's motion came from; training can filter by it (`lingo train --source`).
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum TakeSource {
+    /// A take of the simulated actor, post-processed like a capture.
+    Sim,
+    /// A VICON capture (or its replay), post-processed.
+    #[default]
+    Capture,
+    /// Imported from the LINGO dataset release (`lingo import lingo-release`).
+    LingoRelease,
+    /// Imported from AMASS npz files (`lingo import amass`).
+    Amass,
+    /// Imported from a BVH file (`lingo import bvh`).
+    Bvh,
+}
+
+impl TakeSource {
+    /// Every source, in manifest spelling order.
+    pub const ALL: [TakeSource; 5] = [
+        TakeSource::Sim,
+        TakeSource::Capture,
+        TakeSource::LingoRelease,
+        TakeSource::Amass,
+        TakeSource::Bvh,
+    ];
+
+    /// The manifest spelling (`sim`, `capture`, `lingo-release`, `amass`, `bvh`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TakeSource::Sim => "sim",
+            TakeSource::Capture => "capture",
+            TakeSource::LingoRelease => "lingo-release",
+            TakeSource::Amass => "amass",
+            TakeSource::Bvh => "bvh",
+        }
+    }
+
+    /// Parses the manifest spelling.
+    pub fn parse(text: &str) -> Option<TakeSource> {
+        TakeSource::ALL.into_iter().find(|s| s.as_str() == text.trim())
+    }
+}
+
+impl std::fmt::Display for TakeSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
 }
 
 impl TakeState {
@@ -397,8 +462,11 @@ pub struct StoreStats {
     pub frame_rows: usize,
     /// Clip rows (originals and mirrored copies).
     pub clip_rows: usize,
-    /// Total duration of the original frames, seconds.
+    /// Total duration of the original frames, hours.
     pub hours: f64,
+    /// Takes per source (`capture`, `amass`, ...), sources with no take left out.
+    #[serde(default)]
+    pub sources: std::collections::BTreeMap<String, usize>,
 }
 
 /// Rebuilds `manifest.json` from the state files; the file is only rewritten when its
@@ -427,6 +495,10 @@ pub fn write_manifest(paths: &StorePaths, fps: f64) -> Result<StoreManifest, Sto
         frame_rows: takes.iter().map(|t| t.frames * copies(t)).sum(),
         clip_rows: takes.iter().map(|t| t.clips * copies(t)).sum(),
         hours: takes.iter().map(|t| t.frames as f64 / fps).sum::<f64>() / 3600.0,
+        sources: takes.iter().fold(Default::default(), |mut m, t| {
+            *m.entry(t.source.to_string()).or_insert(0) += 1;
+            m
+        }),
     };
     let manifest = StoreManifest {
         schema_version: SCHEMA_VERSION.to_string(),

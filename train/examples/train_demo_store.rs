@@ -21,6 +21,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         threads: 2,
         stop: Arc::new(AtomicBool::new(false)),
         text_fallback: true,
+        sources: Vec::new(),
     };
     let s = lingo_train::train(&opts)?;
     println!(

@@ -18,6 +18,7 @@
 //!     threads: 2,
 //!     stop: Arc::new(AtomicBool::new(false)),
 //!     text_fallback: true,
+//!     sources: Vec::new(),
 //! };
 //! let summary = lingo_train::train(&opts).unwrap();
 //! println!("{} steps, validation loss {:?} -> {:?}", summary.steps, summary.val_before, summary.val_after);

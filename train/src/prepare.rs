@@ -89,18 +89,32 @@ fn store_windows(opts: &TrainOptions, cfg: &ModelConfig) -> Result<WindowSet, Tr
             message: "no manifest.json: not a store written by `lingo postprocess`".into(),
         });
     }
-    let store = Store::open(&opts.store).map_err(TrainError::Store)?;
+    let mut store = Store::open(&opts.store).map_err(TrainError::Store)?;
+    store.retain_sources(&opts.sources);
     let set = windows::build(&store, cfg)?;
     if set.windows.is_empty() {
         return Err(TrainError::EmptyStore {
             store: label,
             message: format!(
-                "no window to learn from: {} clips, {} shorter than one window ({} frames at {} store frames each)",
-                set.clips, set.short_clips, cfg.motion.window, cfg.motion.stride
+                "no window to learn from: {} clips, {} shorter than one window ({} frames at {} store frames each){}",
+                set.clips,
+                set.short_clips,
+                cfg.motion.window,
+                cfg.motion.stride,
+                source_note(&opts.sources)
             ),
         });
     }
     Ok(set)
+}
+
+/// What the source filter kept, for the empty-store message.
+fn source_note(sources: &[lingo_postprocess::store::TakeSource]) -> String {
+    if sources.is_empty() {
+        return String::new();
+    }
+    let names: Vec<&str> = sources.iter().map(|s| s.as_str()).collect();
+    format!(" from the takes of source {}", names.join(" or "))
 }
 
 /// Encodes every distinct text once, falling back to the hashed encoder when allowed.
@@ -130,7 +144,13 @@ fn encode_texts(
 /// Voxels from the cache file when it matches the store and windows, else computed.
 fn voxels(opts: &TrainOptions, set: &WindowSet) -> Result<VoxelCache, TrainError> {
     let manifest = std::fs::read(opts.store.join("manifest.json")).unwrap_or_default();
-    let key = format!("lingo-voxels 1 {:016x} {}", fnv(&manifest), set.windows.len());
+    let sources: Vec<&str> = opts.sources.iter().map(|s| s.as_str()).collect();
+    let key = format!(
+        "lingo-voxels 1 {:016x} {} {}",
+        fnv(&manifest),
+        set.windows.len(),
+        sources.join(",")
+    );
     let path = opts.out.join("voxels.cache");
     if let Some(c) = VoxelCache::load(&path, &key, set.windows.len()) {
         return Ok(c);

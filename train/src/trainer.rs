@@ -52,6 +52,8 @@ pub struct TrainOptions {
     pub stop: Arc<AtomicBool>,
     /// When MiniLM is not installed, use the hashed text encoder (with a note) instead of failing.
     pub text_fallback: bool,
+    /// Train only on takes from these sources (`capture`, `amass`, ...); all when empty.
+    pub sources: Vec<lingo_postprocess::store::TakeSource>,
 }
 
 /// What a run did.

@@ -6,6 +6,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use lingo_model::ModelConfig;
+use lingo_postprocess::store::{NO_SCENE, SCENE_GRID_FILE};
 use lingo_scene::grid::{DEFAULT_CELL, OccupancyGrid};
 use lingo_scene::scene::Scene;
 use lingo_scene::voxel::{DualVoxels, VOXEL_RES, VoxelStage, dual_voxels};
@@ -31,15 +32,17 @@ impl SceneGrids {
         ids.sort_unstable();
         ids.dedup();
         for id in ids {
-            let scene = load_scene(store_root, id)?;
-            let grid = scene
-                .static_occupancy_grid(DEFAULT_CELL)
-                .map_err(|e| TrainError::Scene { scene: id.to_string(), message: e.to_string() })?;
-            for o in &scene.spec.objects {
-                let c = [0, 1, 2].map(|i| 0.5 * (o.aabb.min[i] + o.aabb.max[i]));
-                objects.insert((id.to_string(), o.id.clone()), c);
-                objects.insert((id.to_string(), format!("{}#m", o.id)), [-c[0], c[1], c[2]]);
-            }
+            let grid = match stored_grid(store_root, id, windows)? {
+                Some(grid) => grid,
+                None => {
+                    let scene = load_scene(store_root, id)?;
+                    scene_objects(id, &scene, &mut objects);
+                    scene.static_occupancy_grid(DEFAULT_CELL).map_err(|e| TrainError::Scene {
+                        scene: id.to_string(),
+                        message: e.to_string(),
+                    })?
+                }
+            };
             grids.insert((id.to_string(), true), grid.mirrored_x());
             grids.insert((id.to_string(), false), grid);
         }
@@ -69,6 +72,48 @@ impl SceneGrids {
         };
         Ok(dual_voxels(grid, w.pelvis, w.canonical.heading_deg, stage))
     }
+}
+
+/// The object centres of a mesh scene's spec, and their mirrors (`<id>#m`).
+fn scene_objects(id: &str, scene: &Scene, objects: &mut HashMap<(String, String), [f32; 3]>) {
+    for o in &scene.spec.objects {
+        let c = [0, 1, 2].map(|i| 0.5 * (o.aabb.min[i] + o.aabb.max[i]));
+        objects.insert((id.to_string(), o.id.clone()), c);
+        objects.insert((id.to_string(), format!("{}#m", o.id)), [-c[0], c[1], c[2]]);
+    }
+}
+
+/// A scene given as a grid rather than a mesh: free space around the windows for motion
+/// without a scene ([`NO_SCENE`]), or `scenes/<id>/occupancy.grid` (the LINGO release's
+/// occupancy, as imported). `None` for a mesh scene.
+fn stored_grid(
+    store_root: &Path,
+    id: &str,
+    windows: &[Window],
+) -> Result<Option<OccupancyGrid>, TrainError> {
+    let err = |e: lingo_scene::SceneError| TrainError::Scene {
+        scene: id.to_string(),
+        message: e.to_string(),
+    };
+    if id == NO_SCENE {
+        return free_grid(windows.iter().filter(|w| w.scene_id == id)).map(Some).map_err(err);
+    }
+    let path = store_root.join("scenes").join(id).join(SCENE_GRID_FILE);
+    if path.is_file() { OccupancyGrid::load(&path).map(Some).map_err(err) } else { Ok(None) }
+}
+
+/// An empty grid (coarse cells: nothing to resolve) with the floor at y = 0, 4 m beyond every
+/// window's pelvis either way, and its x mirror (the mirrored windows) included.
+fn free_grid<'a>(
+    windows: impl Iterator<Item = &'a Window>,
+) -> Result<OccupancyGrid, lingo_scene::SceneError> {
+    let (mut x, mut z) = (0.0f32, (0.0f32, 0.0f32));
+    for w in windows {
+        x = x.max(w.pelvis[0].abs());
+        z = (z.0.min(w.pelvis[2]), z.1.max(w.pelvis[2]));
+    }
+    let (lo, hi) = ([-x - 4.0, 0.0, z.0 - 4.0], [x + 4.0, 3.0, z.1 + 4.0]);
+    OccupancyGrid::empty(lingo_scene::Aabb { min: lo, max: hi }, 0.0, 0.25)
 }
 
 /// A store scene: `scenes/<id>/scene.glb` with its `spec.json`, else the built-in room.

@@ -176,7 +176,9 @@ fn window(
         texts: texts.to_vec(),
         hand_goal,
         pelvis_goal,
-        use_scene: !(clip.stage == Stage::Interaction && clip.goal_kind == GoalKind::None),
+        // hand-held interactions and motion without a scene get no scene token
+        use_scene: !(clip.stage == Stage::Interaction && clip.goal_kind == GoalKind::None)
+            && clip.scene_id != lingo_postprocess::store::NO_SCENE,
         voxel_stage,
         object_id: clip.object_id.clone(),
         stage_ends,
