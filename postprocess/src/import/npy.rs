@@ -19,7 +19,7 @@ pub struct NdArray<T> {
 }
 
 /// Element types this reader converts to.
-trait Element: Sized {
+trait Element: Sized + Clone {
     fn decode(file: &Path, npy: NpyFile<&[u8]>, d: &DType) -> Result<Vec<Self>, ImportError>;
 }
 

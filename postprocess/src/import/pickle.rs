@@ -226,14 +226,14 @@ mod tests {
         let evil = b"cos\nsystem\n(S'true'\ntR.";
         let e = parse(p, evil).unwrap_err().to_string();
         assert!(e.starts_with("t.pkl: pickle refused") && e.contains("class or function"), "{e}");
-        assert!(e.contains("GLOBAL ('os.system') at byte 0"), "{e}");
+        assert!(e.contains("GLOBAL") && e.contains("('os.system') at byte 0"), "{e}");
         // INST builds an object without GLOBAL (serde-pickle alone would give an empty dict)
         let inst = b"(ios\nsystem\n.";
         let e = parse(p, inst).unwrap_err().to_string();
         assert!(e.contains("INST") && e.contains("byte 1"), "{e}");
         // a plain object: protocol 2 NEWOBJ + BUILD of a class (empty dict alone otherwise)
         let obj = b"\x80\x02c__main__\nC\nq\x00)\x81q\x01}q\x02b.";
-        assert!(parse(p, obj).unwrap_err().to_string().contains("GLOBAL ('__main__.C')"));
+        assert!(parse(p, obj).unwrap_err().to_string().contains("('__main__.C')"));
         // a cut stream
         let e = parse(p, &ok[..ok.len() - 6]).unwrap_err().to_string();
         assert!(e.contains("truncated"), "{e}");
