@@ -334,9 +334,9 @@ impl StartingTake {
         let mut recorder_cfg = cfg.recorder.clone();
         recorder_cfg.on_failure = Some(self.on_failure);
         let (recorder, handle) =
-            Recorder::start(&dir, manifest, recorder_cfg, self.clock.clone()).map_err(
-                |e| SessionError::Recorder { take_id: take_id.clone(), message: e.to_string() },
-            )?;
+            Recorder::start(&dir, manifest, recorder_cfg, self.clock.clone()).map_err(|e| {
+                SessionError::Recorder { take_id: take_id.clone(), message: e.to_string() }
+            })?;
         Ok(OpenedTake { take_id, name: self.name, dir, origin: self.origin, recorder, handle })
     }
 }

@@ -235,5 +235,5 @@ fn a_recorded_take_has_a_checksum_for_every_message() {
         .unwrap()
         .parse()
         .unwrap();
-    assert!(n >= 3 + GROUPS as usize + 1, "{}", report.checksums);
+    assert!(n > 3 + GROUPS as usize, "{}", report.checksums);
 }

@@ -94,8 +94,7 @@ fn humanml3d_texts_cut_clips_with_their_sentences() {
     let store = tempfile::tempdir().unwrap();
     let model = BodyModel::builtin();
     let texts = fx.join("humanml3d");
-    let mut settings = ImportSettings::default();
-    settings.mirror = false;
+    let settings = ImportSettings { mirror: false, ..ImportSettings::default() };
     let r =
         amass::import(&fx.join("amass"), store.path(), settings, amass_opts(model, Some(&texts)))
             .unwrap();

@@ -264,6 +264,8 @@ pub fn parse_client_message(text: &str) -> Result<ClientMessage, ProtocolError> 
 }
 
 /// A server-to-client message.
+// A status goes out about once a second; boxing it would buy nothing but an allocation.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum ServerMessage {

@@ -126,7 +126,8 @@ pub(super) fn read(
 /// The residual of a fourth word (as a number, the float storage's value or the integer):
 /// `None` when negative (invalid), else its low byte, unsigned, × |scale|.
 fn residual(word: f64, scale: f64) -> Option<f64> {
-    if !(word >= 0.0) {
+    // NaN is invalid too.
+    if word.is_nan() || word < 0.0 {
         return None;
     }
     let low = (word as i64 & 0xFF) as f64;

@@ -370,6 +370,8 @@ fn dataset_hash(dir: &Path) -> Result<String, ImportError> {
 
 /// Converts the scene's grid (`Scene/<name>.npy`, else `Scene_vis/`) and writes it into the
 /// store; returns its file hash, or the file and error that stopped it.
+// Once per scene, on the error path only: the error's size does not matter.
+#[allow(clippy::result_large_err)]
 fn write_scene(
     writer: &ImportWriter,
     dir: &Path,
