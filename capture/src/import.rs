@@ -7,15 +7,13 @@
 
 use std::path::{Path, PathBuf};
 
-use lingo_schemas::{
-    ActorInfo, EventKind, SCHEMA_VERSION, SessionEvent, SourceInfo, SourceKind, TakeManifest,
-};
+use lingo_schemas::{EventKind, SessionEvent, SourceInfo, SourceKind, TakeManifest};
 
 use crate::c3d::axes::Axis;
 use crate::c3d::{C3dError, Event};
 use crate::clock::HostClock;
 use crate::recorder::{Recorder, RecorderConfig, RecorderError};
-use crate::session::{next_take_id, unix_now_ns};
+use crate::session::{new_take_manifest, next_take_id, unix_now_ns};
 use crate::source::c3d::load_c3d_with;
 use crate::source::csm::{CsmError, CsmFile};
 use crate::source::playback::MarkerTable;
@@ -138,23 +136,14 @@ fn manifest(take_id: &str, loaded: &Loaded, opts: &ImportOptions) -> TakeManifes
         units: "mm".into(),
         nominal_rate_hz: Some(loaded.table.rate_hz),
     };
-    TakeManifest {
-        schema_version: SCHEMA_VERSION.to_string(),
-        take_id: take_id.to_string(),
-        scene_id: opts.scene_id.clone(),
-        actor: ActorInfo { id: opts.actor_id.clone(), height_m: None, notes: None },
-        marker_layout: opts.marker_layout.clone(),
-        sources: vec![markers, loaded.origin.clone()],
-        calibration: None,
-        planner_seed: 0,
-        start_unix_ns: unix_now_ns(),
-        stop_unix_ns: None,
-        host_epoch_unix_ns: None,
-        recorder_failure: None,
-        repairs: Vec::new(),
-        software_version: format!("lingo {}", env!("CARGO_PKG_VERSION")),
-        segments: Vec::new(),
-    }
+    new_take_manifest(
+        take_id,
+        &opts.scene_id,
+        &opts.actor_id,
+        &opts.marker_layout,
+        vec![markers, loaded.origin.clone()],
+        0,
+    )
 }
 
 /// Imports `file` as a new take under `takes_dir`.

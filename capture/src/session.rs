@@ -314,23 +314,14 @@ impl StartingTake {
             units: "none".into(),
             nominal_rate_hz: None,
         });
-        let manifest = TakeManifest {
-            schema_version: SCHEMA_VERSION.to_string(),
-            take_id: take_id.clone(),
-            scene_id: cfg.scene_id.clone(),
-            actor: ActorInfo { id: cfg.actor_id.clone(), height_m: None, notes: None },
-            marker_layout: cfg.marker_layout.clone(),
+        let manifest = new_take_manifest(
+            &take_id,
+            &cfg.scene_id,
+            &cfg.actor_id,
+            &cfg.marker_layout,
             sources,
-            calibration: None,
-            planner_seed: cfg.planner_seed,
-            start_unix_ns: unix_now_ns(),
-            stop_unix_ns: None,
-            host_epoch_unix_ns: None,
-            recorder_failure: None,
-            repairs: Vec::new(),
-            software_version: format!("lingo {}", env!("CARGO_PKG_VERSION")),
-            segments: Vec::new(),
-        };
+            cfg.planner_seed,
+        );
         let mut recorder_cfg = cfg.recorder.clone();
         recorder_cfg.on_failure = Some(self.on_failure);
         let (recorder, handle) =
@@ -774,6 +765,35 @@ fn failure_notice(broadcast: broadcast::Sender<ServerMessage>, route: TakeRoute)
         };
         let _ = broadcast.send(ServerMessage::Event { event });
     }))
+}
+
+/// The manifest of a take about to be recorded: started now, nothing written yet (the
+/// recorder fills in the host epoch, the segments and the stop).
+pub(crate) fn new_take_manifest(
+    take_id: &str,
+    scene_id: &str,
+    actor_id: &str,
+    marker_layout: &str,
+    sources: Vec<SourceInfo>,
+    planner_seed: u64,
+) -> TakeManifest {
+    TakeManifest {
+        schema_version: SCHEMA_VERSION.to_string(),
+        take_id: take_id.to_string(),
+        scene_id: scene_id.to_string(),
+        actor: ActorInfo { id: actor_id.to_string(), height_m: None, notes: None },
+        marker_layout: marker_layout.to_string(),
+        sources,
+        calibration: None,
+        planner_seed,
+        start_unix_ns: unix_now_ns(),
+        stop_unix_ns: None,
+        host_epoch_unix_ns: None,
+        recorder_failure: None,
+        repairs: Vec::new(),
+        software_version: format!("lingo {}", env!("CARGO_PKG_VERSION")),
+        segments: Vec::new(),
+    }
 }
 
 /// Wall-clock now, Unix ns.
