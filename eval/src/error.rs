@@ -40,4 +40,15 @@ pub enum EvalError {
     /// A protocol cannot run (no valid trials, a synthesis failed).
     #[error("{0}")]
     Protocol(String),
+    /// An evaluator directory is missing, unreadable or does not fit its config.
+    #[error("{file}: {reason}")]
+    Checkpoint {
+        /// The file or directory.
+        file: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The store could not be read.
+    #[error("{0}")]
+    Store(String),
 }

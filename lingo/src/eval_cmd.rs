@@ -1,6 +1,7 @@
-//! `lingo eval`: the paper's locomotion and reaching protocols on a trained run in the scenes
-//! of a store, each figure as mean ± 1.96 sd / sqrt(n) over replications, written as
-//! report.md, report.json, metrics.png and the locomotion trajectories over each scene's map.
+//! `lingo eval`: the paper's locomotion, reaching and interaction protocols on a trained run
+//! in the scenes of a store, each figure as mean ± 1.96 sd / sqrt(n) over replications,
+//! written as report.md, report.json, metrics.png and the locomotion trajectories over each
+//! scene's map.
 
 use std::path::{Path, PathBuf};
 
@@ -20,6 +21,7 @@ use lingo_scene::walkable::{WalkableMap, WalkableParams};
 use lingo_synth::{SceneView, Synthesizer};
 use serde::Serialize;
 
+use crate::eval_interaction::{InteractionSummary, markdown, run_interaction};
 use crate::machine::Machine;
 
 /// Arguments of `lingo eval`.
@@ -33,8 +35,14 @@ use crate::machine::Machine;
     from starts 1.5-4 m away; a walk, then a reach, scored by the nearer index finger. Metrics (eval/src/metrics.rs): \
     Pene_%scene (vertex-frames inside the scene), Pene_mean, Pene_max, foot sliding (m/s), final error, \
     success rate and time. The trials are drawn once from --seed; each replication samples them again with \
-    another noise seed. Not built yet: the interaction protocol and the distribution metrics (FID, R-precision), \
-    which need the text-motion evaluator.")]
+    another noise seed. Interaction (needs --evaluator, from lingo train-evaluator): the store's held-out clips \
+    (the run's own validation split) performed from their texts in their scenes, starting from each clip's first \
+    two frames, compared with the held-out clips by FID, diversity, multimodality (over replications), R-precision \
+    top 1/2/3 (pool 32) and precision/recall/F1 (k = 3) on the evaluator's features, beside the held-out clips \
+    themselves and a retrieval baseline (the training clip whose text embedding is nearest). --protocol all \
+    without --evaluator leaves interaction out and says so. --ablations trains the config's switches (no frame \
+    embedding, flattened voxel, single voxel grid) at the checkpoint's size, steps, batch and seed and reports \
+    them beside the full model, as the paper's Tables 2 and 3; --ablation NAME=RUN takes a trained one instead.")]
 pub struct EvalArgs {
     /// The run directory written by `lingo train`.
     #[arg(long)]
@@ -42,7 +50,7 @@ pub struct EvalArgs {
     /// The store whose scenes (STORE/scenes/<id>/) the trials are drawn in.
     #[arg(long)]
     pub store: PathBuf,
-    /// locomotion, reaching or all.
+    /// locomotion, reaching, interaction or all.
     #[arg(long, default_value = "all", value_parser = ["locomotion", "reaching", "interaction", "all"])]
     pub protocol: String,
     /// Trials per protocol.
@@ -69,13 +77,26 @@ pub struct EvalArgs {
     /// Report directory.
     #[arg(long)]
     pub out: PathBuf,
+    /// The text-motion evaluator directory (lingo train-evaluator) for the interaction protocol.
+    #[arg(long)]
+    pub evaluator: Option<PathBuf>,
+    /// Also train the model config's ablations (no_frame_embedding, flat_voxel, single_voxel)
+    /// at the checkpoint's size, steps, batch and seed into REPORT/ablations/, and score them.
+    #[arg(long)]
+    pub ablations: bool,
+    /// An ablation's run given instead of trained, as NAME=RUN (repeatable).
+    #[arg(long, value_name = "NAME=RUN")]
+    pub ablation: Vec<String>,
+    /// Steps of the trained ablations [default: the checkpoint's].
+    #[arg(long)]
+    pub ablation_steps: Option<usize>,
 }
 
 /// A store scene with what the protocols need.
-struct Prepared {
-    scene: Scene,
-    grid: lingo_scene::grid::OccupancyGrid,
-    walkable: WalkableMap,
+pub(crate) struct Prepared {
+    pub(crate) scene: Scene,
+    pub(crate) grid: lingo_scene::grid::OccupancyGrid,
+    pub(crate) walkable: WalkableMap,
     sdf: SceneSdf,
 }
 
@@ -132,19 +153,19 @@ fn trials(p: Protocol, scenes: &[Prepared], n: usize, seed: u64) -> Result<Vec<(
 
 /// A figure over replications: mean, 95% half-width and how many values it averages.
 #[derive(Debug, Clone, Copy, Serialize)]
-struct Figure {
-    mean: f64,
-    ci95: f64,
-    n: usize,
+pub(crate) struct Figure {
+    pub(crate) mean: f64,
+    pub(crate) ci95: f64,
+    pub(crate) n: usize,
 }
 
 /// One protocol's summary.
 #[derive(Debug, Clone, Serialize)]
-struct Summary {
-    protocol: Protocol,
+pub(crate) struct Summary {
+    pub(crate) protocol: Protocol,
     trials: usize,
     replications: usize,
-    figures: Vec<(String, Figure)>,
+    pub(crate) figures: Vec<(String, Figure)>,
     scores: Vec<Vec<TrialScore>>,
 }
 
@@ -184,27 +205,34 @@ fn summarise(protocol: Protocol, scores: Vec<Vec<TrialScore>>) -> Summary {
     }
 }
 
-/// Runs `lingo eval`.
-pub fn run(args: &EvalArgs) -> Result<()> {
-    let protocols = match args.protocol.as_str() {
-        "locomotion" => vec![Protocol::Locomotion],
-        "reaching" => vec![Protocol::Reaching],
-        "interaction" => bail!(
-            "--protocol interaction is not built yet: it compares held-out clips by FID and R-precision, which need the text-motion evaluator (lingo train-evaluator, issue 14)"
-        ),
-        _ => vec![Protocol::Locomotion, Protocol::Reaching],
-    };
-    if args.n == 0 || args.replications == 0 {
-        bail!("--n {} --replications {}: both must be at least 1", args.n, args.replications);
+/// Which protocols `--protocol` names: the scene protocols, and whether interaction runs.
+fn chosen(args: &EvalArgs) -> (Vec<Protocol>, bool) {
+    match args.protocol.as_str() {
+        "locomotion" => (vec![Protocol::Locomotion], false),
+        "reaching" => (vec![Protocol::Reaching], false),
+        "interaction" => (vec![], true),
+        _ => (vec![Protocol::Locomotion, Protocol::Reaching], args.evaluator.is_some()),
     }
-    let scenes = store_scenes(&args.store)?;
+}
+
+/// What one checkpoint scored: per scene protocol its summary, the locomotion tracks of the
+/// first replication, and the interaction summary when it ran.
+pub(crate) struct Evaluated {
+    pub(crate) summaries: Vec<Summary>,
+    tracks: Vec<Tracked>,
+    pub(crate) interaction: Option<InteractionSummary>,
+}
+
+/// Loads `checkpoint` (refusing another joint layout) and runs the chosen protocols on it.
+pub(crate) fn evaluate(args: &EvalArgs, scenes: &[Prepared], checkpoint: &Path) -> Result<Evaluated> {
+    let (protocols, interaction) = chosen(args);
     let device = lingo_model::burn::tensor::Device::flex();
-    let run = Run::load(&args.checkpoint, &device)
-        .with_context(|| format!("loading the run {}", args.checkpoint.display()))?;
-    if run.config.motion.joints != 28 {
+    let run = Run::load(checkpoint, &device)
+        .with_context(|| format!("loading the run {}", checkpoint.display()))?;
+    if run.config.motion.joints != lingo_eval::evaluator::JOINTS {
         bail!(
             "{}: the run has {} joints a frame; the store and the metrics use the 28-joint layout",
-            args.checkpoint.display(),
+            checkpoint.display(),
             run.config.motion.joints
         );
     }
@@ -215,15 +243,31 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     let mut summaries = Vec::new();
     let mut tracks = Vec::new();
     for p in protocols {
-        let (summary, t) = run_protocol(args, &scenes, &mut synth, body, p)?;
+        let (summary, t) = run_protocol(args, scenes, &mut synth, body, p)?;
         summaries.push(summary);
         if p == Protocol::Locomotion {
             tracks = t;
         }
     }
-    let references = references(args, &scenes, &summaries)?;
-    write_report(args, &scenes, &summaries, &references)?;
-    write_plots(args, &scenes, &summaries, &tracks)
+    let interaction =
+        if interaction { Some(run_interaction(args, scenes, &mut synth)?) } else { None };
+    Ok(Evaluated { summaries, tracks, interaction })
+}
+
+/// Runs `lingo eval`.
+pub fn run(args: &EvalArgs) -> Result<()> {
+    if args.protocol == "all" && args.evaluator.is_none() {
+        eprintln!("note: --protocol all without --evaluator: the interaction protocol is left out");
+    }
+    if args.n == 0 || args.replications == 0 {
+        bail!("--n {} --replications {}: both must be at least 1", args.n, args.replications);
+    }
+    let scenes = store_scenes(&args.store)?;
+    let main = evaluate(args, &scenes, &args.checkpoint)?;
+    let ablations = crate::eval_ablation::run_ablations(args, &scenes)?;
+    let references = references(args, &scenes, &main.summaries)?;
+    write_report(args, &scenes, &main, &references, &ablations)?;
+    write_plots(args, &scenes, &main.summaries, &main.tracks, main.interaction.as_ref())
 }
 
 /// A trial's scene, the trial and where its body went (first replication).
@@ -269,12 +313,13 @@ fn write_plots(
     scenes: &[Prepared],
     summaries: &[Summary],
     tracks: &[Tracked],
+    interaction: Option<&InteractionSummary>,
 ) -> Result<()> {
     let names: Vec<String> = summaries
         .first()
         .map(|s| s.figures.iter().map(|f| f.0.clone()).collect())
         .unwrap_or_default();
-    let metrics: Vec<(String, Vec<Bar>)> = names
+    let mut metrics: Vec<(String, Vec<Bar>)> = names
         .iter()
         .map(|n| {
             let bars = summaries
@@ -289,6 +334,9 @@ fn write_plots(
             (n.clone(), bars)
         })
         .collect();
+    if let Some(i) = interaction {
+        metrics.extend(crate::eval_interaction::bars(i));
+    }
     let path = args.out.join("metrics.png");
     metric_bars(&path, &metrics)?;
     println!("wrote {}", path.display());
@@ -377,9 +425,11 @@ fn paper_value(p: Protocol, metric: &str) -> Option<f64> {
 fn write_report(
     args: &EvalArgs,
     scenes: &[Prepared],
-    summaries: &[Summary],
+    main: &Evaluated,
     references: &[Option<Summary>],
+    ablations: &[crate::eval_ablation::Ablation],
 ) -> Result<()> {
+    let (summaries, interaction) = (&main.summaries, main.interaction.as_ref());
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let machine = Machine::detect();
@@ -389,6 +439,7 @@ fn write_report(
         "sampler": if args.ddpm { "ddpm".to_string() } else { format!("ddim{}", args.ddim) },
         "radius_m": args.radius, "stage_limit_s": args.stage_limit, "machine": machine,
         "protocols": summaries, "captured_references": references,
+        "interaction": interaction, "ablations": ablations,
     });
     let jpath = args.out.join("report.json");
     std::fs::write(&jpath, serde_json::to_string_pretty(&json)?)
@@ -424,6 +475,12 @@ fn write_report(
             ));
         }
     }
+    if let Some(i) = interaction {
+        md.push_str(&markdown(i));
+    } else {
+        md.push_str("\n## Interaction\n\nNot run: it needs --evaluator (lingo train-evaluator) and --protocol interaction or all.\n");
+    }
+    md.push_str(&crate::eval_ablation::markdown(ablations, main));
     md.push_str("\nThe paper's figures come from its own dataset and scenes; only the definitions are shared.\n");
     let mpath = args.out.join("report.md");
     std::fs::write(&mpath, &md).with_context(|| format!("writing {}", mpath.display()))?;

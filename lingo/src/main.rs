@@ -12,7 +12,9 @@ mod body_cmd;
 mod capture_cmd;
 mod console_cmd;
 mod demo;
+mod eval_ablation;
 mod eval_cmd;
+mod eval_interaction;
 mod files;
 mod machine;
 mod plan_cmd;
@@ -20,6 +22,7 @@ mod postprocess_cmd;
 mod scene_cmd;
 mod synth_cmd;
 mod train_cmd;
+mod train_evaluator_cmd;
 mod vicon_emu_cmd;
 
 use std::process::ExitCode;
@@ -76,11 +79,15 @@ enum Command {
     /// Train the motion diffusion model and its stage scheduler from a store (CPU, or GPU
     /// with the `vulkan` feature): checkpoints, metrics, loss plot, exact --resume.
     Train(train_cmd::TrainArgs),
+    /// Train the contrastive text-motion evaluator (motion encoder against the frozen MiniLM
+    /// text embedding, InfoNCE) whose features `lingo eval --protocol interaction` compares.
+    TrainEvaluator(train_evaluator_cmd::TrainEvaluatorArgs),
     /// Synthesize multi-stage motion in a scene from a text instruction with a trained run:
     /// glTF, BVH, AMASS npz, Parquet, preview and report.
     Synth(synth_cmd::SynthArgs),
-    /// Score a trained run by the paper's locomotion and reaching protocols in a store's
-    /// scenes: penetration, foot sliding, goal error, success and time, with intervals.
+    /// Score a trained run by the paper's locomotion, reaching and interaction protocols in a
+    /// store's scenes: penetration, foot sliding, goal error, success and time, and the
+    /// distribution metrics (FID, R-precision, ...) on held-out clips, with intervals.
     Eval(eval_cmd::EvalArgs),
 }
 
@@ -109,6 +116,7 @@ fn main() -> ExitCode {
         Command::Console(args) => console_cmd::run(&args),
         Command::Postprocess(args) => postprocess_cmd::run(&args),
         Command::Train(args) => train_cmd::run(&args),
+        Command::TrainEvaluator(args) => train_evaluator_cmd::run(&args),
         Command::Synth(args) => synth_cmd::run(&args),
         Command::Eval(args) => eval_cmd::run(&args),
     };

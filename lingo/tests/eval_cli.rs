@@ -1,6 +1,8 @@
-//! `lingo eval` as a user runs it on the demo's store and tiny run: the report is written
-//! with every figure of both protocols and its interval; the store's own captured frames
-//! barely penetrate the scene they were captured in; bad input is refused in words.
+//! `lingo eval` as a user runs it on the demo's store and tiny run, with an evaluator from
+//! `lingo train-evaluator`: the report is written with every figure of the three protocols
+//! and its interval, the held-out clips' own row scoring FID 0; the store's own captured
+//! frames barely penetrate the scene they were captured in; ablations are trained and
+//! reported beside the full model; bad input is refused in words.
 
 // Test helpers may unwrap: a failure there is a test failure.
 #![allow(clippy::unwrap_used)]
@@ -30,8 +32,36 @@ fn demo() -> &'static Path {
     })
 }
 
+/// An evaluator trained briefly on the demo store's training clips (the demo run's split).
+fn evaluator() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap().keep();
+        let (run, store) = (demo().join("run"), demo().join("store"));
+        let o = lingo(&[
+            "train-evaluator",
+            "--store",
+            store.to_str().unwrap(),
+            "--split",
+            run.to_str().unwrap(),
+            "--steps",
+            "40",
+            "--batch",
+            "8",
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        println!("{}", text(&o));
+        for f in ["config.json", "training.json", "evaluator.safetensors", "metrics.jsonl"] {
+            assert!(dir.join(f).is_file(), "{f}");
+        }
+        dir
+    })
+}
+
 #[test]
-fn eval_writes_both_protocols_with_intervals() {
+fn eval_writes_every_protocol_with_intervals() {
     let out = tempfile::tempdir().unwrap();
     let (run, store) = (demo().join("run"), demo().join("store"));
     let o = lingo(&[
@@ -48,6 +78,8 @@ fn eval_writes_both_protocols_with_intervals() {
         "2",
         "--stage-limit",
         "3",
+        "--evaluator",
+        evaluator().to_str().unwrap(),
         "--out",
         out.path().to_str().unwrap(),
     ]);
@@ -83,6 +115,21 @@ fn eval_writes_both_protocols_with_intervals() {
         }
         assert_eq!(p["scores"].as_array().unwrap().len(), 2, "two replications");
     }
+    assert!(md.contains("## Interaction ("), "{md}");
+    let rows = json["interaction"]["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 3, "model, ground truth, retrieval: {rows:?}");
+    let figure = |row: &serde_json::Value, name: &str| {
+        row["figures"].as_array().unwrap().iter().find(|f| f[0] == name).map(|f| f[1].clone())
+    };
+    for row in rows {
+        let fid = figure(row, "fid").unwrap();
+        assert!(fid["mean"].as_f64().unwrap() >= 0.0, "{row}");
+        assert!(figure(row, "r_precision_top1").is_some(), "{row}");
+    }
+    // the held-out clips against themselves: FID 0
+    let truth = figure(&rows[1], "fid").unwrap()["mean"].as_f64().unwrap();
+    assert!(truth.abs() < 1e-9, "{truth}");
+    assert_eq!(json["interaction"]["per_replication"].as_array().unwrap().len(), 2);
 }
 
 #[test]
@@ -152,7 +199,13 @@ fn bad_input_is_refused_in_words() {
     std::fs::write(empty.path().join("manifest.json"), r#"{"takes": []}"#).unwrap();
     check(args(empty.path().to_str().unwrap(), &[]), "no takes");
     let store = demo().join("store");
-    check(args(store.to_str().unwrap(), &["--protocol", "interaction"]), "not built yet");
+    check(args(store.to_str().unwrap(), &["--protocol", "interaction"]), "needs --evaluator");
+    let ev = evaluator().display().to_string();
+    // one held-out clip is no distribution
+    check(
+        args(store.to_str().unwrap(), &["--protocol", "interaction", "--evaluator", &ev]),
+        "no valid pairs",
+    );
     let mut zero = args(store.to_str().unwrap(), &[]);
     let n_at = zero.iter().position(|a| a == "--n").unwrap();
     zero[n_at + 1] = "0".into();
@@ -177,4 +230,123 @@ fn bad_input_is_refused_in_words() {
     let t = text(&o);
     assert!(!o.status.success() && !t.contains("panicked"), "{t}");
     assert!(t.contains("joints") || t.contains("features"), "{t}");
+}
+
+/// A copy of the files of `from` in a new directory, `edit` applied to its config.json.
+fn copy_with_config(from: &Path, edit: impl Fn(&mut serde_json::Value)) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        if e.path().is_file() {
+            std::fs::copy(e.path(), dir.path().join(e.file_name())).unwrap();
+        }
+    }
+    let cfg_path = dir.path().join("config.json");
+    let mut cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cfg_path).unwrap()).unwrap();
+    edit(&mut cfg);
+    std::fs::write(&cfg_path, serde_json::to_string(&cfg).unwrap()).unwrap();
+    dir
+}
+
+#[test]
+fn interaction_bad_input_is_refused_in_words() {
+    let out = tempfile::tempdir().unwrap();
+    let store = demo().join("store");
+    let run = |checkpoint: &Path, evaluator: &Path| {
+        let o = lingo(&[
+            "eval",
+            "--checkpoint",
+            checkpoint.to_str().unwrap(),
+            "--store",
+            store.to_str().unwrap(),
+            "--protocol",
+            "interaction",
+            "--evaluator",
+            evaluator.to_str().unwrap(),
+            "--replications",
+            "1",
+            "--out",
+            out.path().to_str().unwrap(),
+        ]);
+        let t = text(&o);
+        assert!(!o.status.success() && !t.contains("panicked"), "{t}");
+        t
+    };
+    let demo_run = demo().join("run");
+    // a run whose config holds nothing out: no held-out split
+    let none_held = copy_with_config(&demo_run, |c| c["train"]["val_fraction"] = 0.0.into());
+    let t = run(none_held.path(), evaluator());
+    assert!(t.contains("no held-out split"), "{t}");
+    // an evaluator of another joint layout
+    let other = copy_with_config(evaluator(), |c| c["joints"] = 22.into());
+    let t = run(&demo_run, other.path());
+    assert!(t.contains("22 joints"), "{t}");
+    // an evaluator trained on every clip, the held-out ones too
+    let all = tempfile::tempdir().unwrap();
+    let cfg = all.path().join("split.json");
+    std::fs::write(&cfg, r#"{"base": "tiny", "train": {"val_fraction": 0.0}}"#).unwrap();
+    let o = lingo(&[
+        "train-evaluator",
+        "--store",
+        store.to_str().unwrap(),
+        "--split",
+        cfg.to_str().unwrap(),
+        "--steps",
+        "2",
+        "--batch",
+        "4",
+        "--out",
+        all.path().join("ev").to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let t = run(&demo_run, &all.path().join("ev"));
+    assert!(t.contains("trained on") && t.contains("held-out"), "{t}");
+}
+
+#[test]
+fn ablations_are_trained_and_reported_beside_the_full_model() {
+    let out = tempfile::tempdir().unwrap();
+    let (run, store) = (demo().join("run"), demo().join("store"));
+    let o = lingo(&[
+        "eval",
+        "--checkpoint",
+        run.to_str().unwrap(),
+        "--store",
+        store.to_str().unwrap(),
+        "--protocol",
+        "locomotion",
+        "--n",
+        "1",
+        "--replications",
+        "1",
+        "--stage-limit",
+        "2",
+        "--ablations",
+        "--ablation-steps",
+        "3",
+        "--out",
+        out.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let md = std::fs::read_to_string(out.path().join("report.md")).unwrap();
+    assert!(md.contains("## Ablations"), "{md}");
+    for name in ["no_frame_embedding", "flat_voxel", "single_voxel"] {
+        assert!(md.contains(&format!("| {name} |")), "{name}: {md}");
+        let cfg: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.path().join("ablations").join(name).join("config.json"))
+                .unwrap(),
+        )
+        .unwrap();
+        let flipped = match name {
+            "no_frame_embedding" => cfg["text"]["frame_embedding"] == false,
+            "flat_voxel" => cfg["scene"]["encoder"] == "flat",
+            _ => cfg["scene"]["dual"] == false,
+        };
+        assert!(flipped, "{name}: {cfg}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.path().join("report.json")).unwrap())
+            .unwrap();
+    assert_eq!(json["ablations"].as_array().unwrap().len(), 3);
 }

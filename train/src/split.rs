@@ -38,3 +38,30 @@ pub fn split(windows: &[Window], fraction: f64) -> (Vec<usize>, Vec<usize>, Spli
     }
     (tr, va, by)
 }
+
+/// The store's clips on either side of a run's validation split, by clip id: the clips of
+/// the held-out takes (or clips) and those trained on. Clips that gave no window (too short,
+/// non-finite joints) are on neither side.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ClipSplit {
+    /// Clips whose windows were trained on.
+    pub train: BTreeSet<String>,
+    /// Clips whose windows were held out.
+    pub held_out: BTreeSet<String>,
+    /// Whether whole takes or single clips were held out.
+    pub by: SplitBy,
+}
+
+/// The split `lingo train` makes of `store` under `cfg` (the same windows, the same
+/// fraction), by clip: what evaluation uses so that its held-out clips were never trained on.
+pub fn clip_split(
+    store: &lingo_postprocess::reader::Store,
+    cfg: &lingo_model::ModelConfig,
+) -> Result<ClipSplit, crate::TrainError> {
+    let set = crate::windows::build(store, cfg)?;
+    let (tr, va, by) = split(&set.windows, cfg.train.val_fraction);
+    let ids = |idx: &[usize]| -> BTreeSet<String> {
+        idx.iter().map(|&i| set.windows[i].clip_id.clone()).collect()
+    };
+    Ok(ClipSplit { train: ids(&tr), held_out: ids(&va), by })
+}
