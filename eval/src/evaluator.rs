@@ -173,9 +173,8 @@ impl Evaluator {
     /// A randomly initialised evaluator of the config's sizes.
     pub fn new(cfg: &EvaluatorConfig, device: &Device) -> Evaluator {
         let (h, d) = (cfg.hidden, cfg.dim);
-        let conv = || {
-            Conv1dConfig::new(h, h, cfg.kernel).with_padding(PaddingConfig1d::Same).init(device)
-        };
+        let conv =
+            || Conv1dConfig::new(h, h, cfg.kernel).with_padding(PaddingConfig1d::Same).init(device);
         Evaluator {
             motion: MotionEncoder {
                 input: LinearConfig::new(FRAME_FEATURES, h).init(device),
@@ -336,7 +335,10 @@ impl EvaluatorRun {
         let mut out = Vec::with_capacity(embeddings.len());
         for chunk in embeddings.chunks(64) {
             let flat: Vec<f32> = chunk.iter().flatten().copied().collect();
-            let e = Tensor::<2>::from_data(TensorData::new(flat, [chunk.len(), TEXT_DIM]), &self.device);
+            let e = Tensor::<2>::from_data(
+                TensorData::new(flat, [chunk.len(), TEXT_DIM]),
+                &self.device,
+            );
             out.extend(rows(self.model.encode_text(e), self.config.dim));
         }
         out

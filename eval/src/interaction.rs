@@ -53,7 +53,9 @@ pub fn dist_figures(
         fid: fid(real, generated).ok(),
         diversity: diversity(generated, DIVERSITY_PAIRS, rng).ok(),
         r_precision: r.map(|v| [v[0], v[1], v[2]]),
-        precision_recall_f1: precision_recall(real, generated, PR_K).ok().map(|(p, r, f)| [p, r, f]),
+        precision_recall_f1: precision_recall(real, generated, PR_K)
+            .ok()
+            .map(|(p, r, f)| [p, r, f]),
     }
 }
 

@@ -12,7 +12,9 @@ use std::sync::OnceLock;
 
 use lingo_eval::distribution::{fid, r_precision};
 use lingo_eval::evaluator::{EvaluatorRun, Training, files};
-use lingo_eval::evaluator_train::{EvalClip, EvaluatorOptions, Trained, loss_ends, train_evaluator};
+use lingo_eval::evaluator_train::{
+    EvalClip, EvaluatorOptions, Trained, loss_ends, train_evaluator,
+};
 use lingo_model::burn::tensor::Device;
 use lingo_model::config::TextEncoderKind;
 use lingo_model::text::{TextEncoder, minilm_dir};
@@ -85,7 +87,11 @@ fn clip(k: usize, rng: &mut SplitMix64) -> Vec<Frame> {
             let local = pose(k, i as f32 / (n - 1) as f32, &rest);
             local.map(|p| {
                 let mut noise = || rng.uniform(-0.01, 0.01) as f32;
-                [x0 + c * p[0] + s * p[2] + noise(), p[1] + noise(), z0 - s * p[0] + c * p[2] + noise()]
+                [
+                    x0 + c * p[0] + s * p[2] + noise(),
+                    p[1] + noise(),
+                    z0 - s * p[0] + c * p[2] + noise(),
+                ]
             })
         })
         .collect()
@@ -94,7 +100,8 @@ fn clip(k: usize, rng: &mut SplitMix64) -> Vec<Frame> {
 /// Six clips of every kind, clip `i` of kind `k` at index `6k + i`.
 fn demo_like() -> (Vec<EvalClip>, Vec<String>, Vec<usize>) {
     let mut rng = SplitMix64(11);
-    let texts: Vec<String> = KINDS.iter().flat_map(|(a, b)| [a.to_string(), b.to_string()]).collect();
+    let texts: Vec<String> =
+        KINDS.iter().flat_map(|(a, b)| [a.to_string(), b.to_string()]).collect();
     let (mut clips, mut kinds) = (Vec::new(), Vec::new());
     for k in 0..KINDS.len() {
         for i in 0..6 {
@@ -176,7 +183,9 @@ fn a_trained_evaluator_ranks_the_matching_text_above_the_mismatched() {
     let run = run_of(f);
     let m = features(&run, &f.clips);
     // one text per clip: its first, among the other clips' texts of other kinds only
-    let t = run.text_features(&f.clips.iter().map(|c| f.text_vecs[c.texts[0]].clone()).collect::<Vec<_>>());
+    let t = run.text_features(
+        &f.clips.iter().map(|c| f.text_vecs[c.texts[0]].clone()).collect::<Vec<_>>(),
+    );
     // R-precision over one clip per kind, so every other text is a mismatch; pool 8, chance 1/8
     let mut tops = Vec::new();
     for rep in 0..6 {
@@ -200,7 +209,8 @@ fn fid_is_zero_against_itself_and_small_between_disjoint_halves() {
     let m = features(&run, &f.clips);
     let same = fid(&m, &m).unwrap();
     assert!(same.abs() < 1e-9, "FID of a set against itself {same}");
-    let (even, odd): (Vec<_>, Vec<_>) = m.iter().cloned().enumerate().partition(|(i, _)| i % 2 == 0);
+    let (even, odd): (Vec<_>, Vec<_>) =
+        m.iter().cloned().enumerate().partition(|(i, _)| i % 2 == 0);
     let strip = |v: Vec<(usize, Vec<f64>)>| v.into_iter().map(|p| p.1).collect::<Vec<_>>();
     let halves = fid(&strip(even), &strip(odd)).unwrap();
     // the same number of clips, but walks and turns against sitting, crouching and arms
@@ -220,7 +230,8 @@ fn an_evaluator_saves_and_loads_to_the_same_features_and_other_layouts_are_refus
     run.save(dir.path()).unwrap();
     let back = EvaluatorRun::load(dir.path(), &Device::flex()).unwrap();
     let (a, b) = (features(&run, &f.clips[..5]), features(&back, &f.clips[..5]));
-    let worst = a.iter().flatten().zip(b.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    let worst =
+        a.iter().flatten().zip(b.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
     assert!(worst < 1e-6, "{worst}");
     let cpath = dir.path().join(files::CONFIG);
     let mut cfg: serde_json::Value =

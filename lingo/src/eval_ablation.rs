@@ -127,7 +127,13 @@ pub fn run_ablations(args: &EvalArgs, scenes: &[Prepared]) -> Result<Vec<Ablatio
         .map(|(name, run, trained_here)| {
             let e = evaluate(args, scenes, &run)
                 .with_context(|| format!("ablation {name} ({})", run.display()))?;
-            Ok(Ablation { name, run, trained_here, summaries: e.summaries, interaction: e.interaction })
+            Ok(Ablation {
+                name,
+                run,
+                trained_here,
+                summaries: e.summaries,
+                interaction: e.interaction,
+            })
         })
         .collect()
 }
@@ -163,7 +169,8 @@ pub fn markdown(ablations: &[Ablation], main: &Evaluated) -> String {
         md.push_str(&format!("\n- {}: `{}` ({how})", a.name, a.run.display()));
     }
     md.push('\n');
-    let scene_metrics = ["pene_mean", "pene_max", "foot_sliding_m_s", "error_m", "success_pct", "time_s"];
+    let scene_metrics =
+        ["pene_mean", "pene_max", "foot_sliding_m_s", "error_m", "success_pct", "time_s"];
     for s in &main.summaries {
         let mut rows = vec![("full model".to_string(), s.figures.as_slice())];
         for a in ablations {
@@ -174,7 +181,8 @@ pub fn markdown(ablations: &[Ablation], main: &Evaluated) -> String {
         md.push_str(&table(&format!("{:?}", s.protocol), &scene_metrics, &rows));
     }
     if let Some(i) = &main.interaction {
-        let metrics = ["fid", "diversity", "multimodality", "r_precision_top1", "r_precision_top3", "f1"];
+        let metrics =
+            ["fid", "diversity", "multimodality", "r_precision_top1", "r_precision_top3", "f1"];
         let mut rows = vec![("full model".to_string(), i.rows[0].figures.as_slice())];
         for a in ablations {
             if let Some(t) = &a.interaction {

@@ -224,7 +224,11 @@ pub(crate) struct Evaluated {
 }
 
 /// Loads `checkpoint` (refusing another joint layout) and runs the chosen protocols on it.
-pub(crate) fn evaluate(args: &EvalArgs, scenes: &[Prepared], checkpoint: &Path) -> Result<Evaluated> {
+pub(crate) fn evaluate(
+    args: &EvalArgs,
+    scenes: &[Prepared],
+    checkpoint: &Path,
+) -> Result<Evaluated> {
     let (protocols, interaction) = chosen(args);
     let device = lingo_model::burn::tensor::Device::flex();
     let run = Run::load(checkpoint, &device)

@@ -126,10 +126,15 @@ fn synthesize_all(
         let mut motions = Vec::new();
         for (i, c) in held.iter().enumerate() {
             let Some(s) = scenes.iter().find(|s| s.scene.id == c.row.scene_id) else {
-                bail!("held-out clip {}: its scene '{}' is not in the store", c.row.clip_id, c.row.scene_id);
+                bail!(
+                    "held-out clip {}: its scene '{}' is not in the store",
+                    c.row.clip_id,
+                    c.row.scene_id
+                );
             };
             let view = SceneView { id: &s.scene.id, grid: &s.grid, walkable: &s.walkable };
-            let seed = args.seed.wrapping_add(r as u64).wrapping_mul(1_000_003).wrapping_add(i as u64);
+            let seed =
+                args.seed.wrapping_add(r as u64).wrapping_mul(1_000_003).wrapping_add(i as u64);
             motions.push(synthesize_clip(synth, &view, c, seed)?);
             bar.inc(1);
         }
@@ -187,9 +192,12 @@ pub fn run_interaction(
         .then(|| multimodality(&by_clip, DIVERSITY_PAIRS, &mut rng).ok())
         .flatten();
     let truth = dist_figures(&real, &real, &texts, &mut rng);
-    let mut rows = vec![row("this run", &per_rep, mm), row("held-out clips (ground truth)", &[truth], None)];
+    let mut rows =
+        vec![row("this run", &per_rep, mm), row("held-out clips (ground truth)", &[truth], None)];
     let train_texts: Vec<Vec<f32>> = train.iter().map(|&c| first(c)).collect();
-    if let Some(pick) = nearest_text(&held.iter().map(|&c| first(c)).collect::<Vec<_>>(), &train_texts) {
+    if let Some(pick) =
+        nearest_text(&held.iter().map(|&c| first(c)).collect::<Vec<_>>(), &train_texts)
+    {
         let m: Vec<&[Frame]> = pick.iter().map(|&i| train[i].motion.as_slice()).collect();
         let r = dist_figures(&real, &features(&ev, &m)?, &texts, &mut rng);
         rows.push(row("retrieval (training clip of the nearest text)", &[r], None));
@@ -258,7 +266,10 @@ pub fn bars(s: &InteractionSummary) -> Vec<(String, Vec<lingo_eval::plots::Bar>)
                 .iter()
                 .zip(short)
                 .filter_map(|(r, label)| {
-                    r.figures.iter().find(|f| f.0 == m).map(|f| (label.to_string(), f.1.mean, f.1.ci95))
+                    r.figures
+                        .iter()
+                        .find(|f| f.0 == m)
+                        .map(|f| (label.to_string(), f.1.mean, f.1.ci95))
                 })
                 .collect();
             (format!("interaction {m}"), b)

@@ -62,7 +62,11 @@ pub fn split_config(name: &str) -> Result<ModelConfig> {
 }
 
 /// Embeddings by MiniLM, or the hashed encoder with a note when allowed.
-fn texts(texts: &[String], require: bool, notes: &mut Vec<String>) -> Result<(TextEncoderKind, Vec<Vec<f32>>)> {
+fn texts(
+    texts: &[String],
+    require: bool,
+    notes: &mut Vec<String>,
+) -> Result<(TextEncoderKind, Vec<Vec<f32>>)> {
     let device = Device::flex();
     match embed_texts(TextEncoderKind::Minilm, texts, &device) {
         Ok(v) => Ok((TextEncoderKind::Minilm, v)),
@@ -77,7 +81,11 @@ fn texts(texts: &[String], require: bool, notes: &mut Vec<String>) -> Result<(Te
 /// Runs `lingo train-evaluator`.
 pub fn run(args: &TrainEvaluatorArgs) -> Result<()> {
     if args.steps == 0 || args.batch < 2 {
-        bail!("--steps {} --batch {}: steps must be at least 1 and batch at least 2", args.steps, args.batch);
+        bail!(
+            "--steps {} --batch {}: steps must be at least 1 and batch at least 2",
+            args.steps,
+            args.batch
+        );
     }
     let store = open_store(&args.store)?;
     let cfg = split_config(&args.split)?;
@@ -86,7 +94,10 @@ pub fn run(args: &TrainEvaluatorArgs) -> Result<()> {
     let all = StoreClips::read(&store, &args.store)?;
     let mut notes = Vec::new();
     if split.held_out.is_empty() {
-        notes.push(format!("config '{}' holds nothing out of this store: trained on every clip", cfg.name));
+        notes.push(format!(
+            "config '{}' holds nothing out of this store: trained on every clip",
+            cfg.name
+        ));
     }
     let train_ids: BTreeSet<String> = if split.train.is_empty() {
         all.clips.iter().map(|c| c.row.clip_id.clone()).collect()
@@ -104,7 +115,8 @@ pub fn run(args: &TrainEvaluatorArgs) -> Result<()> {
         seed: args.seed,
         ..Default::default()
     };
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
     let mpath = args.out.join(files::METRICS);
     let mut metrics = std::io::BufWriter::new(
         std::fs::File::create(&mpath).with_context(|| format!("creating {}", mpath.display()))?,
