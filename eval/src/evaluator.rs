@@ -8,6 +8,7 @@
 
 use std::path::{Path, PathBuf};
 
+use lingo_model::burn;
 use lingo_model::burn::module::Module;
 use lingo_model::burn::nn::conv::{Conv1d, Conv1dConfig};
 use lingo_model::burn::nn::{Linear, LinearConfig, PaddingConfig1d};
