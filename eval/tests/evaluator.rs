@@ -171,10 +171,16 @@ fn features(run: &EvaluatorRun, clips: &[EvalClip]) -> Vec<Vec<f64>> {
 fn the_contrastive_loss_falls_on_a_demo_like_set() {
     let Some(f) = fixture() else { return };
     let (first, last) = loss_ends(&f.trained.losses);
-    println!("InfoNCE {first:.3} -> {last:.3} over {} steps", f.trained.losses.len());
-    // 16 distinct texts a batch: chance is ln 16 = 2.77
-    assert!(first > 2.0, "{first}");
-    assert!(last < 0.3 * first, "{first} -> {last}");
+    let start = f.trained.losses[0];
+    println!(
+        "InfoNCE step 1 {start:.3}, first tenth {first:.3} -> last tenth {last:.3} over {} steps",
+        f.trained.losses.len()
+    );
+    // 16 distinct texts a batch: an untrained evaluator is at chance, ln 16 = 2.77 (the first
+    // tenth's mean already includes learning); a kind's two paraphrases share one motion, so
+    // the floor is about ln 2 = 0.69
+    assert!(start > 2.0, "{start}");
+    assert!(last < first && last < 0.3 * start, "{start} ({first}) -> {last}");
 }
 
 #[test]
