@@ -98,7 +98,11 @@ impl EvaluatorConfig {
                 self.std.len()
             ));
         }
-        if self.hidden == 0 || self.dim == 0 || self.kernel.is_multiple_of(2) || self.temperature <= 0.0 {
+        if self.hidden == 0
+            || self.dim == 0
+            || self.kernel.is_multiple_of(2)
+            || self.temperature <= 0.0
+        {
             return bad("hidden and dim must be positive, kernel odd, temperature above 0".into());
         }
         Ok(())
