@@ -244,8 +244,8 @@ pub fn markdown(s: &InteractionSummary) -> String {
                 .iter()
                 .find(|f| f.0 == m)
                 .filter(|f| f.1.mean.is_finite())
-                .map_or("-".to_string(), |f| format!(" {:.3} ± {:.3}", f.1.mean, f.1.ci95));
-            md.push_str(&format!("{cell} |"));
+                .map_or("-".to_string(), |f| format!("{:.3} ± {:.3}", f.1.mean, f.1.ci95));
+            md.push_str(&format!(" {cell} |"));
         }
         md.push_str(if m == "fid" { " 2.048 |\n" } else { " - |\n" });
     }
