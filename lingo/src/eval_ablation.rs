@@ -140,12 +140,9 @@ pub fn run_ablations(args: &EvalArgs, scenes: &[Prepared]) -> Result<Vec<Ablatio
         .collect()
 }
 
+/// The cell of `metric` among `figures`, "-" when absent.
 fn cell(figures: &[(String, Figure)], metric: &str) -> String {
-    figures
-        .iter()
-        .find(|f| f.0 == metric)
-        .filter(|f| f.1.mean.is_finite())
-        .map_or("-".into(), |f| format!("{:.3} ± {:.3}", f.1.mean, f.1.ci95))
+    figures.iter().find(|f| f.0 == metric).map_or("-".into(), |f| f.1.cell())
 }
 
 /// A table of `rows` (name, figures) over `metrics`.

@@ -159,6 +159,17 @@ pub(crate) struct Figure {
     pub(crate) n: usize,
 }
 
+impl Figure {
+    /// The report's table cell: "mean ± half-width", or "-" when no value was averaged (a time
+    /// when no trial succeeded, precision/recall on too few clips).
+    pub(crate) fn cell(&self) -> String {
+        if self.n == 0 || !self.mean.is_finite() {
+            return "-".to_string();
+        }
+        format!("{:.3} ± {:.3}", self.mean, self.ci95)
+    }
+}
+
 /// One protocol's summary.
 #[derive(Debug, Clone, Serialize)]
 pub(crate) struct Summary {
@@ -469,14 +480,9 @@ fn write_report(
             let captured = reference
                 .as_ref()
                 .and_then(|r| r.figures.iter().find(|g| &g.0 == name))
-                .filter(|g| g.1.mean.is_finite())
-                .map_or("-".to_string(), |g| {
-                    format!("{:.3} ± {:.3} (n = {})", g.1.mean, g.1.ci95, g.1.n)
-                });
-            md.push_str(&format!(
-                "| {name} | {:.3} ± {:.3} | {captured} | {paper} |\n",
-                f.mean, f.ci95
-            ));
+                .filter(|g| g.1.n > 0 && g.1.mean.is_finite())
+                .map_or("-".to_string(), |g| format!("{} (n = {})", g.1.cell(), g.1.n));
+            md.push_str(&format!("| {name} | {} | {captured} | {paper} |\n", f.cell()));
         }
     }
     if let Some(i) = interaction {

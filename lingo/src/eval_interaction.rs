@@ -239,12 +239,7 @@ pub fn markdown(s: &InteractionSummary) -> String {
     for m in METRICS {
         md.push_str(&format!("| {m} |"));
         for r in &s.rows {
-            let cell = r
-                .figures
-                .iter()
-                .find(|f| f.0 == m)
-                .filter(|f| f.1.mean.is_finite())
-                .map_or("-".to_string(), |f| format!("{:.3} ± {:.3}", f.1.mean, f.1.ci95));
+            let cell = r.figures.iter().find(|f| f.0 == m).map_or("-".to_string(), |f| f.1.cell());
             md.push_str(&format!(" {cell} |"));
         }
         md.push_str(if m == "fid" { " 2.048 |\n" } else { " - |\n" });

@@ -91,6 +91,8 @@ fn eval_writes_every_protocol_with_intervals() {
     let md = std::fs::read_to_string(out.path().join("report.md")).unwrap();
     assert!(md.contains("## Locomotion (2 trials x 2 replications)"), "{md}");
     assert!(md.contains("## Reaching (2 trials x 2 replications)"), "{md}");
+    // a time no trial reached (the demo's tiny run succeeds in none) is "-", not "NaN ± NaN"
+    assert!(!md.contains("NaN"), "{md}");
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.path().join("report.json")).unwrap())
             .unwrap();
