@@ -4,13 +4,17 @@
 //! This is a small pure reader on the `schemas` types, so that post-processing does not depend
 //! on the capture daemon. It reads whole segments; a segment whose tail was cut by a crash
 //! fails with the file and the batch where decoding stopped (repair it with
-//! `lingo capture repair` first), and the take is reported as bad.
+//! `lingo capture repair` first), and the take is reported as bad. Each message is checked
+//! against the take's checksum log (`checksums.crc32c`, [`lingo_schemas::checksums`]) as it is
+//! read, so a damaged batch fails the take naming the segment and the batch; a take without
+//! the log (written before it) reads unchecked.
 
 use std::fs::File;
 use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 
 use arrow_ipc::reader::StreamReader;
+use lingo_schemas::checksums::{CheckedReader, ChecksumLogError, Mismatch, SegmentSums, TakeSums};
 use lingo_schemas::{HeadsetSample, Record, SessionEvent, TakeManifest, ViconFrame};
 use sha2::{Digest, Sha256};
 
@@ -41,6 +45,26 @@ pub enum TakeReadError {
         /// Arrow's description.
         reason: String,
     },
+    /// A message's bytes differ from the checksum the recorder logged for them.
+    #[error(
+        "{file}: {what} at byte {offset} is damaged (crc32c logged {expected:08x}, found \
+         {found:08x}); `lingo capture repair` cuts it"
+    )]
+    Damaged {
+        /// The segment.
+        file: String,
+        /// Which message: `schema message` or `batch N` (0-based within the segment).
+        what: String,
+        /// Byte offset of the message.
+        offset: u64,
+        /// The logged checksum.
+        expected: u32,
+        /// The checksum of the bytes on disk.
+        found: u32,
+    },
+    /// The take's checksum log is unreadable or not in its format.
+    #[error(transparent)]
+    ChecksumLog(#[from] ChecksumLogError),
     /// A batch is Arrow but not the lingo table it should hold.
     #[error("{file}: batch {batch}: {source}")]
     Schema {
@@ -117,48 +141,83 @@ pub fn segment_files(dir: &Path, stream: &'static str) -> Result<Vec<PathBuf>, T
     Ok(found.into_iter().map(|(_, p)| p).collect())
 }
 
-/// Reads every row of one segment file as records of `T`.
-pub fn read_segment<T: Record>(path: &Path) -> Result<Vec<T>, TakeReadError> {
+/// Reads every row of one segment file as records of `T`, checking each message logged in
+/// `sums` (the segment's lines of the take's checksum log; `None` for a take without one).
+pub fn read_segment<T: Record>(
+    path: &Path,
+    sums: Option<&SegmentSums>,
+) -> Result<Vec<T>, TakeReadError> {
     let file_name = path.display().to_string();
     let file = File::open(path).map_err(|e| io(path, e))?;
-    let reader = StreamReader::try_new(BufReader::new(file), None).map_err(|e| {
-        TakeReadError::Ipc { file: file_name.clone(), batch: 0, reason: e.to_string() }
-    })?;
+    let empty = SegmentSums::default();
+    let mut checked = CheckedReader::new(BufReader::new(file), sums.unwrap_or(&empty));
+    let damaged = |m: Mismatch, what: String| TakeReadError::Damaged {
+        file: file_name.clone(),
+        what,
+        offset: m.start,
+        expected: m.expected,
+        found: m.found,
+    };
+    let mut reader = match StreamReader::try_new(&mut checked, None) {
+        Ok(r) => r,
+        Err(e) => {
+            if let Some(m) = checked.mismatch() {
+                return Err(damaged(m, "schema message".into()));
+            }
+            let reason = e.to_string();
+            return Err(TakeReadError::Ipc { file: file_name.clone(), batch: 0, reason });
+        }
+    };
     let mut rows = Vec::new();
-    for (batch, next) in reader.enumerate() {
-        let b = next.map_err(|e| TakeReadError::Ipc {
-            file: file_name.clone(),
-            batch,
-            reason: e.to_string(),
-        })?;
+    let mut batch = 0usize;
+    while let Some(next) = reader.next() {
+        let b = match next {
+            Ok(b) => b,
+            Err(e) => {
+                if let Some(m) = reader.get_ref().mismatch() {
+                    return Err(damaged(m, format!("batch {batch}")));
+                }
+                let reason = e.to_string();
+                return Err(TakeReadError::Ipc { file: file_name.clone(), batch, reason });
+            }
+        };
         let decoded = T::from_record_batch(&b).map_err(|e| TakeReadError::Schema {
             file: file_name.clone(),
             batch,
             source: Box::new(e),
         })?;
         rows.extend(decoded);
+        batch += 1;
     }
     Ok(rows)
 }
 
-fn read_stream<T: Record>(dir: &Path, stream: &'static str) -> Result<Vec<T>, TakeReadError> {
+fn read_stream<T: Record>(
+    dir: &Path,
+    stream: &'static str,
+    sums: Option<&TakeSums>,
+) -> Result<Vec<T>, TakeReadError> {
     let mut rows = Vec::new();
     for f in segment_files(dir, stream)? {
-        rows.extend(read_segment::<T>(&f)?);
+        let name = f.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        let seg = sums.map(|s| s.segment(name));
+        rows.extend(read_segment::<T>(&f, seg.as_ref())?);
     }
     Ok(rows)
 }
 
 impl RawTake {
-    /// Reads a take directory: manifest and all three streams.
+    /// Reads a take directory: manifest and all three streams, each message checked against
+    /// the take's checksum log where it has one.
     pub fn read(dir: &Path) -> Result<RawTake, TakeReadError> {
         let manifest = TakeManifest::load(&dir.join(MANIFEST_FILE))?;
-        let frames: Vec<ViconFrame> = read_stream(dir, "markers")?;
+        let sums = TakeSums::load(dir)?;
+        let frames: Vec<ViconFrame> = read_stream(dir, "markers", sums.as_ref())?;
         if frames.is_empty() {
             return Err(TakeReadError::NoFrames { dir: dir.display().to_string() });
         }
-        let headset = read_stream(dir, "headset")?;
-        let events = read_stream(dir, "events")?;
+        let headset = read_stream(dir, "headset", sums.as_ref())?;
+        let events = read_stream(dir, "events", sums.as_ref())?;
         Ok(RawTake { dir: dir.to_path_buf(), manifest, frames, headset, events })
     }
 }

@@ -1,7 +1,8 @@
 //! The pipeline end to end on takes made from known body motion: what the store holds (frames
 //! against forward kinematics of the known motion, clips against the advances, mirrored
 //! copies), that a rerun is a no-op, that a changed take alone is redone, that a corrupted take
-//! is reported while the others are processed, and that real clients (pyarrow, DuckDB) read
+//! is reported while the others are processed, that a batch whose bytes differ from the take's
+//! checksum log fails its take by segment and batch, and that real clients (pyarrow, DuckDB) read
 //! the store as documented (`scripts/check-store.py`; without those clients a note, under CI a
 //! failure).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -10,7 +11,10 @@ mod common;
 
 use std::path::Path;
 
-use common::{Oracle, TakeSpec, snapshot, truth, write_take};
+use common::{
+    CHECKSUM_FILE, Oracle, RATE, TakeSpec, batch_span, snapshot, to_vicon_mm, truth, truth_markers,
+    write_take,
+};
 use lingo_body::{BodyModel, BodyParams, MarkerLayout, select_motion_joints};
 use lingo_postprocess::mirror::{marker_mirror_map, mirror_clip, mirror_frame};
 use lingo_postprocess::pipeline::{MarkerFitter, Pipeline, Settings, Shard, TakeStatus};
@@ -275,6 +279,79 @@ fn a_corrupted_take_is_reported_and_the_others_are_processed() {
     // the failed takes are tried again on the next run (nothing recorded for them)
     let again = run(&takes, &store, &oracle, 1);
     assert_eq!((again.skipped, again.failed), (1, 2));
+}
+
+/// Flips the lowest bit of 100 bytes of batch 2 of `take`'s markers segment, starting at the
+/// first marker's x of the batch's middle frame (batches hold 120 frames): every value stays
+/// finite, so no schema check can notice (issue 15 item 3's repro).
+fn flip_batch_2(take: &Path, phase: f64) {
+    let seg = take.join("markers-000.arrows");
+    let mut bytes = std::fs::read(&seg).unwrap();
+    let (start, end) = batch_span(take, "markers-000.arrows", 2);
+    let mid = 300; // frames 240..360
+    let x = to_vicon_mm(truth_markers(mid as f64 / RATE, phase)[0])[0].to_le_bytes();
+    let at = start + bytes[start..end].windows(8).position(|w| w == x).unwrap();
+    assert!(at + 100 <= end);
+    for b in &mut bytes[at..at + 100] {
+        *b ^= 0x01;
+    }
+    std::fs::write(&seg, &bytes).unwrap();
+}
+
+#[test]
+fn a_batch_damaged_after_recording_fails_its_take_by_segment_and_batch() {
+    // Before the take reader checked `checksums.crc32c`, this take was processed into the
+    // store with 13 wrong marker coordinates.
+    let dir = tempfile::tempdir().unwrap();
+    let takes = dir.path().join("takes");
+    let store = dir.path().join("store");
+    let specs = [TakeSpec::standard("d-1", 0.0), TakeSpec::standard("d-2", 0.5)];
+    for s in &specs {
+        write_take(&takes, s);
+    }
+    flip_batch_2(&takes.join("d-2"), 0.5);
+    let oracle = Oracle::new(&specs);
+    let report = run(&takes, &store, &oracle, 1);
+    assert_eq!((report.processed, report.failed), (1, 1), "{}", report.table());
+    let failed = &report.takes[1];
+    assert_eq!((failed.take_id.as_str(), failed.status), ("d-2", TakeStatus::Failed));
+    let e = failed.error.as_deref().unwrap();
+    assert!(
+        e.contains("markers-000.arrows") && e.contains("batch 2 ") && e.contains("damaged"),
+        "{e}"
+    );
+    let table = report.table();
+    assert!(table.lines().any(|l| l.starts_with("d-2") && l.contains("FAILED")), "{table}");
+    assert!(table.contains("batch 2 "), "{table}");
+    let s = Store::open(&store).unwrap();
+    let ids: Vec<&str> = s.manifest().takes.iter().map(|t| t.take_id.as_str()).collect();
+    assert_eq!(ids, vec!["d-1"]);
+}
+
+#[test]
+fn a_take_without_a_checksum_log_reads_unchecked_and_a_damaged_log_line_is_named() {
+    // Takes of schema 1.0 have no checksum log: they still read (and the same flipped bytes
+    // then go unnoticed, as they did for every take before).
+    let dir = tempfile::tempdir().unwrap();
+    let takes = dir.path().join("takes");
+    let spec = TakeSpec::standard("old", 0.0);
+    let take = write_take(&takes, &spec);
+    let log = take.join(CHECKSUM_FILE);
+    let logged = lingo_postprocess::takes::RawTake::read(&take).unwrap();
+    let lines = std::fs::read(&log).unwrap();
+    std::fs::remove_file(&log).unwrap();
+    let unlogged = lingo_postprocess::takes::RawTake::read(&take).unwrap();
+    assert_eq!(unlogged.frames, logged.frames);
+    assert_eq!(unlogged.events, logged.events);
+    std::fs::write(&log, lines).unwrap(); // to find batch 2
+    flip_batch_2(&take, 0.0);
+    std::fs::remove_file(&log).unwrap();
+    let flipped = lingo_postprocess::takes::RawTake::read(&take).unwrap();
+    assert_ne!(flipped.frames, logged.frames);
+    // A log that is not in its format fails the take naming the log and the line.
+    std::fs::write(take.join(CHECKSUM_FILE), "markers-000.arrows 0 x 00\n").unwrap();
+    let e = lingo_postprocess::takes::RawTake::read(&take).unwrap_err().to_string();
+    assert!(e.contains(CHECKSUM_FILE) && e.contains("line 1"), "{e}");
 }
 
 #[test]

@@ -17,6 +17,7 @@
 //! `ParquetRecordBatchReaderBuilder`. Without it decoding fails with
 //! [`SchemaError::MissingVersion`].
 
+pub mod checksums;
 mod columns;
 pub mod control;
 pub mod error;

@@ -86,14 +86,49 @@ impl TakeSpec {
     }
 }
 
-fn write_stream<T: Record>(path: &Path, rows: &[T]) {
-    let file = std::fs::File::create(path).unwrap();
-    let mut w = StreamWriter::try_new(file, &T::schema()).unwrap();
+/// Writes a segment of batches of 120 rows and returns its lines of the checksum log, as the
+/// recorder writes them (`<file> <start> <end> <crc32c>` per message: the schema message and
+/// each batch; the end-of-stream marker is no message), computed here from the bytes the
+/// writer produced after each message.
+fn write_stream<T: Record>(path: &Path, rows: &[T]) -> String {
+    let mut w = StreamWriter::try_new(Vec::new(), &T::schema()).unwrap();
+    let mut ends = vec![w.get_ref().len()];
     for chunk in rows.chunks(120) {
         w.write(&T::to_record_batch(chunk).unwrap()).unwrap();
+        ends.push(w.get_ref().len());
     }
     w.finish().unwrap();
+    let bytes = w.into_inner().unwrap();
+    std::fs::write(path, &bytes).unwrap();
+    let name = path.file_name().unwrap().to_str().unwrap();
+    let mut log = String::new();
+    let mut start = 0;
+    for end in ends {
+        let crc = crc32c::crc32c(&bytes[start..end]);
+        log.push_str(&format!("{name} {start} {end} {crc:08x}\n"));
+        start = end;
+    }
+    log
 }
+
+/// The start and end byte of record batch `k` of a segment written by [`write_take`] (from
+/// the take's checksum log).
+pub fn batch_span(dir: &Path, file: &str, k: usize) -> (usize, usize) {
+    let log = std::fs::read_to_string(dir.join(CHECKSUM_FILE)).unwrap();
+    let spans: Vec<(usize, usize)> = log
+        .lines()
+        .filter(|l| l.starts_with(&format!("{file} ")))
+        .map(|l| {
+            let f: Vec<&str> = l.split(' ').collect();
+            (f[1].parse().unwrap(), f[2].parse().unwrap())
+        })
+        .collect();
+    // spans[0] is the schema message
+    spans[k + 1]
+}
+
+/// File name of a take's checksum log.
+pub const CHECKSUM_FILE: &str = "checksums.crc32c";
 
 /// Host time of a take time, ns.
 pub fn host_ns(t: f64) -> i64 {
@@ -172,8 +207,9 @@ pub fn write_take(root: &Path, spec: &TakeSpec) -> PathBuf {
         });
     }
     events.sort_by_key(|e| e.host_ns);
-    write_stream(&dir.join("markers-000.arrows"), &frames);
-    write_stream(&dir.join("events-000.arrows"), &events);
+    let mut sums = write_stream(&dir.join("markers-000.arrows"), &frames);
+    sums += &write_stream(&dir.join("events-000.arrows"), &events);
+    std::fs::write(dir.join(CHECKSUM_FILE), sums).unwrap();
     let seg = |stream: &str, file: &str, rows: usize| StreamSegments {
         stream: stream.into(),
         files: vec![SegmentFile { file: file.into(), rows: rows as u64 }],
