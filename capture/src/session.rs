@@ -97,7 +97,7 @@ pub struct TakeRoute {
 
 /// The recorder of a running take as the hub's [`RecordSink`]: frames and samples go to its
 /// queues as they are; source status items become events (origin = the source's name, a fresh
-/// id, stamped now) that are recorded and shown to the consoles.
+/// id, stamped now) that are recorded and, once recorded, shown to the consoles.
 pub struct TakeSink {
     handle: RecorderHandle,
     ids: Arc<AtomicU64>,
@@ -111,9 +111,13 @@ impl RecordSink for TakeSink {
             SourceOutput::Vicon(f) => self.handle.record_vicon(f).is_ok(),
             SourceOutput::Headset(s) => self.handle.record_headset(s).is_ok(),
             SourceOutput::Status(kind) => {
+                // Shown to the consoles only once the recorder took it, like console events:
+                // the consoles' log is the take's.
                 let event = crate::hub::status_event(kind, &self.ids, &self.clock);
                 let ok = self.handle.record_event(event.clone()).is_ok();
-                let _ = self.broadcast.send(ServerMessage::Event { event });
+                if ok {
+                    let _ = self.broadcast.send(ServerMessage::Event { event });
+                }
                 ok
             }
         }
@@ -583,7 +587,9 @@ impl Session {
     }
 
     /// Shows the planner's next instruction (recording `instruction_advanced` by `origin` and
-    /// `instruction_shown` by the daemon when a take runs) and broadcasts it.
+    /// `instruction_shown` by the daemon when a take runs) and broadcasts it. The actor sees
+    /// the instruction even when the recorder refuses the events; the sender is then answered
+    /// `not_recorded` (as for any refused event), so the take's gap is known.
     pub fn advance(&mut self, host_ns: i64, origin: &str) -> Option<u64> {
         self.current = self.planner.next_instruction();
         self.shown += u32::from(self.current.is_some());
@@ -592,10 +598,18 @@ impl Session {
             && self.take.is_some()
         {
             let adv = self.event(host_ns, origin, EventKind::InstructionAdvanced(instr.clone()));
-            event_id = Some(adv.id);
-            let _ = self.record(adv);
+            let id = adv.id;
+            event_id = Some(id);
+            if let Err(e) = self.record(adv) {
+                self.note_refused(id, &e);
+            }
             let shown = self.event(host_ns, DAEMON_ORIGIN, EventKind::InstructionShown(instr));
-            let _ = self.record(shown);
+            let shown_id = shown.id;
+            if let Err(e) = self.record(shown)
+                && self.refused.is_none()
+            {
+                self.note_refused(shown_id, &e);
+            }
         }
         self.emit(self.instruction_message());
         event_id
@@ -643,6 +657,9 @@ impl Session {
         }
         let origin = console_origin(role, &msg.client, msg.id);
         let sender = Sender { role, client: msg.client.clone(), id: msg.id };
+        // A refusal noted outside a console message (the simulated controller's advance) is
+        // no answer to this one.
+        self.refused = None;
         let answered = match msg.body {
             ClientBody::Ping => return Handled::Reply(ack(msg.id, false, &Answered::default())),
             ClientBody::StartTake { name } => {
@@ -739,13 +756,18 @@ impl Session {
         let event = self.event(host_ns, origin, kind);
         let id = event.id;
         if let Err(e) = self.record(event) {
-            let failure = self.take.as_ref().and_then(|t| t.handle.stats().failure);
-            self.refused = Some(match failure {
-                Some(f) => format!("event {id} was not recorded: the recorder failed: {f}"),
-                None => format!("event {id} was not recorded: {e}"),
-            });
+            self.note_refused(id, &e);
         }
         Answered { event_id: Some(id), take_id: None }
+    }
+
+    /// Keeps why event `id` was refused, for the `not_recorded` reply to its sender.
+    fn note_refused(&mut self, id: u64, e: &Backpressure) {
+        let failure = self.take.as_ref().and_then(|t| t.handle.stats().failure);
+        self.refused = Some(match failure {
+            Some(f) => format!("event {id} was not recorded: the recorder failed: {f}"),
+            None => format!("event {id} was not recorded: {e}"),
+        });
     }
 }
 

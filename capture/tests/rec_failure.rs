@@ -21,7 +21,8 @@ use lingo_capture::take::{TakeError, TakeReader};
 use lingo_capture::validate::validate_take;
 use lingo_planner::scripted::ScriptedPlanner;
 use lingo_schemas::{
-    ClientBody, ClientMessage, ErrorCode, EventKind, Hand, Role, ServerMessage, TakeManifest,
+    ClientBody, ClientMessage, ErrorCode, EventKind, Hand, Instruction, Role, ServerMessage,
+    TakeManifest,
 };
 use rec_common::*;
 use tokio::sync::broadcast;
@@ -35,6 +36,15 @@ fn session(
     clock: &HostClock,
     fault: &WriteFault,
 ) -> (Session, broadcast::Receiver<ServerMessage>) {
+    session_with_plan(takes, clock, fault, Vec::new())
+}
+
+fn session_with_plan(
+    takes: &Path,
+    clock: &HostClock,
+    fault: &WriteFault,
+    plan: Vec<Instruction>,
+) -> (Session, broadcast::Receiver<ServerMessage>) {
     let (tx, rx) = broadcast::channel(1024);
     let route = TakeRoute::new(clock.clone(), Hub::new(64), tx.clone());
     let cfg = SessionConfig {
@@ -46,7 +56,7 @@ fn session(
         planner_seed: 0,
         recorder: RecorderConfig { fault: fault.clone(), ..fast_config() },
     };
-    let planner = Box::new(ScriptedPlanner::new(Vec::new()));
+    let planner = Box::new(ScriptedPlanner::new(plan));
     (Session::new(cfg, clock.clone(), planner, route, tx), rx)
 }
 
@@ -126,6 +136,70 @@ fn a_failed_recorder_refuses_events_tells_the_consoles_and_marks_the_take() {
     assert!(f.last_durable_host_ns > 0 && f.last_durable_host_ns <= f.failed_host_ns, "{f:?}");
     let report = validate_take(&dir).unwrap();
     assert!(!report.ok && report.recorder_failure.is_some(), "{report:?}");
+}
+
+fn instruction(index: u32) -> Instruction {
+    Instruction {
+        index,
+        text: format!("instruction {index}"),
+        motion_type: "walk_forward".into(),
+        target_object: None,
+        goal: None,
+    }
+}
+
+#[test]
+fn advances_and_source_status_the_failed_recorder_refuses_are_not_acknowledged_or_shown() {
+    // Before: an `advance` the recorder refused was acknowledged as ok, and a source's status
+    // event was broadcast to the consoles although the take does not hold it.
+    let tmp = tempfile::tempdir().unwrap();
+    let clock = HostClock::new();
+    let fault = WriteFault::default();
+    let plan = (0..3).map(instruction).collect();
+    let (mut s, mut rx) = session_with_plan(tmp.path(), &clock, &fault, plan);
+    s.start_take("refused", "controller").unwrap();
+    let advance = |id| ClientMessage::new(id, "controller-1", ClientBody::Advance);
+    let down = |why: &str| {
+        lingo_capture::source::runner::SourceOutput::Status(EventKind::SourceDown {
+            source: "vicon".into(),
+            reason: Some(why.into()),
+        })
+    };
+    // While the recorder works, both are recorded and shown.
+    let ok = s.handle(Role::Controller, advance(1), clock.now_ns());
+    assert!(matches!(ok, ServerMessage::Ack { .. }), "{ok:?}");
+    s.route().publish(down("before"));
+    fault.fail_writes();
+    s.route().publish(lingo_capture::source::runner::SourceOutput::Vicon(frame(
+        0,
+        3,
+        clock.now_ns(),
+    )));
+    assert!(wait_until(|| s.status().1.is_some_and(|r| r.failure.is_some())), "the recorder fails");
+    match s.handle(Role::Controller, advance(2), clock.now_ns()) {
+        ServerMessage::Error { code: ErrorCode::NotRecorded, message, .. } => {
+            assert!(message.contains("not recorded") && message.contains("failed"), "{message}");
+        }
+        other => panic!("expected a not_recorded error for the advance, got {other:?}"),
+    }
+    s.route().publish(down("after"));
+    // A later message is answered on its own (no stale refusal).
+    let ping =
+        s.handle(Role::Controller, ClientMessage::new(3, "controller-1", ClientBody::Ping), 0);
+    assert!(matches!(ping, ServerMessage::Ack { .. }), "{ping:?}");
+    let mut shown = Vec::new();
+    while let Ok(m) = rx.try_recv() {
+        if let ServerMessage::Event { event } = m {
+            match event.kind {
+                EventKind::InstructionAdvanced(i) => shown.push(format!("advanced {}", i.index)),
+                EventKind::SourceDown { reason, .. } => {
+                    shown.push(format!("down {}", reason.unwrap_or_default()));
+                }
+                _ => {}
+            }
+        }
+    }
+    assert_eq!(shown, vec!["advanced 0", "down before"], "only recorded events are shown");
 }
 
 #[test]
@@ -251,3 +325,4 @@ fn writes_refused_by_the_kernel_fail_the_take() {
     let last = frames.last().unwrap().host_receive_ns;
     assert!(last <= f.last_durable_host_ns && f.last_durable_host_ns <= f.failed_host_ns, "{f:?}");
 }
+
