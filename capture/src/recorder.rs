@@ -23,6 +23,13 @@
 //! Every message written is logged with its CRC32C in the take's `checksums.crc32c`, synced
 //! with the segments ([`crate::take::checksums`]).
 //!
+//! A new segment that cannot be opened at a rotation (too many open files, a transient
+//! `EIO`) does not stop the writer: the stream's rows are held in memory (at most
+//! [`RecorderConfig::held_rows_max`] per stream; rows past it are dropped, counted and recorded
+//! as a `source_gap`) and the open is retried with backoff (10 ms doubling to 1 s) for
+//! [`RecorderConfig::rotation_retry_for`]; the open that works records a `segment_retried`
+//! event. Only an open still failing after that window fails the writer.
+//!
 //! A write error (a full disk) stops the writer: the failure and the host time of the last
 //! durable sync go into [`RecorderStats::failure`], into the manifest (`recorder_failure`, at
 //! once and again at stop) and to [`RecorderConfig::on_failure`]; rows and events offered
@@ -82,8 +89,15 @@ pub struct RecorderConfig {
     /// the interval tick. Lowest source-to-durable latency, at the cost of one sync per few
     /// rows; `flush_interval` stays the upper bound.
     pub sync_when_idle: bool,
-    /// Fault injection (tests and drills): once armed, segment writes fail as on a full disk.
+    /// Fault injection (tests and drills): once armed, segment writes fail as on a full disk,
+    /// or new segments fail to open.
     pub fault: WriteFault,
+    /// How long a rotation whose next segment does not open is retried before the writer
+    /// fails (default 30 s).
+    pub rotation_retry_for: Duration,
+    /// Most rows held per stream while its next segment does not open (default 8192, as the
+    /// queue); later rows are dropped, counted and recorded as a gap.
+    pub held_rows_max: usize,
     /// Called once, from the writer thread, when the writer fails (e.g. to tell the consoles).
     pub on_failure: Option<FailureNotice>,
 }
@@ -99,16 +113,35 @@ impl std::fmt::Debug for FailureNotice {
 }
 
 /// A switch that makes every later write to the take's files fail with "no space left on
-/// device", for tests and drills of a full disk. Clones share the switch.
+/// device", for tests and drills of a full disk, or the next segment opens fail as with too
+/// many open files. Clones share the switch.
 #[derive(Debug, Clone, Default)]
 pub struct WriteFault {
     armed: Arc<AtomicBool>,
+    /// Segment opens still to fail (`u64::MAX`: all of them).
+    open_failures: Arc<AtomicU64>,
 }
 
 impl WriteFault {
     /// From now on, writes fail.
     pub fn fail_writes(&self) {
         self.armed.store(true, Ordering::SeqCst);
+    }
+
+    /// The next `count` attempts to open a new segment fail (`u64::MAX`: every one).
+    pub fn fail_segment_opens(&self, count: u64) {
+        self.open_failures.store(count, Ordering::SeqCst);
+    }
+
+    fn check_open(&self) -> std::io::Result<()> {
+        let left = self.open_failures.load(Ordering::SeqCst);
+        if left == 0 {
+            return Ok(());
+        }
+        if left != u64::MAX {
+            self.open_failures.store(left - 1, Ordering::SeqCst);
+        }
+        Err(std::io::Error::other("too many open files (injected fault)"))
     }
 
     fn check(&self) -> std::io::Result<()> {
@@ -133,6 +166,8 @@ impl Default for RecorderConfig {
             stall_threshold: Duration::from_millis(500),
             sync_when_idle: false,
             fault: WriteFault::default(),
+            rotation_retry_for: Duration::from_secs(30),
+            held_rows_max: 8_192,
             on_failure: None,
         }
     }
@@ -173,6 +208,23 @@ pub enum RecorderError {
         file: String,
         /// The error.
         source: arrow_schema::ArrowError,
+    },
+    /// The next segment of a rotation still did not open after the retry window.
+    #[error(
+        "{file}: opening the next segment failed {attempts} times over {waited_s:.1} s (first: \
+         {first}; last: {last})"
+    )]
+    SegmentOpen {
+        /// The segment that would not open.
+        file: String,
+        /// Failed attempts.
+        attempts: u64,
+        /// Seconds from the first failure to the last.
+        waited_s: f64,
+        /// The first failure.
+        first: String,
+        /// The last failure.
+        last: String,
     },
     /// The writer thread panicked (a bug); whatever was synced before stays readable.
     #[error("the recorder's writer thread panicked")]
@@ -295,7 +347,8 @@ impl WriterPause {
 
 enum Item {
     Vicon(ViconFrame),
-    Headset(HeadsetSample),
+    /// A sample and its 0-based offer index (its number in a gap).
+    Headset(HeadsetSample, u64),
 }
 
 /// Open runs of dropped frame numbers for one source.
@@ -321,6 +374,10 @@ impl GapRuns {
         let mut runs = std::mem::take(&mut self.closed);
         runs.extend(self.open.take());
         runs
+    }
+
+    fn is_empty(&self) -> bool {
+        self.open.is_none() && self.closed.is_empty()
     }
 }
 
@@ -419,7 +476,7 @@ impl RecorderHandle {
     /// Queues a headset sample; a drop is recorded as a gap of its offer index.
     pub fn record_headset(&self, sample: HeadsetSample) -> Result<(), Backpressure> {
         let index = self.shared.headset_offered.fetch_add(1, Ordering::Relaxed);
-        self.offer(Item::Headset(sample), Stream::Headset, index)
+        self.offer(Item::Headset(sample, index), Stream::Headset, index)
     }
 
     /// Queues a session event (own queue, so frames cannot crowd events out). A failed
@@ -596,6 +653,7 @@ impl Recorder {
             closed_bytes: 0,
             sum_log,
             manifest: start_manifest.clone(),
+            held_gaps: Gaps::default(),
         };
         let thread = std::thread::Builder::new()
             .name("lingo-recorder".into())
@@ -744,6 +802,23 @@ struct SegmentedStream<T: Record> {
     fault: WriteFault,
     /// Checksums of messages written and synced, not yet in the checksum log.
     sums: Vec<(String, MessageSum)>,
+    /// Set while the next segment of a rotation has not opened (rows are held meanwhile).
+    waiting: Option<OpenRetry>,
+}
+
+/// A rotation whose next segment has not opened yet.
+#[derive(Debug)]
+struct OpenRetry {
+    first_error: String,
+    since: Instant,
+    attempts: u64,
+    next_try: Instant,
+}
+
+/// Wait before retry `attempts + 1` of a segment open: 10 ms doubling, at most 1 s.
+fn open_backoff(attempts: u64) -> Duration {
+    let shift = u32::try_from(attempts.saturating_sub(1)).unwrap_or(u32::MAX).min(7);
+    Duration::from_millis(10u64 << shift).min(Duration::from_secs(1))
 }
 
 impl<T: Record> SegmentedStream<T> {
@@ -769,7 +844,18 @@ impl<T: Record> SegmentedStream<T> {
             host_ns,
             fault: fault.clone(),
             sums: schema.map(|m| (stream.segment_file_name(0), m)).into_iter().collect(),
+            waiting: None,
         })
+    }
+
+    /// True while the stream waits for its next segment and holds `max` rows or more.
+    fn held_full(&self, max: usize) -> bool {
+        self.waiting.is_some() && self.rows.len() >= max
+    }
+
+    /// Bytes of the open segment (0 while the next one has not opened).
+    fn open_bytes(&self) -> u64 {
+        if self.waiting.is_some() { 0 } else { self.segment_bytes() }
     }
 
     /// Queues the checksum of the message just written and synced.
@@ -802,7 +888,7 @@ impl<T: Record> SegmentedStream<T> {
         &mut self,
         pause: &WriterPause,
     ) -> Result<Option<(Vec<i64>, Duration)>, RecorderError> {
-        if self.rows.is_empty() {
+        if self.rows.is_empty() || self.waiting.is_some() {
             return Ok(None);
         }
         let batch = T::to_record_batch(&self.rows).map_err(|source| RecorderError::Schema {
@@ -842,9 +928,22 @@ impl<T: Record> SegmentedStream<T> {
         Ok(())
     }
 
-    /// Closes the current segment and opens the next.
+    /// Closes the current segment and opens the next. A next segment that does not open
+    /// leaves the stream waiting (rows held) for [`SegmentedStream::retry_open`]; only the
+    /// close itself (a write error) fails.
     fn rotate(&mut self) -> Result<(), RecorderError> {
         self.close()?;
+        if let Err(e) = self.open_next() {
+            let now = Instant::now();
+            tracing::warn!(stream = self.stream.name(), "next segment did not open: {e}; retrying");
+            let retry =
+                OpenRetry { first_error: e.to_string(), since: now, attempts: 1, next_try: now };
+            self.waiting = Some(OpenRetry { next_try: now + open_backoff(1), ..retry });
+        }
+        Ok(())
+    }
+
+    fn open_next(&mut self) -> Result<(), RecorderError> {
         let next = self.index + 1;
         let (path, writer) = create_segment::<T>(&self.dir, self.stream, next, &self.fault)?;
         self.index = next;
@@ -856,6 +955,48 @@ impl<T: Record> SegmentedStream<T> {
         self.current_closed = false;
         tracing::info!(file = %self.path.display(), "recorder rotated to a new segment");
         Ok(())
+    }
+
+    /// Retries a waiting open once its backoff has passed (or at once with `force`): the
+    /// `segment_retried` event when it opened, `None` while it still waits or nothing does,
+    /// an error once it has failed for longer than `limit` (or, forced, at all).
+    fn retry_open(
+        &mut self,
+        limit: Duration,
+        force: bool,
+    ) -> Result<Option<EventKind>, RecorderError> {
+        let Some(mut r) = self.waiting.take() else { return Ok(None) };
+        let now = Instant::now();
+        if !force && now < r.next_try {
+            self.waiting = Some(r);
+            return Ok(None);
+        }
+        let file = self.dir.segment_path(self.stream, self.index + 1).display().to_string();
+        let waited = now.duration_since(r.since);
+        match self.open_next() {
+            Ok(()) => {
+                tracing::warn!(%file, attempts = r.attempts, "next segment opened after retries");
+                Ok(Some(EventKind::SegmentRetried {
+                    path: file,
+                    reason: r.first_error,
+                    attempts: r.attempts,
+                    waited_ns: i64::try_from(waited.as_nanos()).unwrap_or(i64::MAX),
+                }))
+            }
+            Err(e) => {
+                r.attempts += 1;
+                r.next_try = now + open_backoff(r.attempts);
+                let error = (force || waited >= limit).then(|| RecorderError::SegmentOpen {
+                    file,
+                    attempts: r.attempts,
+                    waited_s: waited.as_secs_f64(),
+                    first: r.first_error.clone(),
+                    last: e.to_string(),
+                });
+                self.waiting = Some(r);
+                error.map_or(Ok(None), Err)
+            }
+        }
     }
 }
 
@@ -872,6 +1013,7 @@ fn create_segment<T: Record>(
         return Err(RecorderError::TakeExists { dir: path.display().to_string() });
     }
     let tmp = path.with_file_name(format!("{}.tmp", stream.segment_file_name(index)));
+    fault.check_open().map_err(|e| io_err(&tmp, e))?;
     let file = OpenOptions::new()
         .write(true)
         .create(true)
@@ -948,6 +1090,9 @@ struct Writer {
     sum_log: ChecksumLog,
     /// The manifest as written at start (rewritten with the failure if the writer fails).
     manifest: TakeManifest,
+    /// Rows dropped because their stream held [`RecorderConfig::held_rows_max`] rows while
+    /// its next segment did not open.
+    held_gaps: Gaps,
 }
 
 /// Most rows taken from a queue in one go before checking the flush deadline.
@@ -1027,7 +1172,7 @@ impl Writer {
             while let Ok(event) = self.events_rx.try_recv() {
                 self.take_event(event);
             }
-            if self.shared.gaps_pending.swap(false, Ordering::AcqRel) {
+            if self.shared.gaps_pending.swap(false, Ordering::AcqRel) || self.held_gaps_ready() {
                 self.record_gaps();
             }
             if stopping {
@@ -1039,10 +1184,12 @@ impl Writer {
                 && self.events_rx.is_empty()
                 && self.has_rows();
             if idle_flush {
+                self.retry_opens(false)?;
                 self.flush_all()?;
                 self.rotate_due()?;
                 next_flush = now + interval;
             } else if now >= next_flush {
+                self.retry_opens(false)?;
                 self.flush_all()?;
                 self.rotate_due()?;
                 next_flush += interval;
@@ -1067,12 +1214,21 @@ impl Writer {
     }
 
     fn take_item(&mut self, item: Item) {
+        let max = self.cfg.held_rows_max;
         match item {
+            Item::Vicon(f) if self.markers.held_full(max) => {
+                self.shared.frames_dropped.fetch_add(1, Ordering::Relaxed);
+                self.held_gaps.markers.drop_frame(u64::from(f.frame_number));
+            }
             Item::Vicon(f) => {
                 self.mark_pending(f.host_receive_ns);
                 self.markers.rows.push(f);
             }
-            Item::Headset(s) => {
+            Item::Headset(_, index) if self.headset.held_full(max) => {
+                self.shared.headset_dropped.fetch_add(1, Ordering::Relaxed);
+                self.held_gaps.headset.drop_frame(index);
+            }
+            Item::Headset(s, _) => {
                 self.mark_pending(s.host_receive_ns);
                 self.headset.rows.push(s);
             }
@@ -1080,7 +1236,42 @@ impl Writer {
     }
 
     fn take_event(&mut self, event: SessionEvent) {
+        if self.events.held_full(self.cfg.held_rows_max) {
+            // Events have no numbering to record a gap by: counted, and logged.
+            self.shared.events_dropped.fetch_add(1, Ordering::Relaxed);
+            tracing::error!(id = event.id, "event dropped: the events segment does not open");
+            return;
+        }
         self.events.rows.push(event);
+    }
+
+    /// Retries the opens of streams waiting for their next segment (see
+    /// [`SegmentedStream::retry_open`]) and records each that worked.
+    fn retry_opens(&mut self, force: bool) -> Result<(), RecorderError> {
+        let limit = self.cfg.rotation_retry_for;
+        let opened = [
+            self.markers.retry_open(limit, force)?,
+            self.headset.retry_open(limit, force)?,
+            self.events.retry_open(limit, force)?,
+        ];
+        let mut any = false;
+        for kind in opened.into_iter().flatten() {
+            self.own_event(kind);
+            any = true;
+        }
+        if any { self.log_sums() } else { Ok(()) }
+    }
+
+    /// Rows were dropped while a stream waited for its next segment, and it has opened: the
+    /// drops are recorded then, as one run per stretch rather than one per loop.
+    fn held_gaps_ready(&self) -> bool {
+        (!self.held_gaps.markers.is_empty() && self.markers.waiting.is_none())
+            || (!self.held_gaps.headset.is_empty() && self.headset.waiting.is_none())
+    }
+
+    fn waiting_with_rows(&self) -> bool {
+        (self.markers.waiting.is_some() && !self.markers.rows.is_empty())
+            || (self.headset.waiting.is_some() && !self.headset.rows.is_empty())
     }
 
     fn own_event(&mut self, kind: EventKind) {
@@ -1095,7 +1286,17 @@ impl Writer {
             let mut gaps = lock(&self.shared.gaps);
             (gaps.markers.take(), gaps.headset.take())
         };
-        let reason = Some("recorder queue full".to_string());
+        self.record_gap_runs(markers, headset, "recorder queue full");
+        let (markers, headset) = (self.held_gaps.markers.take(), self.held_gaps.headset.take());
+        self.record_gap_runs(
+            markers,
+            headset,
+            "next segment did not open; rows held past the bound",
+        );
+    }
+
+    fn record_gap_runs(&mut self, markers: Vec<(u64, u64)>, headset: Vec<(u64, u64)>, why: &str) {
+        let reason = Some(why.to_string());
         for (runs, source) in
             [(markers, self.marker_source.clone()), (headset, self.headset_source.clone())]
         {
@@ -1155,11 +1356,12 @@ impl Writer {
         }
         if slowest.is_some() {
             self.shared.last_durable_host_ns.store(durable_ns, Ordering::Relaxed);
-            self.shared.oldest_pending_host_ns.store(i64::MAX, Ordering::Relaxed);
+            if !self.waiting_with_rows() {
+                self.shared.oldest_pending_host_ns.store(i64::MAX, Ordering::Relaxed);
+            }
         }
-        let bytes = self.markers.segment_bytes()
-            + self.headset.segment_bytes()
-            + self.events.segment_bytes();
+        let bytes =
+            self.markers.open_bytes() + self.headset.open_bytes() + self.events.open_bytes();
         let closed = self.closed_bytes;
         self.shared.bytes_written.store(closed + bytes, Ordering::Relaxed);
         if let Some((took, path)) = slowest
@@ -1179,18 +1381,22 @@ impl Writer {
 
     fn rotate_due(&mut self) -> Result<(), RecorderError> {
         let (max_bytes, max_age) = (self.cfg.segment_max_bytes, self.cfg.segment_max_age);
-        let due = |rows: u64, bytes: u64, opened: Instant| {
-            rows > 0 && (bytes >= max_bytes || opened.elapsed() >= max_age)
+        // A stream waiting for its next segment has nothing open to rotate.
+        let due = |rows: u64, bytes: u64, opened: Instant, waiting: bool| {
+            !waiting && rows > 0 && (bytes >= max_bytes || opened.elapsed() >= max_age)
         };
-        if due(self.markers.segment_rows, self.markers.segment_bytes(), self.markers.opened) {
+        let m = &self.markers;
+        if due(m.segment_rows, m.segment_bytes(), m.opened, m.waiting.is_some()) {
             self.closed_bytes += self.markers.segment_bytes();
             self.markers.rotate()?;
         }
-        if due(self.headset.segment_rows, self.headset.segment_bytes(), self.headset.opened) {
+        let h = &self.headset;
+        if due(h.segment_rows, h.segment_bytes(), h.opened, h.waiting.is_some()) {
             self.closed_bytes += self.headset.segment_bytes();
             self.headset.rotate()?;
         }
-        if due(self.events.segment_rows, self.events.segment_bytes(), self.events.opened) {
+        let e = &self.events;
+        if due(e.segment_rows, e.segment_bytes(), e.opened, e.waiting.is_some()) {
             self.closed_bytes += self.events.segment_bytes();
             self.events.rotate()?;
         }
@@ -1205,9 +1411,10 @@ impl Writer {
         while let Ok(event) = self.events_rx.try_recv() {
             self.take_event(event);
         }
-        if self.shared.gaps_pending.swap(false, Ordering::AcqRel) {
-            self.record_gaps();
-        }
+        // A stream still waiting for its next segment gets one last try: its held rows are
+        // lost (and the take marked failed) only if that fails too.
+        self.retry_opens(true)?;
+        self.record_gaps();
         self.flush_all()?;
         self.markers.close()?;
         self.headset.close()?;

@@ -326,3 +326,137 @@ fn writes_refused_by_the_kernel_fail_the_take() {
     assert!(last <= f.last_durable_host_ns && f.last_durable_host_ns <= f.failed_host_ns, "{f:?}");
 }
 
+/// A recorder of `dir` rotating its segments every 40 ms, with `fault`.
+fn rotating(
+    dir: &Path,
+    clock: &HostClock,
+    fault: &WriteFault,
+    tune: impl FnOnce(&mut RecorderConfig),
+) -> (Recorder, lingo_capture::recorder::RecorderHandle) {
+    let mut cfg = RecorderConfig {
+        fault: fault.clone(),
+        segment_max_age: Duration::from_millis(40),
+        ..fast_config()
+    };
+    tune(&mut cfg);
+    Recorder::start(dir, manifest("rotation", clock), cfg, clock.clone()).unwrap()
+}
+
+/// Offers frames `range` about 1 ms apart; `at(n)` runs before frame `n`.
+fn offer_frames(
+    handle: &lingo_capture::recorder::RecorderHandle,
+    clock: &HostClock,
+    range: std::ops::Range<u32>,
+    mut at: impl FnMut(u32),
+) {
+    for n in range {
+        at(n);
+        handle.record_vicon(frame(n, 3, clock.now_ns())).unwrap();
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+fn retried(events: &[lingo_schemas::SessionEvent]) -> Vec<(String, String, u64, i64)> {
+    events
+        .iter()
+        .filter_map(|e| match &e.kind {
+            EventKind::SegmentRetried { path, reason, attempts, waited_ns } => {
+                Some((path.clone(), reason.clone(), *attempts, *waited_ns))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_segment_that_does_not_open_at_a_rotation_is_retried_and_no_frame_is_lost() {
+    // Before: the first failed open of a rotation's next segment (too many open files) ended
+    // the writer, and nothing more of the take was recorded.
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("retry");
+    let clock = HostClock::new();
+    let fault = WriteFault::default();
+    let (recorder, handle) = rotating(&dir, &clock, &fault, |_| {});
+    offer_frames(&handle, &clock, 0..400, |n| {
+        if n == 100 {
+            fault.fail_segment_opens(4);
+        }
+    });
+    let summary = recorder.stop(clock.origin_unix_ns() + clock.now_ns()).unwrap();
+    assert_eq!((summary.stats.frames_dropped, summary.stats.failure), (0, None));
+    let reader = TakeReader::open(&dir).unwrap();
+    let numbers: Vec<u32> = reader.vicon_frames().unwrap().iter().map(|f| f.frame_number).collect();
+    assert_eq!(numbers, (0..400).collect::<Vec<u32>>(), "every frame, in order");
+    let markers = reader.stream_segments(lingo_capture::take::Stream::Markers).count();
+    assert!(markers >= 4, "segments kept rotating after the retry: {markers}");
+    let r = retried(&reader.events().unwrap());
+    assert_eq!(r.len(), 1, "{r:?}");
+    let (path, reason, attempts, waited_ns) = &r[0];
+    assert!(path.contains("markers-") && reason.contains("too many open files"), "{r:?}");
+    // 4 failures, each followed by its backoff (10, 20, 40, 80 ms): at least 150 ms waited.
+    assert_eq!(*attempts, 4);
+    assert!(*waited_ns >= 150_000_000, "{waited_ns}");
+    let report = validate_take(&dir).unwrap();
+    assert!(report.ok && report.frame_gaps.is_empty(), "{report:?}");
+}
+
+#[test]
+fn rows_held_past_the_bound_while_a_segment_does_not_open_are_counted_as_a_gap() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("bound");
+    let clock = HostClock::new();
+    let fault = WriteFault::default();
+    let (recorder, handle) = rotating(&dir, &clock, &fault, |c| c.held_rows_max = 20);
+    // 5 failed opens: 10 + 20 + 40 + 80 + 160 ms of backoff, far more than 20 frames.
+    offer_frames(&handle, &clock, 0..800, |n| {
+        if n == 60 {
+            fault.fail_segment_opens(5);
+        }
+    });
+    let summary = recorder.stop(clock.origin_unix_ns() + clock.now_ns()).unwrap();
+    let reader = TakeReader::open(&dir).unwrap();
+    let kept: std::collections::BTreeSet<u64> =
+        reader.vicon_frames().unwrap().iter().map(|f| u64::from(f.frame_number)).collect();
+    let mut gap = std::collections::BTreeSet::new();
+    for e in reader.events().unwrap() {
+        if let EventKind::SourceGap { first_missing, last_missing, reason, .. } = e.kind {
+            assert!(reason.unwrap_or_default().contains("did not open"));
+            gap.extend(first_missing..=last_missing);
+        }
+    }
+    // Every offered frame is either in the take or in a gap event, never both; the drops
+    // are counted.
+    assert!(!gap.is_empty() && kept.is_disjoint(&gap));
+    assert_eq!(kept.union(&gap).copied().collect::<Vec<u64>>(), (0..800).collect::<Vec<u64>>());
+    assert_eq!(summary.stats.frames_dropped, gap.len() as u64);
+    // (the gap events make the events stream rotate too, so the failures may be shared)
+    let attempts: u64 = retried(&reader.events().unwrap()).iter().map(|r| r.2).sum();
+    assert_eq!(attempts, 5);
+}
+
+#[test]
+fn a_segment_that_never_opens_fails_the_recorder_after_the_retry_window() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("never");
+    let clock = HostClock::new();
+    let fault = WriteFault::default();
+    let (recorder, handle) = rotating(&dir, &clock, &fault, |c| {
+        c.rotation_retry_for = Duration::from_millis(200);
+    });
+    offer_frames(&handle, &clock, 0..50, |_| {});
+    fault.fail_segment_opens(u64::MAX);
+    let mut n = 50;
+    let failed = wait_until(|| {
+        let _ = handle.record_vicon(frame(n, 3, clock.now_ns()));
+        n += 1;
+        handle.stats().failure.is_some()
+    });
+    assert!(failed, "the recorder fails once the window has passed");
+    let why = handle.stats().failure.unwrap();
+    assert!(why.contains("opening the next segment failed") && why.contains("too many"), "{why}");
+    assert!(recorder.stop(clock.origin_unix_ns() + clock.now_ns()).is_err());
+    let m = TakeManifest::load(&dir.join("take.json")).unwrap();
+    assert!(m.recorder_failure.is_some_and(|f| f.error.contains("opening the next segment")));
+    let report = validate_take(&dir).unwrap();
+    assert!(!report.ok, "{report:?}");
+}

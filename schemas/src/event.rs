@@ -227,6 +227,19 @@ pub enum EventKind {
         /// (and everything after) are lost.
         since_durable_ns: i64,
     },
+    /// Opening a new segment at a rotation failed (e.g. too many open files) and was retried,
+    /// with backoff, until it worked: the rows meanwhile were held in memory and written to
+    /// the new segment (any past the recorder's bound are counted in `source_gap` events).
+    SegmentRetried {
+        /// The segment file whose opening failed.
+        path: String,
+        /// The first failure.
+        reason: String,
+        /// Failed attempts before the one that worked.
+        attempts: u64,
+        /// Time from the first failure to the open that worked, ns.
+        waited_ns: i64,
+    },
     /// A free-text note from a console.
     Note {
         /// The note.
@@ -258,6 +271,7 @@ impl EventKind {
             Self::LateFrame { .. } => "late_frame",
             Self::DiskStall { .. } => "disk_stall",
             Self::RecorderFailed { .. } => "recorder_failed",
+            Self::SegmentRetried { .. } => "segment_retried",
             Self::Note { .. } => "note",
             Self::Correction { .. } => "correction",
         }
@@ -267,7 +281,7 @@ impl EventKind {
 /// Every `kind` string, for error messages and documentation.
 pub const KIND_NAMES: &str = "instruction_shown|instruction_advanced|grasp|release|\
 locomotion_hint|take_start|take_stop|source_up|source_down|source_gap|late_frame|disk_stall|\
-recorder_failed|note|correction";
+recorder_failed|segment_retried|note|correction";
 
 /// The Arrow schema of session events.
 pub fn schema() -> SchemaRef {
@@ -404,6 +418,13 @@ impl Row {
             EventKind::RecorderFailed { reason, since_durable_ns } => Row {
                 reason: Some(reason.clone()),
                 duration_ns: Some(*since_durable_ns),
+                ..Row::default()
+            },
+            EventKind::SegmentRetried { path, reason, attempts, waited_ns } => Row {
+                path: Some(path.clone()),
+                reason: Some(reason.clone()),
+                frame_count: Some(*attempts),
+                duration_ns: Some(*waited_ns),
                 ..Row::default()
             },
             EventKind::Note { text } => Row { text: Some(text.clone()), ..Row::default() },
@@ -597,6 +618,12 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<SessionEvent>, Schem
                 reason: s(reason, "reason")?,
                 since_durable_ns: i(duration, "duration_ns")?,
             },
+            "segment_retried" => EventKind::SegmentRetried {
+                path: s(path, "path")?,
+                reason: s(reason, "reason")?,
+                attempts: u(frame_count, "frame_count")?,
+                waited_ns: i(duration, "duration_ns")?,
+            },
             "note" => EventKind::Note { text: s(text, "text")? },
             "correction" => {
                 let action = match s(correction, "correction")?.as_str() {
@@ -670,8 +697,8 @@ pub fn validate(rows: &[SessionEvent]) -> Result<(), SchemaError> {
             EventKind::DiskStall { stall_ns, .. } => {
                 require(*stall_ns >= 0, TABLE, row, "duration_ns", stall_ns, ">= 0 ns")?;
             }
-            EventKind::RecorderFailed { since_durable_ns, .. } => {
-                let d = since_durable_ns;
+            EventKind::RecorderFailed { since_durable_ns: d, .. }
+            | EventKind::SegmentRetried { waited_ns: d, .. } => {
                 require(*d >= 0, TABLE, row, "duration_ns", d, ">= 0 ns")?;
             }
             EventKind::Correction { corrects, .. } => {

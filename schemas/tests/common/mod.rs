@@ -229,6 +229,12 @@ pub fn session_events() -> Vec<SessionEvent> {
             reason: "markers-000.arrows: No space left on device".into(),
             since_durable_ns: 48_000_000,
         },
+        EventKind::SegmentRetried {
+            path: "markers-003.arrows".into(),
+            reason: "Too many open files (os error 24)".into(),
+            attempts: 4,
+            waited_ns: 350_000_000,
+        },
         EventKind::Note { text: "actor sneezed".into() },
         EventKind::Correction { corrects: 7, action: CorrectionAction::Undo },
         EventKind::Correction { corrects: 7, action: CorrectionAction::Retime { host_ns: -5 } },
