@@ -133,6 +133,11 @@ impl WriteFault {
         self.open_failures.store(count, Ordering::SeqCst);
     }
 
+    /// Segment opens still to fail (`u64::MAX`: all of them).
+    pub fn open_failures_left(&self) -> u64 {
+        self.open_failures.load(Ordering::SeqCst)
+    }
+
     fn check_open(&self) -> std::io::Result<()> {
         let left = self.open_failures.load(Ordering::SeqCst);
         if left == 0 {

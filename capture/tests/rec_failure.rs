@@ -342,18 +342,35 @@ fn rotating(
     Recorder::start(dir, manifest("rotation", clock), cfg, clock.clone()).unwrap()
 }
 
-/// Offers frames `range` about 1 ms apart; `at(n)` runs before frame `n`.
+/// Offers frames `range` about 1 ms apart.
 fn offer_frames(
     handle: &lingo_capture::recorder::RecorderHandle,
     clock: &HostClock,
     range: std::ops::Range<u32>,
-    mut at: impl FnMut(u32),
 ) {
     for n in range {
-        at(n);
         handle.record_vicon(frame(n, 3, clock.now_ns())).unwrap();
         std::thread::sleep(Duration::from_millis(1));
     }
+}
+
+/// Offers frames from `next` on, about 1 ms apart, until every injected open failure was
+/// used (bounded: 10 s), then 300 more, which outlast the last backoff (at most 160 ms here):
+/// returns the number after the last frame offered.
+fn offer_through_failures(
+    handle: &lingo_capture::recorder::RecorderHandle,
+    clock: &HostClock,
+    fault: &WriteFault,
+    mut next: u32,
+) -> u32 {
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while fault.open_failures_left() > 0 && std::time::Instant::now() < deadline {
+        offer_frames(handle, clock, next..next + 1);
+        next += 1;
+    }
+    assert_eq!(fault.open_failures_left(), 0, "a rotation tried every failing open");
+    offer_frames(handle, clock, next..next + 300);
+    next + 300
 }
 
 fn retried(events: &[lingo_schemas::SessionEvent]) -> Vec<(String, String, u64, i64)> {
@@ -377,16 +394,14 @@ fn a_segment_that_does_not_open_at_a_rotation_is_retried_and_no_frame_is_lost() 
     let clock = HostClock::new();
     let fault = WriteFault::default();
     let (recorder, handle) = rotating(&dir, &clock, &fault, |_| {});
-    offer_frames(&handle, &clock, 0..400, |n| {
-        if n == 100 {
-            fault.fail_segment_opens(4);
-        }
-    });
+    offer_frames(&handle, &clock, 0..100);
+    fault.fail_segment_opens(4);
+    let end = offer_through_failures(&handle, &clock, &fault, 100);
     let summary = recorder.stop(clock.origin_unix_ns() + clock.now_ns()).unwrap();
     assert_eq!((summary.stats.frames_dropped, summary.stats.failure), (0, None));
     let reader = TakeReader::open(&dir).unwrap();
     let numbers: Vec<u32> = reader.vicon_frames().unwrap().iter().map(|f| f.frame_number).collect();
-    assert_eq!(numbers, (0..400).collect::<Vec<u32>>(), "every frame, in order");
+    assert_eq!(numbers, (0..end).collect::<Vec<u32>>(), "every frame, in order");
     let markers = reader.stream_segments(lingo_capture::take::Stream::Markers).count();
     assert!(markers >= 4, "segments kept rotating after the retry: {markers}");
     let r = retried(&reader.events().unwrap());
@@ -408,11 +423,9 @@ fn rows_held_past_the_bound_while_a_segment_does_not_open_are_counted_as_a_gap()
     let fault = WriteFault::default();
     let (recorder, handle) = rotating(&dir, &clock, &fault, |c| c.held_rows_max = 20);
     // 5 failed opens: 10 + 20 + 40 + 80 + 160 ms of backoff, far more than 20 frames.
-    offer_frames(&handle, &clock, 0..800, |n| {
-        if n == 60 {
-            fault.fail_segment_opens(5);
-        }
-    });
+    offer_frames(&handle, &clock, 0..60);
+    fault.fail_segment_opens(5);
+    let end = u64::from(offer_through_failures(&handle, &clock, &fault, 60));
     let summary = recorder.stop(clock.origin_unix_ns() + clock.now_ns()).unwrap();
     let reader = TakeReader::open(&dir).unwrap();
     let kept: std::collections::BTreeSet<u64> =
@@ -427,7 +440,7 @@ fn rows_held_past_the_bound_while_a_segment_does_not_open_are_counted_as_a_gap()
     // Every offered frame is either in the take or in a gap event, never both; the drops
     // are counted.
     assert!(!gap.is_empty() && kept.is_disjoint(&gap));
-    assert_eq!(kept.union(&gap).copied().collect::<Vec<u64>>(), (0..800).collect::<Vec<u64>>());
+    assert_eq!(kept.union(&gap).copied().collect::<Vec<u64>>(), (0..end).collect::<Vec<u64>>());
     assert_eq!(summary.stats.frames_dropped, gap.len() as u64);
     // (the gap events make the events stream rotate too, so the failures may be shared)
     let attempts: u64 = retried(&reader.events().unwrap()).iter().map(|r| r.2).sum();
@@ -443,7 +456,7 @@ fn a_segment_that_never_opens_fails_the_recorder_after_the_retry_window() {
     let (recorder, handle) = rotating(&dir, &clock, &fault, |c| {
         c.rotation_retry_for = Duration::from_millis(200);
     });
-    offer_frames(&handle, &clock, 0..50, |_| {});
+    offer_frames(&handle, &clock, 0..50);
     fault.fail_segment_opens(u64::MAX);
     let mut n = 50;
     let failed = wait_until(|| {
