@@ -429,7 +429,12 @@ pub struct Daemon {
     server: tokio::task::JoinHandle<()>,
     exit_when_sources_end: bool,
     marker_frame: String,
+    /// The task copying a replayed take's events into the new take (replay sources only).
+    event_replay: Option<tokio::task::JoinHandle<()>>,
 }
+
+/// How long a replay that reached its end waits for its copied events to be recorded.
+const EVENT_REPLAY_DRAIN: Duration = Duration::from_secs(2);
 
 /// Frames of a synthetic stream lasting `seconds` at `rate_hz` (rounded to the nearest).
 fn synthetic_count(seconds: Option<f64>, rate_hz: f64) -> Option<u64> {
@@ -503,10 +508,28 @@ fn spawn_sim_controller(
     });
 }
 
+/// How far ahead of opening its sources a replay starts playing, so that both streams of a
+/// take start on one instant of the daemon's clock.
+const REPLAY_LEAD_NS: i64 = 100_000_000;
+
+/// The timing of a replay of `take`: its origin plays at one fixed instant of `clock`, the same
+/// for the marker and headset replays of a take (they stay in step, and two replays of a take
+/// differ only by that instant).
+fn replay_timing(
+    take: &Path,
+    speed: ReplaySpeed,
+    start_ns: i64,
+) -> Result<crate::source::replay::ReplayTiming, String> {
+    let timing =
+        crate::source::replay::ReplayTiming::for_take(take, speed).map_err(|e| e.to_string())?;
+    Ok(crate::source::replay::ReplayTiming { start_host_ns: Some(start_ns), ..timing })
+}
+
 fn open_marker_source(
     cfg: &DaemonConfig,
     spec: &MarkerSpec,
     sim: Option<&Arc<crate::sim::SimActor>>,
+    replay_start_ns: i64,
 ) -> Result<Box<dyn MarkerSource>, DaemonError> {
     let fail = |message: String| DaemonError::Source {
         what: "markers",
@@ -532,8 +555,9 @@ fn open_marker_source(
         ),
         MarkerSpec::Replay(take) => {
             let speed = parse_speed(&cfg.replay_speed)?;
+            let timing = replay_timing(take, speed, replay_start_ns).map_err(fail)?;
             Box::new(
-                crate::source::replay::ReplayMarkerSource::open(take, speed)
+                crate::source::replay::ReplayMarkerSource::open_with(take, timing)
                     .map_err(|e| fail(e.to_string()))?,
             )
         }
@@ -563,6 +587,7 @@ fn open_headset_source(
     cfg: &DaemonConfig,
     spec: &HeadsetSpec,
     sim: Option<&Arc<crate::sim::SimActor>>,
+    replay_start_ns: i64,
 ) -> Result<Option<Box<dyn HeadsetSource>>, DaemonError> {
     let fail = |message: String| DaemonError::Source {
         what: "headset",
@@ -582,8 +607,9 @@ fn open_headset_source(
         }
         HeadsetSpec::Replay(take) => {
             let speed = parse_speed(&cfg.replay_speed)?;
+            let timing = replay_timing(take, speed, replay_start_ns).map_err(fail)?;
             Some(Box::new(
-                crate::source::replay::ReplayHeadsetSource::open(take, speed)
+                crate::source::replay::ReplayHeadsetSource::open_with(take, timing)
                     .map_err(|e| fail(e.to_string()))?,
             ))
         }
@@ -637,8 +663,11 @@ impl Daemon {
         let marker_spec: MarkerSpec = cfg.markers.parse()?;
         let headset_spec: HeadsetSpec = cfg.headset.parse()?;
         let sim = open_sim_actor(&cfg, &marker_spec, &headset_spec)?;
-        let markers = open_marker_source(&cfg, &marker_spec, sim.as_ref())?;
-        let headset = open_headset_source(&cfg, &headset_spec, sim.as_ref())?;
+        let clock = HostClock::new();
+        // Replays of a take start on one instant, a little ahead, for both streams.
+        let replay_start = clock.now_ns() + REPLAY_LEAD_NS;
+        let markers = open_marker_source(&cfg, &marker_spec, sim.as_ref(), replay_start)?;
+        let headset = open_headset_source(&cfg, &headset_spec, sim.as_ref(), replay_start)?;
         let planner: Box<dyn Planner> = match (&cfg.planner, &sim) {
             (Some(path), _) => Box::new(ScriptedPlanner::from_json_file(path)?),
             // The simulated actor performs its own plan: advances hand out its instructions.
@@ -646,7 +675,6 @@ impl Daemon {
             (None, None) => Box::new(ScriptedPlanner::new(Vec::new())),
         };
 
-        let clock = HostClock::new();
         let listener = tokio::net::TcpListener::bind(cfg.bind)
             .await
             .map_err(|source| DaemonError::Bind { addr: cfg.bind, source })?;
@@ -726,6 +754,22 @@ impl Daemon {
             );
         }
 
+        // A replayed take's own events (instructions, marks), along its replayed frames.
+        let event_replay = match &marker_spec {
+            MarkerSpec::Replay(take) => {
+                let replay = crate::replay_events::EventReplay::open(take, clock.now_ns())
+                    .map_err(|e| DaemonError::Source {
+                        what: "markers",
+                        spec: cfg.markers.clone(),
+                        message: e.to_string(),
+                    })?;
+                let route = lock(&session).route().clone();
+                let frames = route.hub().subscribe();
+                Some(crate::replay_events::spawn_event_replay(replay, frames, route))
+            }
+            _ => None,
+        };
+
         let stop_sources = Arc::new(AtomicBool::new(false));
         let runner_cfg = RunnerConfig {
             backoff_initial: Duration::from_millis(cfg.reconnect_initial_ms.max(1)),
@@ -776,6 +820,7 @@ impl Daemon {
             server,
             exit_when_sources_end: cfg.exit_when_sources_end,
             marker_frame,
+            event_replay,
         })
     }
 
@@ -841,7 +886,7 @@ impl Daemon {
     /// Broadcasts status at 10 Hz until `shutdown` resolves (or every source ended, when so
     /// configured); then stops the take, the sources and the server.
     pub async fn run(
-        self,
+        mut self,
         shutdown: impl Future<Output = ()>,
     ) -> Result<DaemonReport, DaemonError> {
         tokio::pin!(shutdown);
@@ -878,6 +923,10 @@ impl Daemon {
                         && self.sources.iter().all(|s| s.thread.is_finished())
                     {
                         tracing::info!("every source ended");
+                        // The replayed events of the last frames, before the take stops.
+                        if let Some(task) = self.event_replay.take() {
+                            let _ = tokio::time::timeout(EVENT_REPLAY_DRAIN, task).await;
+                        }
                         break;
                     }
                 }
@@ -1008,6 +1057,7 @@ mod tests {
             &DaemonConfig::default(),
             &MarkerSpec::Vicon("localhost".into()),
             None,
+            0,
         );
         #[cfg(not(feature = "vicon"))]
         {

@@ -16,6 +16,7 @@ pub mod live;
 pub mod openxr;
 pub mod recorder;
 pub mod repair;
+pub mod replay_events;
 pub mod session;
 pub mod sim;
 pub mod source;

@@ -184,6 +184,22 @@ impl TakeRoute {
         Some(event)
     }
 
+    /// Records an event stamped `host_ns` (not now) with a fresh id, if a take runs, and sends
+    /// it to the consoles; returns it. A replay's copied events are stamped this way.
+    pub fn record_event_at(
+        &self,
+        host_ns: i64,
+        origin: &str,
+        kind: EventKind,
+    ) -> Option<SessionEvent> {
+        let h = self.current()?;
+        let event =
+            SessionEvent { id: self.next_event_id(), host_ns, origin: origin.to_string(), kind };
+        let _ = h.record_event(event.clone());
+        let _ = self.broadcast.send(ServerMessage::Event { event: event.clone() });
+        Some(event)
+    }
+
     /// Records an event built by the caller (id and stamp already set).
     fn record_prepared(&self, event: SessionEvent) -> bool {
         match self.current() {

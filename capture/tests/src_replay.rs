@@ -112,7 +112,8 @@ fn replay_at_speed_keeps_the_original_spacing() {
     while let Some(f) = markers.next_frame(&clock).unwrap() {
         let due =
             start + ((original[n].host_receive_ns - 7_000_000_000) as f64 / 4.0).round() as i64;
-        assert!(f.host_receive_ns >= due, "frame {n} played before its time");
+        assert!(clock.now_ns() >= due, "frame {n} played before its time");
+        assert_eq!(f.host_receive_ns, due, "frame {n} is stamped with its due time");
         n += 1;
     }
     assert_eq!(n, 150);
@@ -123,7 +124,8 @@ fn replay_at_speed_keeps_the_original_spacing() {
         assert_eq!(s.position, s_orig[m].position);
         assert_eq!(s.host_receive_ns - s.est_capture_ns, 1_500_000);
         let due = start + ((s_orig[m].host_receive_ns - 7_000_000_000) as f64 / 4.0).round() as i64;
-        assert!(s.host_receive_ns >= due);
+        assert!(clock.now_ns() >= due, "sample {m} played before its time");
+        assert_eq!(s.host_receive_ns, due, "sample {m} is stamped with its due time");
         m += 1;
     }
     assert_eq!(m, 40);

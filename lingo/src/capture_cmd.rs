@@ -43,7 +43,9 @@ pub enum CaptureCommand {
     /// Play a recorded take through the same pipeline (sources -> recorder) into a new take.
     ///
     /// The new take is named replay-<original take id> and written under --out (default: the
-    /// directory holding TAKE). Consoles may connect while it plays (address and tokens are
+    /// directory holding TAKE). It holds the original's instructions, grasp/release marks,
+    /// hints, notes and corrections at the same frames; at a speed factor two replays of a
+    /// take differ only by their start (`max` stamps frames as they are pulled). Consoles may connect while it plays (address and tokens are
     /// printed as for `serve`). It exits when the replay ends.
     Replay(ReplayArgs),
     /// Check a take against its schemas and report frame gaps and event ordering.

@@ -5,8 +5,9 @@
 //! Frames keep their source stamps (frame numbers, timecodes, `XrTime`); host times are
 //! re-stamped on the replaying clock: frame `i` is due at `start + (h_i - h_0) / speed`, where
 //! `h` are the recorded `host_receive_ns` and `h_0` is the take's first host time over both
-//! streams, so markers and headset stay in step. `est_capture_ns` keeps its recorded distance
-//! to the receive time. A corrupt or truncated segment gives an error naming the file and the
+//! streams, so markers and headset stay in step, and it is stamped with that due time (not
+//! the instant the sleep ended), so replays differ only by their start. At max speed rows are
+//! stamped when pulled. `est_capture_ns` keeps its recorded distance to the receive time. A corrupt or truncated segment gives an error naming the file and the
 //! byte offset of the message that failed.
 
 use std::collections::VecDeque;
@@ -236,7 +237,8 @@ impl<T: Record> Replayer<T> {
         }
     }
 
-    /// The next row and its new receive time.
+    /// The next row and its new receive time: the time it was due at (so that two replays of
+    /// a take at one speed stamp it alike, up to their start), or now at max speed.
     fn next(
         &mut self,
         clock: &HostClock,
@@ -246,10 +248,14 @@ impl<T: Record> Replayer<T> {
             return Ok(None);
         };
         let start = self.start.unwrap_or_else(|| clock.now_ns());
-        if let Some(due) = self.timing.due(start, host(&row)) {
-            sleep_until(clock, due);
-        }
-        Ok(Some((row, clock.now_ns())))
+        let stamp = match self.timing.due(start, host(&row)) {
+            Some(due) => {
+                sleep_until(clock, due);
+                due
+            }
+            None => clock.now_ns(),
+        };
+        Ok(Some((row, stamp)))
     }
 }
 
@@ -360,6 +366,18 @@ impl HeadsetSource for ReplayHeadsetSource {
             s
         }))
     }
+}
+
+/// `(frame_number, est_capture_ns)` of every marker frame of a take, in recorded order, read a
+/// batch at a time (the frames themselves are not kept).
+pub fn marker_capture_times(take_dir: &Path) -> Result<Vec<(u32, i64)>, SourceError> {
+    let mut rows: SegmentRows<ViconFrame> =
+        SegmentRows::new("replay:markers", segment_files(take_dir, "markers")?);
+    let mut out = Vec::new();
+    while let Some(f) = rows.next()? {
+        out.push((f.frame_number, f.est_capture_ns));
+    }
+    Ok(out)
 }
 
 /// Reads every row of a stream in a take (all segments, in order), for tests and tools.
