@@ -1,0 +1,357 @@
+//! The fixture take replayed through every stage of the `lingo` binary, as a user runs them:
+//! `capture replay` into a new take, `capture validate`, `postprocess` into a store, `train
+//! --config tiny`, `synth` of two instructions in the take's scene, `eval` of the run. Each
+//! stage's hand-over is checked (rows and schema versions, clips with text and goals, a falling
+//! loss, files other readers open, a report with every metric), and a second run from the same
+//! fixture and seeds gives the same bytes.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+use common::{json, lingo_ok};
+use lingo_capture::take::{Stream, TakeReader};
+use lingo_schemas::SCHEMA_VERSION;
+
+/// Training steps of the tiny model: enough for the loss to fall clearly, small enough that
+/// two runs fit CI's budget on 2 cores (see tests/README.md for the timings).
+const TRAIN_STEPS: &str = "300";
+/// The two instructions synthesized in the take's scene.
+const INSTRUCTIONS: [&str; 2] =
+    ["walk to the sofa and sit down", "walk to the table and pick up the cup"];
+/// The files `lingo synth` writes per instruction.
+const SYNTH_FILES: [&str; 6] =
+    ["motion.glb", "motion.bvh", "motion.npz", "motion.parquet", "preview.png", "report.json"];
+/// The metrics every protocol of `lingo eval` reports.
+const METRICS: [&str; 7] = [
+    "pene_vertex_pct",
+    "pene_mean",
+    "pene_max",
+    "foot_sliding_m_s",
+    "error_m",
+    "success_pct",
+    "time_s",
+];
+
+/// Where one run of the pipeline left each stage's output.
+struct Run {
+    take: PathBuf,
+    store: PathBuf,
+    run: PathBuf,
+    /// `lingo train --json`'s summary.
+    train: serde_json::Value,
+    synth: Vec<PathBuf>,
+    eval: PathBuf,
+}
+
+fn s(p: &Path) -> String {
+    p.display().to_string()
+}
+
+/// Runs every stage on the fixture take under `root`.
+fn pipeline(root: &Path) -> Run {
+    let takes = root.join("takes");
+    let fixture = s(&common::fixture_take());
+    let out = lingo_ok(&["capture", "replay", "--speed", "1", "--out", &s(&takes), &fixture]);
+    let take = common::recorded_take(&out);
+    lingo_ok(&["capture", "validate", &s(&take)]);
+
+    let store = root.join("store");
+    lingo_ok(&["postprocess", "--takes", &s(&takes), "--out", &s(&store), "--jobs", "1"]);
+
+    let run = root.join("run");
+    let summary = lingo_ok(&[
+        "train",
+        "--store",
+        &s(&store),
+        "--config",
+        "tiny",
+        "--out",
+        &s(&run),
+        "--steps",
+        TRAIN_STEPS,
+        "--seed",
+        "0",
+        "--json",
+    ]);
+    let train = serde_json::from_str(&summary).unwrap();
+
+    let scene = TakeReader::open(&take).unwrap().manifest().scene_id.clone();
+    let synth: Vec<PathBuf> = INSTRUCTIONS
+        .iter()
+        .enumerate()
+        .map(|(i, text)| {
+            let dir = root.join(format!("synth-{i}"));
+            lingo_ok(&[
+                "synth",
+                "--checkpoint",
+                &s(&run),
+                "--scene",
+                &scene,
+                "--text",
+                text,
+                "--ddim",
+                "4",
+                "--stage-limit",
+                "3",
+                "--seed",
+                "1",
+                "--out",
+                &s(&dir),
+            ]);
+            dir
+        })
+        .collect();
+
+    let eval = root.join("eval");
+    lingo_ok(&[
+        "eval",
+        "--checkpoint",
+        &s(&run),
+        "--store",
+        &s(&store),
+        "--protocol",
+        "all",
+        "--n",
+        "2",
+        "--replications",
+        "2",
+        "--stage-limit",
+        "3",
+        "--seed",
+        "0",
+        "--out",
+        &s(&eval),
+    ]);
+    Run { take, store, run, train, synth, eval }
+}
+
+/// The first run, shared by the tests of this file.
+fn first() -> &'static Run {
+    static RUN: OnceLock<Run> = OnceLock::new();
+    RUN.get_or_init(|| pipeline(&tempfile::tempdir().unwrap().keep()))
+}
+
+#[test]
+fn the_replayed_take_holds_the_fixtures_rows() {
+    let fixture = TakeReader::open(common::fixture_take()).unwrap();
+    let replayed = TakeReader::open(&first().take).unwrap();
+    assert_eq!(replayed.manifest().schema_version, SCHEMA_VERSION);
+    assert_eq!(replayed.manifest().scene_id, fixture.manifest().scene_id);
+    for stream in [Stream::Markers, Stream::Headset] {
+        assert_eq!(replayed.row_count(stream), fixture.row_count(stream), "{stream:?} rows");
+    }
+    let numbers = |r: &TakeReader| -> Vec<u32> {
+        r.vicon_frames().unwrap().iter().map(|f| f.frame_number).collect()
+    };
+    assert_eq!(numbers(&replayed), numbers(&fixture));
+    let advances = |r: &TakeReader| {
+        r.events()
+            .unwrap()
+            .into_iter()
+            .filter_map(|e| match e.kind {
+                lingo_schemas::EventKind::InstructionAdvanced(i) => Some(i.text),
+                _ => None,
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(advances(&replayed), advances(&fixture), "the instructions are replayed");
+}
+
+#[test]
+fn the_store_holds_the_take_as_clips_with_text_and_goals() {
+    let run = first();
+    let manifest = json(&run.store.join("manifest.json"));
+    assert_eq!(manifest["schema_version"], SCHEMA_VERSION);
+    assert_eq!(manifest["stats"]["takes"], 1);
+    // 8 s of markers at 120 Hz resampled to 30 fps.
+    let frames = manifest["takes"][0]["frames"].as_u64().unwrap();
+    assert!((238..=240).contains(&frames), "{frames} frames at 30 fps");
+    let store = lingo_postprocess::reader::Store::open(&run.store).unwrap();
+    assert_eq!(store.manifest().schema_version, SCHEMA_VERSION);
+    let clips = store.clips().unwrap();
+    let own: Vec<_> = clips.iter().filter(|c| !c.mirrored).collect();
+    assert!(own.len() >= 2, "{} clips", own.len());
+    assert_eq!(clips.len(), 2 * own.len(), "each clip has its mirrored copy");
+    for c in &own {
+        assert!(!c.text.trim().is_empty(), "{} has no text", c.clip_id);
+        assert!(c.end_frame > c.start_frame && c.end_frame as u64 <= frames, "{c:?}");
+    }
+    let goals: Vec<_> =
+        own.iter().filter(|c| c.goal_kind != lingo_schemas::GoalKind::None).collect();
+    assert!(!goals.is_empty(), "no clip has a goal: {own:?}");
+    assert!(goals.iter().all(|c| c.goal.is_some_and(|g| g.iter().all(|x| x.is_finite()))));
+}
+
+#[test]
+fn training_lowers_the_loss() {
+    let run = first();
+    let (before, after) =
+        (run.train["val_before"].as_f64().unwrap(), run.train["val_after"].as_f64().unwrap());
+    assert!(after < 0.8 * before, "validation loss {before} -> {after}");
+    let losses: Vec<f64> = std::fs::read_to_string(run.run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter_map(|v| v["loss"].as_f64())
+        .collect();
+    assert_eq!(losses.len().to_string(), TRAIN_STEPS, "one loss per step");
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (head, tail) = (mean(&losses[..30]), mean(&losses[losses.len() - 30..]));
+    assert!(tail < 0.7 * head, "training loss {head} -> {tail} (means of 30 steps)");
+    for f in ["model.safetensors", "ema.safetensors", "scheduler.safetensors", "config.json"] {
+        assert!(run.run.join(f).is_file(), "the run lacks {f}");
+    }
+}
+
+#[test]
+fn both_instructions_are_synthesized_into_files_that_open() {
+    for dir in &first().synth {
+        for f in SYNTH_FILES {
+            let p = dir.join(f);
+            assert!(p.is_file() && std::fs::metadata(&p).unwrap().len() > 100, "{}", p.display());
+        }
+        let report = json(&dir.join("report.json"));
+        assert!(!report["stages"].as_array().unwrap().is_empty(), "{report:#}");
+        let rows: Vec<lingo_schemas::FrameRow> =
+            lingo_postprocess::store::read_parquet(&dir.join("motion.parquet")).unwrap();
+        assert!(rows.len() > 10, "{} frames", rows.len());
+        gltf_validates(&dir.join("motion.glb"));
+        numpy_reads(&dir.join("motion.npz"), rows.len());
+    }
+}
+
+/// The Khronos validator finds no error in `glb` (needs LINGO_GLTF_VALIDATOR, as .ci/run sets).
+fn gltf_validates(glb: &Path) {
+    let Some(dir) = std::env::var_os("LINGO_GLTF_VALIDATOR") else {
+        lingo_testdata::missing(
+            "LINGO_GLTF_VALIDATOR (scripts/gltf-validator) and LINGO_NODE_DIR",
+            "see .ci/run, which installs the validator and exports both",
+        );
+        return;
+    };
+    let o = Command::new("node")
+        .arg(Path::new(&dir).join("validate.mjs"))
+        .arg(glb)
+        .output()
+        .expect("node runs");
+    let out = common::text(&o);
+    assert!(o.status.success(), "{}: {out}", glb.display());
+    assert!(out.contains(": 0 errors,"), "{out}");
+}
+
+/// numpy opens the AMASS npz with one pose per frame.
+fn numpy_reads(npz: &Path, frames: usize) {
+    if !common::python_has("numpy") {
+        return;
+    }
+    let code = format!(
+        "import numpy as np; d = np.load('{}'); print(d['poses'].shape, d['trans'].shape)",
+        npz.display()
+    );
+    let o = Command::new("python3").args(["-c", &code]).output().unwrap();
+    let out = common::text(&o);
+    assert!(o.status.success(), "{out}");
+    assert!(out.contains(&format!("({frames}, 165) ({frames}, 3)")), "{out}");
+}
+
+#[test]
+fn the_evaluation_reports_every_metric_of_both_protocols() {
+    let report = json(&first().eval.join("report.json"));
+    let protocols = report["protocols"].as_array().unwrap();
+    assert_eq!(protocols.len(), 2, "{report:#}");
+    for p in protocols {
+        let names: Vec<&str> =
+            p["figures"].as_array().unwrap().iter().map(|f| f[0].as_str().unwrap()).collect();
+        for m in METRICS {
+            assert!(names.contains(&m), "{m} missing from {names:?}");
+        }
+        // time_s is the mean time of the successful trials: none may succeed.
+        for f in p["figures"].as_array().unwrap().iter().filter(|f| f[0] != "time_s") {
+            assert!(f[1]["mean"].as_f64().is_some_and(f64::is_finite), "{f}");
+        }
+    }
+    assert!(first().eval.join("report.md").is_file());
+}
+
+/// JSON fields that differ between two runs by design, and why (see tests/README.md).
+const VARYING: [(&str, &str); 1] =
+    [("input_hash", "the SHA-256 of the replayed take, whose host stamps are the replay's")];
+
+/// `v` without the [`VARYING`] fields, at any depth.
+fn masked(mut v: serde_json::Value) -> serde_json::Value {
+    match &mut v {
+        serde_json::Value::Object(map) => {
+            for (k, _) in VARYING {
+                map.remove(k);
+            }
+            for x in map.values_mut() {
+                *x = masked(x.take());
+            }
+        }
+        serde_json::Value::Array(items) => {
+            for x in items.iter_mut() {
+                *x = masked(x.take());
+            }
+        }
+        _ => {}
+    }
+    v
+}
+
+/// Whether two files of one name hold the same: bytes, or JSON equal up to [`VARYING`].
+fn same(name: &str, a: &[u8], b: &[u8]) -> bool {
+    if a == b {
+        return true;
+    }
+    if !name.ends_with(".json") {
+        return false;
+    }
+    let parse = |x: &[u8]| serde_json::from_slice::<serde_json::Value>(x).ok().map(masked);
+    parse(a).is_some() && parse(a) == parse(b)
+}
+
+#[test]
+fn a_second_run_gives_the_same_bytes() {
+    let a = first();
+    let b = pipeline(&tempfile::tempdir().unwrap().keep());
+    // The two replayed takes differ only by when they started: every marker frame, headset
+    // sample and copied instruction is shifted by one constant.
+    let stamps = |take: &Path| {
+        let r = TakeReader::open(take).unwrap();
+        let mut v: Vec<i64> = r.vicon_frames().unwrap().iter().map(|f| f.host_receive_ns).collect();
+        v.extend(r.headset_samples().unwrap().iter().map(|h| h.host_receive_ns));
+        v.extend(r.events().unwrap().iter().filter_map(|e| match e.kind {
+            lingo_schemas::EventKind::InstructionAdvanced(_) => Some(e.host_ns),
+            _ => None,
+        }));
+        v
+    };
+    let (sa, sb) = (stamps(&a.take), stamps(&b.take));
+    assert_eq!(sa.len(), sb.len());
+    let shift = sb[0] - sa[0];
+    let off: Vec<usize> = (0..sa.len()).filter(|&i| sb[i] - sa[i] != shift).collect();
+    assert!(off.is_empty(), "{} of {} replayed stamps are not shifted alike", off.len(), sa.len());
+    let mut differ = Vec::new();
+    let mut compare = |what: &str, x: &Path, y: &Path| {
+        let (fx, fy) = (common::files(x), common::files(y));
+        let names = |f: &[(String, Vec<u8>)]| f.iter().map(|e| e.0.clone()).collect::<Vec<_>>();
+        assert_eq!(names(&fx), names(&fy), "{what}: the same files");
+        for ((name, bx), (_, by)) in fx.iter().zip(&fy) {
+            if !same(name, bx, by) {
+                differ.push(format!("{what}/{name}"));
+            }
+        }
+    };
+    compare("store", &a.store, &b.store);
+    compare("run", &a.run, &b.run);
+    for (x, y) in a.synth.iter().zip(&b.synth) {
+        compare("synth", x, y);
+    }
+    compare("eval", &a.eval, &b.eval);
+    assert!(differ.is_empty(), "two runs from the same fixture and seeds differ in {differ:?}");
+}
