@@ -509,8 +509,8 @@ fn spawn_sim_controller(
 }
 
 /// How far ahead of opening its sources a replay starts playing, so that both streams of a
-/// take start on one instant of the daemon's clock.
-const REPLAY_LEAD_NS: i64 = 100_000_000;
+/// take start on one instant of the daemon's clock, after the automatic take has started.
+const REPLAY_LEAD_NS: i64 = 500_000_000;
 
 /// The timing of a replay of `take`: its origin plays at one fixed instant of `clock`, the same
 /// for the marker and headset replays of a take (they stay in step, and two replays of a take

@@ -63,6 +63,8 @@ pub struct EventReplay {
     floor_ns: i64,
     /// Original event id -> replayed event id.
     ids: HashMap<u64, u64>,
+    /// Whether a frame has been seen.
+    started: bool,
 }
 
 impl EventReplay {
@@ -83,6 +85,7 @@ impl EventReplay {
             last_frame: times.last().map(|t| t.0),
             floor_ns,
             ids: HashMap::new(),
+            started: false,
         }
     }
 
@@ -96,6 +99,12 @@ impl EventReplay {
     /// remain, at the last frame), each keeping its distance to that frame.
     pub fn on_frame(&mut self, frame_number: u32, replayed_capture_ns: i64) -> Vec<DueEvent> {
         let Some(&original) = self.capture.get(&frame_number) else { return Vec::new() };
+        if !self.started {
+            // Events before the first frame land on it (not on the daemon's take start, whose
+            // distance to the replayed frames varies from run to run).
+            self.started = true;
+            self.floor_ns = self.floor_ns.max(replayed_capture_ns);
+        }
         let last = self.last_frame == Some(frame_number);
         let mut due = Vec::new();
         while let Some(e) = self.events.get(self.next) {
@@ -206,9 +215,13 @@ mod tests {
     fn stamps_never_go_below_the_take_start_or_back_in_time() {
         let times = [(7, 1_000), (8, 2_000)];
         let events = vec![advance(1, 10), advance(2, 20)];
-        let mut r = EventReplay::new(events, &times, 5_000);
+        let mut r = EventReplay::new(events.clone(), &times, 5_000);
         let stamps: Vec<i64> = r.on_frame(7, 4_000).iter().map(|d| d.host_ns).collect();
         assert_eq!(stamps, [5_000, 5_000]);
+        // Before the first replayed frame: on it.
+        let mut r = EventReplay::new(events, &times, 0);
+        let stamps: Vec<i64> = r.on_frame(7, 4_000).iter().map(|d| d.host_ns).collect();
+        assert_eq!(stamps, [4_000, 4_000]);
     }
 
     #[test]

@@ -279,8 +279,10 @@ fn the_evaluation_reports_every_metric_of_both_protocols() {
 }
 
 /// JSON fields that differ between two runs by design, and why (see tests/README.md).
-const VARYING: [(&str, &str); 1] =
-    [("input_hash", "the SHA-256 of the replayed take, whose host stamps are the replay's")];
+const VARYING: [(&str, &str); 2] = [
+    ("input_hash", "the SHA-256 of the replayed take, whose host stamps are the replay's"),
+    ("seconds", "the wall time of a take's post-processing (_reports/last-run.json)"),
+];
 
 /// `v` without the [`VARYING`] fields, at any depth.
 fn masked(mut v: serde_json::Value) -> serde_json::Value {
