@@ -17,9 +17,10 @@ pub enum CaptureCommand {
     /// Run the capture daemon: sources -> crash-safe take recorder, plus the WebSocket control
     /// server for the actor, controller and assistant consoles.
     ///
-    /// On start it prints `listening ws://ADDR` and `tokens PATH` (one line each). PATH is a
-    /// 0600 JSON file {actor, controller, assistant} with one fresh random token per role;
-    /// consoles send theirs as `Authorization: Bearer TOKEN` (or `?token=TOKEN`). The
+    /// On start it prints `listening ws://ADDR` and `tokens DIR` (one line each). DIR is a
+    /// private (0700) directory with one 0600 file per role, ROLE.token = {role, token}, each
+    /// holding one fresh random token: give each console machine only its own role's file.
+    /// Consoles send theirs as `Authorization: Bearer TOKEN` (or `?token=TOKEN`). The
     /// controller starts and stops takes (`start_take{name}` makes takes/<date>-<seq>-<name>/),
     /// advances instructions and sends locomotion hints; the assistant marks grasp/release;
     /// the actor receives. Status goes to every console at 10 Hz. Ctrl-C (or SIGTERM) stops
@@ -71,6 +72,41 @@ pub enum CaptureCommand {
     /// Example: lingo capture calibrate takes/2026-12-14-001-warmup --segment HMD
     #[command(verbatim_doc_comment)]
     Calibrate(CalibrateArgs),
+    /// Import a C3D or CSM marker file into a new take, offline (no daemon, no consoles).
+    ///
+    /// The take (TAKES/<date>-<seq>-<file stem>) is written by the recorder like a recorded
+    /// one, its markers in the VICON frame (Z up, millimetres): C3D POINT:UNITS (mm, cm, m)
+    /// and the vertical axis of POINT:Y_SCREEN are honoured, or --up overrides the axis. The
+    /// manifest lists the file's own frame and units, and the scene and marker layout given
+    /// here; C3D EVENT entries become note events. `Subject:Marker` labels become subject
+    /// `Subject` (the one with the most labels) and marker names without the prefix.
+    ///
+    /// Example: lingo capture import trial01.c3d --out takes --scene living_room --up y
+    #[command(verbatim_doc_comment)]
+    Import(ImportArgs),
+}
+
+/// Flags of `lingo capture import`.
+#[derive(Debug, Args)]
+pub struct ImportArgs {
+    /// The marker file: FILE.c3d or FILE.csm.
+    pub file: PathBuf,
+    /// Directory of takes to write the new take under.
+    #[arg(long, value_name = "TAKES")]
+    pub out: PathBuf,
+    /// Scene id the take is of.
+    #[arg(long, value_name = "ID", default_value = "none")]
+    pub scene: String,
+    /// Marker layout: `builtin`, the name of the built-in layout, or a layout JSON file
+    /// (its `name` is recorded).
+    #[arg(long, value_name = "NAME|FILE", default_value = "builtin")]
+    pub layout: String,
+    /// The file's vertical axis (y or z, optionally signed: -y), overriding POINT:Y_SCREEN.
+    #[arg(long, value_name = "y|z")]
+    pub up: Option<String>,
+    /// Actor id for the manifest.
+    #[arg(long, default_value = "unknown")]
+    pub actor: String,
 }
 
 /// Flags of `lingo capture calibrate`.
@@ -99,8 +135,9 @@ pub struct CalibrateArgs {
 #[derive(Debug, Args)]
 pub struct ServeArgs {
     /// Config file, TOML (or JSON if it ends in .json), with the keys of the flags below
-    /// (bind, takes_dir, token_file, markers, headset, scene_id, planner, auto_take,
-    /// [recorder] flush_interval_ms, segment_max_bytes, segment_max_age_s, queue_capacity).
+    /// (bind, takes_dir, token_dir, markers, headset, scene_id, planner, auto_take,
+    /// [recorder] flush_interval_ms, segment_max_bytes, segment_max_age_s, queue_capacity,
+    /// [server] handshake_timeout_ms, max_connections, max_handshaking, max_per_role).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Address of the control server [default: 127.0.0.1:0, a free port; the chosen one is
@@ -110,9 +147,10 @@ pub struct ServeArgs {
     /// Directory of the takes [default: takes].
     #[arg(long, value_name = "DIR")]
     pub takes: Option<PathBuf>,
-    /// Where to write the role tokens (mode 0600) [default: TAKES/tokens.json].
-    #[arg(long, value_name = "FILE")]
-    pub token_file: Option<PathBuf>,
+    /// Private directory (0700) for the role tokens, one ROLE.token file (0600) per role
+    /// [default: TAKES/tokens]. (Replaces --token-file, one file of every role's token.)
+    #[arg(long, value_name = "DIR")]
+    pub token_dir: Option<PathBuf>,
     /// Marker source: sim[:SCENE] (a simulated actor performing a seeded plan; length from
     /// --synthetic-seconds) | synthetic[:RATE_HZ] | replay:TAKE_DIR | csm:FILE | c3d:FILE |
     /// vicon:HOST[:PORT][?mode=pull] (a VICON DataStream server, port 801, ServerPush; needs a
@@ -177,7 +215,56 @@ pub fn run(cmd: CaptureCommand) -> anyhow::Result<()> {
         CaptureCommand::Replay(args) => replay(args),
         CaptureCommand::Validate { take, json } => validate(&take, json),
         CaptureCommand::Calibrate(args) => calibrate(&args),
+        CaptureCommand::Import(args) => import(&args),
     }
+}
+
+/// The layout name a take records for `--layout` (a built-in name or a layout JSON file).
+fn layout_name(arg: &str) -> anyhow::Result<String> {
+    let builtin = lingo_body::markers::MarkerLayout::builtin();
+    let path = Path::new(arg);
+    if path.is_file() {
+        let layout = lingo_body::markers::MarkerLayout::load(path)
+            .with_context(|| format!("--layout {arg}"))?;
+        return Ok(layout.name);
+    }
+    if arg == "builtin" || arg == builtin.name {
+        return Ok(builtin.name.clone());
+    }
+    anyhow::bail!("--layout {arg}: no such file, and not a built-in layout (`builtin`)")
+}
+
+fn import(args: &ImportArgs) -> anyhow::Result<()> {
+    use lingo_capture::c3d::axes::Axis;
+    use lingo_capture::import::{ImportOptions, import_take};
+    let up = match args.up.as_deref() {
+        None => None,
+        Some(s) => match Axis::parse(s) {
+            Some(a) if a.index != 0 => Some(a),
+            _ => anyhow::bail!("--up {s}: expected y or z (optionally signed, e.g. -y)"),
+        },
+    };
+    if args.scene.trim().is_empty() {
+        anyhow::bail!("--scene: expected a scene id");
+    }
+    let opts = ImportOptions {
+        scene_id: args.scene.clone(),
+        marker_layout: layout_name(&args.layout)?,
+        actor_id: args.actor.clone(),
+        up,
+    };
+    let take = import_take(&args.file, &args.out, &opts)?;
+    println!(
+        "imported {}: {} frames of {} markers, {} events; file frame {} ({})",
+        args.file.display(),
+        take.frames,
+        take.markers,
+        take.events,
+        take.origin.frame,
+        take.origin.units
+    );
+    println!("take {}", take.dir.display());
+    Ok(())
 }
 
 fn calibrate(args: &CalibrateArgs) -> anyhow::Result<()> {
@@ -247,8 +334,8 @@ fn serve_config(args: ServeArgs) -> anyhow::Result<DaemonConfig> {
     if let Some(v) = args.takes {
         cfg.takes_dir = v;
     }
-    if let Some(v) = args.token_file {
-        cfg.token_file = Some(v);
+    if let Some(v) = args.token_dir {
+        cfg.token_dir = Some(v);
     }
     if let Some(v) = args.markers {
         cfg.markers = v;
@@ -326,9 +413,11 @@ fn repair(take: &Path, json: bool) -> anyhow::Result<()> {
     for s in &report.segments {
         match &s.reason {
             Some(reason) => println!(
-                "{}: cut {} bytes after {} whole batches ({} bytes kept): {reason}; cut bytes in {}",
+                "{}: cut {} bytes and {} damaged batches ({} rows), kept {} whole batches ({} bytes): {reason}; cut bytes in {}",
                 s.file,
                 s.bytes_cut,
+                s.batches_cut,
+                s.rows_cut,
                 s.batches_kept,
                 s.bytes_kept,
                 s.cut_file.as_deref().unwrap_or("-"),
@@ -342,6 +431,10 @@ fn repair(take: &Path, json: bool) -> anyhow::Result<()> {
         println!("{}: nothing to repair", report.dir);
     } else {
         println!("{}: cut {} bytes in all", report.dir, report.bytes_cut());
+        match &report.manifest_note {
+            Some(note) => println!("  {note}"),
+            None => println!("  take.json updated: row counts and the cuts (`repairs`)"),
+        }
     }
     Ok(())
 }
@@ -379,6 +472,32 @@ fn validate(take: &Path, json: bool) -> anyhow::Result<()> {
         for file in &report.missing_segments {
             println!("  {file}: listed in take.json but missing from the take directory");
         }
+        if report.frame_range.is_some() && report.visible_markers == 0 {
+            println!("  no visible marker: every marker of every frame is occluded");
+        }
+        println!("  checksums: {}", report.checksums);
+        for d in &report.damaged_batches {
+            let what = d.batch.map_or("the schema message".to_string(), |k| format!("batch {k}"));
+            println!(
+                "  {}: {what} (bytes {}..{}, {} rows) is DAMAGED: its bytes differ from their checksum",
+                d.file, d.start, d.end, d.rows
+            );
+        }
+        for (file, k) in &report.unchecked_batches {
+            println!("  {file}: batch {k} has no checksum (a crash before its log line)");
+        }
+        if let Some(f) = &report.recorder_failure {
+            println!(
+                "  RECORDER FAILED at host {} ns: {}; durable only up to host {} ns",
+                f.failed_host_ns, f.error, f.last_durable_host_ns
+            );
+        }
+        for r in &report.repairs {
+            println!(
+                "  repaired {}: cut {} bytes from byte {} ({} batches, {} rows): {}",
+                r.file, r.bytes, r.offset, r.batches_cut, r.rows_cut, r.reason
+            );
+        }
         println!("{}", if report.ok { "ok" } else { "NOT ok" });
     }
     if !report.ok {
@@ -398,7 +517,7 @@ fn replay(args: ReplayArgs) -> anyhow::Result<()> {
         .prefix("lingo-replay-")
         .tempdir()
         .context("creating a private directory for the replay's tokens")?;
-    let token_file = token_dir.path().join("tokens.json");
+    let tokens = token_dir.path().join("tokens");
     let out = match args.out {
         Some(o) => o,
         None => args
@@ -411,7 +530,7 @@ fn replay(args: ReplayArgs) -> anyhow::Result<()> {
     let cfg = DaemonConfig {
         bind: args.bind,
         // Beside, not over, the tokens of a daemon serving the same takes directory.
-        token_file: Some(token_file.clone()),
+        token_dir: Some(tokens),
         takes_dir: out,
         markers: format!("replay:{take}"),
         headset: if has_headset { format!("replay:{take}") } else { "none".into() },

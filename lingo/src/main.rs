@@ -12,14 +12,18 @@ mod body_cmd;
 mod capture_cmd;
 mod console_cmd;
 mod demo;
+mod eval_ablation;
 mod eval_cmd;
+mod eval_interaction;
 mod files;
+mod import_cmd;
 mod machine;
 mod plan_cmd;
 mod postprocess_cmd;
 mod scene_cmd;
 mod synth_cmd;
 mod train_cmd;
+mod train_evaluator_cmd;
 mod vicon_emu_cmd;
 
 use std::process::ExitCode;
@@ -73,14 +77,22 @@ enum Command {
     /// Turn raw takes into the Parquet store: marker clean-up, body fit, objects, clips,
     /// paraphrases, mirroring (idempotent, resumable, sharded).
     Postprocess(postprocess_cmd::PostprocessArgs),
+    /// Import datasets into the store: the LINGO release, AMASS npz (with HumanML3D texts),
+    /// BVH files; a bad file is reported and the others imported.
+    #[command(subcommand)]
+    Import(import_cmd::ImportCommand),
     /// Train the motion diffusion model and its stage scheduler from a store (CPU, or GPU
     /// with the `vulkan` feature): checkpoints, metrics, loss plot, exact --resume.
     Train(train_cmd::TrainArgs),
+    /// Train the contrastive text-motion evaluator (motion encoder against the frozen MiniLM
+    /// text embedding, InfoNCE) whose features `lingo eval --protocol interaction` compares.
+    TrainEvaluator(train_evaluator_cmd::TrainEvaluatorArgs),
     /// Synthesize multi-stage motion in a scene from a text instruction with a trained run:
     /// glTF, BVH, AMASS npz, Parquet, preview and report.
     Synth(synth_cmd::SynthArgs),
-    /// Score a trained run by the paper's locomotion and reaching protocols in a store's
-    /// scenes: penetration, foot sliding, goal error, success and time, with intervals.
+    /// Score a trained run by the paper's locomotion, reaching and interaction protocols in a
+    /// store's scenes: penetration, foot sliding, goal error, success and time, and the
+    /// distribution metrics (FID, R-precision, ...) on held-out clips, with intervals.
     Eval(eval_cmd::EvalArgs),
 }
 
@@ -108,7 +120,9 @@ fn main() -> ExitCode {
         Command::Plan(args) => plan_cmd::run(&args),
         Command::Console(args) => console_cmd::run(&args),
         Command::Postprocess(args) => postprocess_cmd::run(&args),
+        Command::Import(cmd) => import_cmd::run(cmd),
         Command::Train(args) => train_cmd::run(&args),
+        Command::TrainEvaluator(args) => train_evaluator_cmd::run(&args),
         Command::Synth(args) => synth_cmd::run(&args),
         Command::Eval(args) => eval_cmd::run(&args),
     };
