@@ -96,6 +96,7 @@ fn train_ablation(args: &EvalArgs, name: &str) -> Result<PathBuf> {
         threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
         stop: Arc::new(AtomicBool::new(false)),
         text_fallback: true,
+        sources: Vec::new(),
     };
     lingo_train::train(&opts).with_context(|| format!("training ablation {name}"))?;
     Ok(out)
