@@ -106,7 +106,7 @@ fn a_changed_schema_is_reported_with_the_rerecord_hint() {
 fn the_fixture_is_small_validates_and_holds_instructions() {
     let take = common::fixture_take();
     let bytes: usize = common::files(&take).iter().map(|(_, b)| b.len()).sum();
-    assert!(bytes < 2 << 20, "the fixture is {bytes} bytes, over 2 MB");
+    assert!(bytes < 2_000_000, "the fixture is {bytes} bytes, over 2 MB");
     let take_s = take.display().to_string();
     let out = common::lingo_ok(&["capture", "validate", "--json", &take_s]);
     let report: serde_json::Value = serde_json::from_str(&out).unwrap();
