@@ -428,10 +428,12 @@ impl<W: Write + Seek> NpzOut<W> {
         BodyError::Io { file: self.file.clone(), what: format!("writing array `{key}`"), source }
     }
 
-    /// Stores one serialised `.npy` member, deflate-compressed.
+    /// Stores one serialised `.npy` member, deflate-compressed, dated at the zip epoch
+    /// (1980-01-01) rather than now, so that the same arrays give the same file.
     fn member(&mut self, key: &str, npy: &[u8]) -> Result<()> {
         let options = npyz::zip::write::FileOptions::default()
-            .compression_method(npyz::zip::CompressionMethod::Deflated);
+            .compression_method(npyz::zip::CompressionMethod::Deflated)
+            .last_modified_time(npyz::zip::DateTime::default());
         let zw = self.writer.zip_writer();
         let started = zw.start_file(npyz::npz::file_name_from_array_name(key), options);
         started.map_err(|e| self.io_error(key, std::io::Error::other(e.to_string())))?;

@@ -215,3 +215,23 @@ fn corrupted_and_truncated_files_are_errors_not_panics() {
     );
     assert!(BodyModel::load(&ok).is_ok());
 }
+
+#[test]
+fn written_members_carry_the_zip_epoch_not_the_time_of_writing() {
+    // A fixed date makes the same arrays the same file (synth's motion.npz, compared byte for
+    // byte by the end-to-end determinism test).
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("a.npz");
+    let mut out = lingo_body::npz::NpzOut::create(&path).unwrap();
+    out.array("trans", &[2, 3], [0.0f64, 1.0, 2.0, 3.0, 4.0, 5.0]).unwrap();
+    out.unicode("gender", "neutral").unwrap();
+    out.finish().unwrap();
+    let mut zip = zip::ZipArchive::new(std::fs::File::open(&path).unwrap()).unwrap();
+    assert_eq!(zip.len(), 2);
+    for i in 0..zip.len() {
+        let member = zip.by_index(i).unwrap();
+        let t = member.last_modified();
+        let date = (t.year(), t.month(), t.day(), t.hour(), t.minute(), t.second());
+        assert_eq!(date, (1980, 1, 1, 0, 0, 0), "{}", member.name());
+    }
+}

@@ -47,12 +47,42 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
     Ok(())
 }
 
-/// A module's parameters as safetensors bytes (names are the module paths).
+/// A module's parameters as safetensors bytes (names are the module paths). The same
+/// parameters give the same bytes: the header is written with its keys sorted.
 pub fn weights_bytes<M: Module>(m: &M) -> Result<Vec<u8>, ModelError> {
     let mut store = SafetensorsStore::from_bytes(None).metadata("format", "lingo-model");
     let err = |e: String| ModelError::Checkpoint { file: "safetensors".into(), message: e };
     m.save_into(&mut store).map_err(|e| err(e.to_string()))?;
-    store.get_bytes().map_err(|e| err(e.to_string()))
+    let bytes = store.get_bytes().map_err(|e| err(e.to_string()))?;
+    sorted_header(bytes).map_err(err)
+}
+
+/// Safetensors bytes with the JSON header's keys (tensors and `__metadata__`) in sorted
+/// order, padded with spaces to 8 bytes as the format does. burn-store writes the metadata
+/// from a `HashMap`, so without this two saves of the same weights differ in their header.
+fn sorted_header(bytes: Vec<u8>) -> Result<Vec<u8>, String> {
+    let bad = |why: &str| format!("the safetensors header {why}");
+    let len_bytes: [u8; 8] = bytes.get(..8).and_then(|b| b.try_into().ok()).ok_or(bad("is cut"))?;
+    let len = usize::try_from(u64::from_le_bytes(len_bytes)).map_err(|_| bad("is too long"))?;
+    let header = bytes.get(8..8 + len).ok_or(bad("runs past the end"))?;
+    let parsed: std::collections::BTreeMap<String, serde_json::Value> =
+        serde_json::from_slice(header).map_err(|e| bad(&format!("is not JSON: {e}")))?;
+    let sorted = |v: serde_json::Value| match v {
+        serde_json::Value::Object(map) => {
+            let m: std::collections::BTreeMap<String, serde_json::Value> = map.into_iter().collect();
+            serde_json::to_value(m).unwrap_or(serde_json::Value::Null)
+        }
+        other => other,
+    };
+    let parsed: std::collections::BTreeMap<String, serde_json::Value> =
+        parsed.into_iter().map(|(k, v)| (k, sorted(v))).collect();
+    let mut out = serde_json::to_vec(&parsed).map_err(|e| bad(&e.to_string()))?;
+    out.resize(out.len().div_ceil(8) * 8, b' ');
+    let mut file = Vec::with_capacity(8 + out.len() + bytes.len() - 8 - len);
+    file.extend_from_slice(&(out.len() as u64).to_le_bytes());
+    file.extend_from_slice(&out);
+    file.extend_from_slice(&bytes[8 + len..]);
+    Ok(file)
 }
 
 /// Saves a module's parameters to a safetensors file, atomically.
