@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-use common::{json, lingo_ok};
+use common::{json, lingo_ok, lingo_ok_in};
 use lingo_capture::take::{Stream, TakeReader};
 use lingo_schemas::SCHEMA_VERSION;
 
@@ -36,14 +36,34 @@ const METRICS: [&str; 7] = [
     "success_pct",
     "time_s",
 ];
+/// The metrics of the interaction protocol (`lingo eval --evaluator`).
+const INTERACTION_METRICS: [&str; 9] = [
+    "fid",
+    "diversity",
+    "multimodality",
+    "r_precision_top1",
+    "r_precision_top2",
+    "r_precision_top3",
+    "precision",
+    "recall",
+    "f1",
+];
+
+/// Times the fixture is replayed, each into a take of its own: with two takes `lingo train`
+/// holds a whole take out (its usual split), and the held-out take's clips are enough for
+/// every interaction metric (precision and recall need more than 3 held-out clips).
+const REPLAYS: usize = 2;
+/// Trials per scene protocol and held-out clips of the interaction protocol.
+const EVAL_TRIALS: &str = "4";
 
 /// Where one run of the pipeline left each stage's output.
 struct Run {
-    take: PathBuf,
+    takes: Vec<PathBuf>,
     store: PathBuf,
     run: PathBuf,
     /// `lingo train --json`'s summary.
     train: serde_json::Value,
+    evaluator: PathBuf,
     synth: Vec<PathBuf>,
     eval: PathBuf,
 }
@@ -52,103 +72,110 @@ fn s(p: &Path) -> String {
     p.display().to_string()
 }
 
-/// Runs every stage on the fixture take under `root`.
-fn pipeline(root: &Path) -> Run {
-    let takes = root.join("takes");
+/// A fresh folder for one run under the target's temp dir (cleared first, so reruns do not
+/// pile up and a failed run's files stay there to look at).
+fn run_root(name: &str) -> PathBuf {
+    let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    if root.exists() {
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+    std::fs::create_dir_all(&root).unwrap();
+    root
+}
+
+/// `capture replay` of the fixture into `root/takes`, [`REPLAYS`] times, each take validated.
+fn replay(root: &Path) -> Vec<PathBuf> {
     let fixture = s(&common::fixture_take());
-    let out = lingo_ok(&["capture", "replay", "--speed", "1", "--out", &s(&takes), &fixture]);
-    let take = common::recorded_take(&out);
-    lingo_ok(&["capture", "validate", &s(&take)]);
+    (0..REPLAYS)
+        .map(|_| {
+            let out =
+                lingo_ok_in(root, &["capture", "replay", "--speed", "1", "--out", "takes", &fixture]);
+            let take = root.join(common::recorded_take(&out));
+            lingo_ok(&["capture", "validate", &s(&take)]);
+            take
+        })
+        .collect()
+}
 
-    let store = root.join("store");
-    lingo_ok(&["postprocess", "--takes", &s(&takes), "--out", &s(&store), "--jobs", "1"]);
+/// `lingo train --config tiny` on `root/store` into `root/run`; returns its JSON summary.
+fn train(root: &Path) -> serde_json::Value {
+    let summary = lingo_ok_in(
+        root,
+        &[
+            "train", "--store", "store", "--config", "tiny", "--out", "run", "--steps",
+            TRAIN_STEPS, "--seed", "0", "--json",
+        ],
+    );
+    serde_json::from_str(&summary).unwrap()
+}
 
-    let run = root.join("run");
-    let summary = lingo_ok(&[
-        "train",
-        "--store",
-        &s(&store),
-        "--config",
-        "tiny",
-        "--out",
-        &s(&run),
-        "--steps",
-        TRAIN_STEPS,
-        "--seed",
-        "0",
-        "--json",
-    ]);
-    let train = serde_json::from_str(&summary).unwrap();
-
-    let scene = TakeReader::open(&take).unwrap().manifest().scene_id.clone();
-    let synth: Vec<PathBuf> = INSTRUCTIONS
+/// `lingo synth` of each of [`INSTRUCTIONS`] in `scene`, into `root/synth-I`.
+fn synth(root: &Path, scene: &str) -> Vec<PathBuf> {
+    INSTRUCTIONS
         .iter()
         .enumerate()
         .map(|(i, text)| {
-            let dir = root.join(format!("synth-{i}"));
-            lingo_ok(&[
-                "synth",
-                "--checkpoint",
-                &s(&run),
-                "--scene",
-                &scene,
-                "--text",
-                text,
-                "--ddim",
-                "4",
-                "--stage-limit",
-                "3",
-                "--seed",
-                "1",
-                "--out",
-                &s(&dir),
-            ]);
-            dir
+            let dir = format!("synth-{i}");
+            lingo_ok_in(
+                root,
+                &[
+                    "synth", "--checkpoint", "run", "--scene", scene, "--text", text, "--ddim",
+                    "4", "--stage-limit", "3", "--seed", "1", "--out", &dir,
+                ],
+            );
+            root.join(dir)
         })
-        .collect();
+        .collect()
+}
 
-    let eval = root.join("eval");
-    lingo_ok(&[
-        "eval",
-        "--checkpoint",
-        &s(&run),
-        "--store",
-        &s(&store),
-        "--protocol",
-        "all",
-        "--n",
-        "2",
-        "--replications",
-        "2",
-        "--stage-limit",
-        "3",
-        "--seed",
-        "0",
-        "--out",
-        &s(&eval),
-    ]);
-    Run { take, store, run, train, synth, eval }
+/// Runs every stage on the fixture take under `root`, each command in `root` with relative
+/// paths (so that two runs in two folders write the same files): replay and validate,
+/// postprocess, train, a small evaluator on the run's training clips (its held-out take
+/// unseen), synth, eval of every protocol.
+fn pipeline(root: &Path) -> Run {
+    let takes = replay(root);
+    lingo_ok_in(root, &["postprocess", "--takes", "takes", "--out", "store", "--jobs", "1"]);
+    let summary = train(root);
+    lingo_ok_in(
+        root,
+        &[
+            "train-evaluator", "--store", "store", "--split", "run", "--steps", "100", "--batch",
+            "4", "--seed", "0", "--out", "evaluator",
+        ],
+    );
+    let scene = TakeReader::open(&takes[0]).unwrap().manifest().scene_id.clone();
+    let synth = synth(root, &scene);
+    lingo_ok_in(
+        root,
+        &[
+            "eval", "--checkpoint", "run", "--store", "store", "--protocol", "all",
+            "--evaluator", "evaluator", "--n", EVAL_TRIALS, "--replications", "2",
+            "--stage-limit", "3", "--seed", "0", "--out", "eval",
+        ],
+    );
+    Run {
+        takes,
+        store: root.join("store"),
+        run: root.join("run"),
+        train: summary,
+        evaluator: root.join("evaluator"),
+        synth,
+        eval: root.join("eval"),
+    }
 }
 
 /// The first run, shared by the tests of this file.
 fn first() -> &'static Run {
     static RUN: OnceLock<Run> = OnceLock::new();
-    RUN.get_or_init(|| pipeline(&tempfile::tempdir().unwrap().keep()))
+    RUN.get_or_init(|| pipeline(&run_root("pipeline-a")))
 }
 
 #[test]
-fn the_replayed_take_holds_the_fixtures_rows() {
+fn the_replayed_takes_hold_the_fixtures_rows() {
     let fixture = TakeReader::open(common::fixture_take()).unwrap();
-    let replayed = TakeReader::open(&first().take).unwrap();
-    assert_eq!(replayed.manifest().schema_version, SCHEMA_VERSION);
-    assert_eq!(replayed.manifest().scene_id, fixture.manifest().scene_id);
-    for stream in [Stream::Markers, Stream::Headset] {
-        assert_eq!(replayed.row_count(stream), fixture.row_count(stream), "{stream:?} rows");
-    }
     let numbers = |r: &TakeReader| -> Vec<u32> {
         r.vicon_frames().unwrap().iter().map(|f| f.frame_number).collect()
     };
-    assert_eq!(numbers(&replayed), numbers(&fixture));
     let advances = |r: &TakeReader| {
         r.events()
             .unwrap()
@@ -159,27 +186,42 @@ fn the_replayed_take_holds_the_fixtures_rows() {
             })
             .collect::<Vec<_>>()
     };
-    assert_eq!(advances(&replayed), advances(&fixture), "the instructions are replayed");
+    assert_eq!(first().takes.len(), REPLAYS);
+    for take in &first().takes {
+        let replayed = TakeReader::open(take).unwrap();
+        assert_eq!(replayed.manifest().schema_version, SCHEMA_VERSION);
+        assert_eq!(replayed.manifest().scene_id, fixture.manifest().scene_id);
+        for stream in [Stream::Markers, Stream::Headset] {
+            assert_eq!(replayed.row_count(stream), fixture.row_count(stream), "{stream:?} rows");
+        }
+        assert_eq!(numbers(&replayed), numbers(&fixture));
+        assert_eq!(advances(&replayed), advances(&fixture), "the instructions are replayed");
+    }
 }
 
 #[test]
-fn the_store_holds_the_take_as_clips_with_text_and_goals() {
+fn the_store_holds_the_takes_as_clips_with_text_and_goals() {
     let run = first();
     let manifest = json(&run.store.join("manifest.json"));
     assert_eq!(manifest["schema_version"], SCHEMA_VERSION);
-    assert_eq!(manifest["stats"]["takes"], 1);
-    // 8 s of markers at 120 Hz resampled to 30 fps.
-    let frames = manifest["takes"][0]["frames"].as_u64().unwrap();
-    assert!((238..=240).contains(&frames), "{frames} frames at 30 fps");
+    assert_eq!(manifest["stats"]["takes"], REPLAYS);
+    // 8 s of markers at 120 Hz resampled to 30 fps, in each take.
+    let frames: Vec<u64> = manifest["takes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["frames"].as_u64().unwrap())
+        .collect();
+    assert!(frames.iter().all(|f| (238..=240).contains(f)), "{frames:?} frames at 30 fps");
     let store = lingo_postprocess::reader::Store::open(&run.store).unwrap();
     assert_eq!(store.manifest().schema_version, SCHEMA_VERSION);
     let clips = store.clips().unwrap();
     let own: Vec<_> = clips.iter().filter(|c| !c.mirrored).collect();
-    assert!(own.len() >= 2, "{} clips", own.len());
+    assert!(own.len() >= 2 * REPLAYS, "{} clips", own.len());
     assert_eq!(clips.len(), 2 * own.len(), "each clip has its mirrored copy");
     for c in &own {
         assert!(!c.text.trim().is_empty(), "{} has no text", c.clip_id);
-        assert!(c.end_frame > c.start_frame && c.end_frame as u64 <= frames, "{c:?}");
+        assert!(c.end_frame > c.start_frame && c.end_frame as u64 <= frames[0], "{c:?}");
     }
     let goals: Vec<_> =
         own.iter().filter(|c| c.goal_kind != lingo_schemas::GoalKind::None).collect();
@@ -259,29 +301,49 @@ fn numpy_reads(npz: &Path, frames: usize) {
     assert!(out.contains(&format!("({frames}, 165) ({frames}, 3)")), "{out}");
 }
 
+/// The figures of `lingo eval`'s report.json, `[[name, {mean, ci95, n}], ..]`, by name.
+fn figure_names(figures: &serde_json::Value) -> Vec<&str> {
+    figures.as_array().unwrap().iter().map(|f| f[0].as_str().unwrap()).collect()
+}
+
 #[test]
-fn the_evaluation_reports_every_metric_of_both_protocols() {
+fn the_evaluation_reports_every_metric_of_every_protocol() {
     let report = json(&first().eval.join("report.json"));
     let protocols = report["protocols"].as_array().unwrap();
-    assert_eq!(protocols.len(), 2, "{report:#}");
+    assert_eq!(protocols.len(), 2, "locomotion and reaching: {report:#}");
     for p in protocols {
-        let names: Vec<&str> =
-            p["figures"].as_array().unwrap().iter().map(|f| f[0].as_str().unwrap()).collect();
+        let names = figure_names(&p["figures"]);
         for m in METRICS {
-            assert!(names.contains(&m), "{m} missing from {names:?}");
+            assert!(names.contains(&m), "{m} missing from {}: {names:?}", p["protocol"]);
         }
         // time_s is the mean time of the successful trials: none may succeed.
         for f in p["figures"].as_array().unwrap().iter().filter(|f| f[0] != "time_s") {
             assert!(f[1]["mean"].as_f64().is_some_and(f64::is_finite), "{f}");
         }
     }
+    let interaction = &report["interaction"];
+    assert!(interaction["held_out"].as_u64().unwrap() > 3, "{interaction:#}");
+    let rows = interaction["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 3, "the run, the held-out clips and retrieval: {interaction:#}");
+    let run_row = &rows[0]["figures"];
+    for m in INTERACTION_METRICS {
+        assert!(figure_names(run_row).contains(&m), "{m} missing from {run_row}");
+    }
+    for f in run_row.as_array().unwrap() {
+        assert!(f[1]["mean"].as_f64().is_some_and(f64::is_finite), "{f}");
+    }
     assert!(first().eval.join("report.md").is_file());
+    assert!(first().evaluator.join("evaluator.safetensors").is_file());
 }
 
 /// JSON fields that differ between two runs by design, and why (see tests/README.md).
-const VARYING: [(&str, &str); 2] = [
+const VARYING: [(&str, &str); 6] = [
     ("input_hash", "the SHA-256 of the replayed take, whose host stamps are the replay's"),
     ("seconds", "the wall time of a take's post-processing (_reports/last-run.json)"),
+    ("steps_per_s", "training speed (run/metrics.jsonl)"),
+    ("windows_per_s", "training speed (run/metrics.jsonl)"),
+    ("seconds_per_window", "synthesis speed (synth report.json)"),
+    ("wall_s", "synthesis wall time (synth report.json)"),
 ];
 
 /// `v` without the [`VARYING`] fields, at any depth.
@@ -305,22 +367,72 @@ fn masked(mut v: serde_json::Value) -> serde_json::Value {
     v
 }
 
-/// Whether two files of one name hold the same: bytes, or JSON equal up to [`VARYING`].
-fn same(name: &str, a: &[u8], b: &[u8]) -> bool {
+/// JSON text equal up to [`VARYING`].
+fn same_json(a: &[u8], b: &[u8]) -> bool {
+    let parse = |x: &[u8]| serde_json::from_slice::<serde_json::Value>(x).ok().map(masked);
+    parse(a).is_some() && parse(a) == parse(b)
+}
+
+/// burn's record files with their 8-byte parameter ids zeroed: burn draws a random id for each
+/// parameter at initialisation, which nothing seeds, and the records name parameters by it.
+fn without_param_ids(bytes: &[u8]) -> Vec<u8> {
+    const KEY: &[u8] = b"hparam_id\x1b"; // CBOR: the text "param_id", then a u64
+    let mut out = bytes.to_vec();
+    let mut i = 0;
+    while let Some(at) = out[i..].windows(KEY.len()).position(|w| w == KEY) {
+        let start = i + at + KEY.len();
+        let end = (start + 8).min(out.len());
+        out[start..end].fill(0);
+        i = end;
+    }
+    out
+}
+
+/// Whether `file` is one of burn's record files (a run's resume state, `*.bpk`).
+fn is_record(file: &str) -> bool {
+    file.ends_with(".bpk")
+}
+
+/// Whether two files of one name hold the same: bytes, or where a part differs by design
+/// (tests/README.md), the rest.
+fn same<'a>(name: &str, a: &'a [u8], b: &'a [u8]) -> bool {
+    let file = name.rsplit('/').next().unwrap_or(name);
     if a == b {
         return true;
     }
-    if !name.ends_with(".json") {
-        return false;
+    match file {
+        // The run's resume state hashes every file, the burn records among them.
+        "state.json" => {
+            let without_records = |x: &[u8]| {
+                let mut v: serde_json::Value = serde_json::from_slice(x).ok()?;
+                v["files"].as_array_mut()?.retain(|f| !f[0].as_str().is_some_and(is_record));
+                Some(v)
+            };
+            without_records(a).is_some() && without_records(a) == without_records(b)
+        }
+        f if f.ends_with(".json") => same_json(a, b),
+        f if f.ends_with(".jsonl") => {
+            let lines = |x: &'a [u8]| x.split(|&c| c == b'\n').collect::<Vec<_>>();
+            let (la, lb) = (lines(a), lines(b));
+            la.len() == lb.len() && la.iter().zip(&lb).all(|(x, y)| x == y || same_json(x, y))
+        }
+        // The cache's key line hashes the store manifest, whose input_hash varies.
+        "voxels.cache" => {
+            let body = |x: &'a [u8]| x.splitn(2, |&c| c == b'\n').nth(1);
+            body(a).is_some() && body(a) == body(b)
+        }
+        "model.bpk" | "scheduler.bpk" => without_param_ids(a) == without_param_ids(b),
+        // Optimizer moments keyed by the random parameter ids, as decimal text, and ordered
+        // by them: not compared (the weights they belong to are, above and as safetensors).
+        "optimizer.bpk" | "scheduler_optimizer.bpk" => true,
+        _ => false,
     }
-    let parse = |x: &[u8]| serde_json::from_slice::<serde_json::Value>(x).ok().map(masked);
-    parse(a).is_some() && parse(a) == parse(b)
 }
 
 #[test]
 fn a_second_run_gives_the_same_bytes() {
     let a = first();
-    let b = pipeline(&tempfile::tempdir().unwrap().keep());
+    let b = pipeline(&run_root("pipeline-b"));
     // The two replayed takes differ only by when they started: every marker frame, headset
     // sample and copied instruction is shifted by one constant.
     let stamps = |take: &Path| {
@@ -333,11 +445,14 @@ fn a_second_run_gives_the_same_bytes() {
         }));
         v
     };
-    let (sa, sb) = (stamps(&a.take), stamps(&b.take));
-    assert_eq!(sa.len(), sb.len());
-    let shift = sb[0] - sa[0];
-    let off: Vec<usize> = (0..sa.len()).filter(|&i| sb[i] - sa[i] != shift).collect();
-    assert!(off.is_empty(), "{} of {} replayed stamps are not shifted alike", off.len(), sa.len());
+    for (ta, tb) in a.takes.iter().zip(&b.takes) {
+        let (sa, sb) = (stamps(ta), stamps(tb));
+        assert_eq!(sa.len(), sb.len());
+        let shift = sb[0] - sa[0];
+        let off: Vec<usize> = (0..sa.len()).filter(|&i| sb[i] - sa[i] != shift).collect();
+        let n = sa.len();
+        assert!(off.is_empty(), "{} of {n} stamps of {} are not shifted alike", off.len(), s(tb));
+    }
     let mut differ = Vec::new();
     let mut compare = |what: &str, x: &Path, y: &Path| {
         let (fx, fy) = (common::files(x), common::files(y));
@@ -354,6 +469,7 @@ fn a_second_run_gives_the_same_bytes() {
     for (x, y) in a.synth.iter().zip(&b.synth) {
         compare("synth", x, y);
     }
+    compare("evaluator", &a.evaluator, &b.evaluator);
     compare("eval", &a.eval, &b.eval);
     assert!(differ.is_empty(), "two runs from the same fixture and seeds differ in {differ:?}");
 }

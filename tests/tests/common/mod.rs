@@ -93,6 +93,13 @@ pub fn lingo<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Output {
     Command::new(lingo_bin()).args(args).output().expect("lingo runs")
 }
 
+/// `lingo` with `args` run in `dir` (so that relative paths, and the paths the files it
+/// writes record, are the same wherever `dir` is), which must succeed; returns its stdout.
+pub fn lingo_ok_in<S: AsRef<std::ffi::OsStr>>(dir: &Path, args: &[S]) -> String {
+    let o = Command::new(lingo_bin()).current_dir(dir).args(args).output().expect("lingo runs");
+    succeeded(args, &o)
+}
+
 /// Stdout and stderr of a finished command, for messages.
 pub fn text(o: &Output) -> String {
     format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
@@ -100,10 +107,14 @@ pub fn text(o: &Output) -> String {
 
 /// `lingo` with `args`, which must succeed; returns its stdout.
 pub fn lingo_ok<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> String {
-    let o = lingo(args);
+    succeeded(args, &lingo(args))
+}
+
+/// The stdout of a `lingo` run with `args`, after checking that it succeeded.
+fn succeeded<S: AsRef<std::ffi::OsStr>>(args: &[S], o: &Output) -> String {
     let shown: Vec<String> =
         args.iter().map(|a| a.as_ref().to_string_lossy().into_owned()).collect();
-    assert!(o.status.success(), "lingo {} failed ({}):\n{}", shown.join(" "), o.status, text(&o));
+    assert!(o.status.success(), "lingo {} failed ({}):\n{}", shown.join(" "), o.status, text(o));
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
