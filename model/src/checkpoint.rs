@@ -69,7 +69,8 @@ fn sorted_header(bytes: Vec<u8>) -> Result<Vec<u8>, String> {
         serde_json::from_slice(header).map_err(|e| bad(&format!("is not JSON: {e}")))?;
     let sorted = |v: serde_json::Value| match v {
         serde_json::Value::Object(map) => {
-            let m: std::collections::BTreeMap<String, serde_json::Value> = map.into_iter().collect();
+            let m: std::collections::BTreeMap<String, serde_json::Value> =
+                map.into_iter().collect();
             serde_json::to_value(m).unwrap_or(serde_json::Value::Null)
         }
         other => other,

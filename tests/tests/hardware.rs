@@ -4,8 +4,9 @@
 //! into a take that validates, holds the fixture's rows, and post-processes into a store.
 //!
 //! Both drive a `lingo` binary built with the features under test:
-//! `cargo build --release -p lingo --features vicon,openxr`, then
-//! `cargo test --release -p lingo-tests --features vicon,openxr` (as .ci/run does).
+//! `cargo build --release --workspace --bin lingo --features lingo/vicon,lingo/openxr`, then
+//! `cargo test --release --workspace --test hardware --features
+//! lingo-tests/vicon,lingo-tests/openxr` (as .ci/run does).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 

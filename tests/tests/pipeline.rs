@@ -1,9 +1,11 @@
 //! The fixture take replayed through every stage of the `lingo` binary, as a user runs them:
-//! `capture replay` into a new take, `capture validate`, `postprocess` into a store, `train
-//! --config tiny`, `synth` of two instructions in the take's scene, `eval` of the run. Each
-//! stage's hand-over is checked (rows and schema versions, clips with text and goals, a falling
-//! loss, files other readers open, a report with every metric), and a second run from the same
-//! fixture and seeds gives the same bytes.
+//! `capture replay` into two new takes, `capture validate`, `postprocess` into a store, `train
+//! --config tiny`, a small `train-evaluator` on the run's training clips, `synth` of two
+//! instructions in the take's scene, `eval` of every protocol (locomotion, reaching,
+//! interaction). Each stage's hand-over is checked (rows and schema versions, clips with text
+//! and goals, a falling loss, files other readers open, a report with every metric), and a
+//! second run from the same fixture and seeds gives the same bytes (tests/README.md says which
+//! parts differ by design).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
@@ -88,8 +90,10 @@ fn replay(root: &Path) -> Vec<PathBuf> {
     let fixture = s(&common::fixture_take());
     (0..REPLAYS)
         .map(|_| {
-            let out =
-                lingo_ok_in(root, &["capture", "replay", "--speed", "1", "--out", "takes", &fixture]);
+            let out = lingo_ok_in(
+                root,
+                &["capture", "replay", "--speed", "1", "--out", "takes", &fixture],
+            );
             let take = root.join(common::recorded_take(&out));
             lingo_ok(&["capture", "validate", &s(&take)]);
             take
@@ -102,8 +106,18 @@ fn train(root: &Path) -> serde_json::Value {
     let summary = lingo_ok_in(
         root,
         &[
-            "train", "--store", "store", "--config", "tiny", "--out", "run", "--steps",
-            TRAIN_STEPS, "--seed", "0", "--json",
+            "train",
+            "--store",
+            "store",
+            "--config",
+            "tiny",
+            "--out",
+            "run",
+            "--steps",
+            TRAIN_STEPS,
+            "--seed",
+            "0",
+            "--json",
         ],
     );
     serde_json::from_str(&summary).unwrap()
@@ -119,8 +133,21 @@ fn synth(root: &Path, scene: &str) -> Vec<PathBuf> {
             lingo_ok_in(
                 root,
                 &[
-                    "synth", "--checkpoint", "run", "--scene", scene, "--text", text, "--ddim",
-                    "4", "--stage-limit", "3", "--seed", "1", "--out", &dir,
+                    "synth",
+                    "--checkpoint",
+                    "run",
+                    "--scene",
+                    scene,
+                    "--text",
+                    text,
+                    "--ddim",
+                    "4",
+                    "--stage-limit",
+                    "3",
+                    "--seed",
+                    "1",
+                    "--out",
+                    &dir,
                 ],
             );
             root.join(dir)
@@ -139,8 +166,19 @@ fn pipeline(root: &Path) -> Run {
     lingo_ok_in(
         root,
         &[
-            "train-evaluator", "--store", "store", "--split", "run", "--steps", "100", "--batch",
-            "4", "--seed", "0", "--out", "evaluator",
+            "train-evaluator",
+            "--store",
+            "store",
+            "--split",
+            "run",
+            "--steps",
+            "100",
+            "--batch",
+            "4",
+            "--seed",
+            "0",
+            "--out",
+            "evaluator",
         ],
     );
     let scene = TakeReader::open(&takes[0]).unwrap().manifest().scene_id.clone();
@@ -148,9 +186,25 @@ fn pipeline(root: &Path) -> Run {
     lingo_ok_in(
         root,
         &[
-            "eval", "--checkpoint", "run", "--store", "store", "--protocol", "all",
-            "--evaluator", "evaluator", "--n", EVAL_TRIALS, "--replications", "2",
-            "--stage-limit", "3", "--seed", "0", "--out", "eval",
+            "eval",
+            "--checkpoint",
+            "run",
+            "--store",
+            "store",
+            "--protocol",
+            "all",
+            "--evaluator",
+            "evaluator",
+            "--n",
+            EVAL_TRIALS,
+            "--replications",
+            "2",
+            "--stage-limit",
+            "3",
+            "--seed",
+            "0",
+            "--out",
+            "eval",
         ],
     );
     Run {

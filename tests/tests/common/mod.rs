@@ -5,8 +5,9 @@
 //! has no stable artifact dependencies, so the tests take the binary cargo built into the same
 //! target directory: `target/<profile>/lingo`, beside the `deps/` folder holding this test
 //! executable (`LINGO_BIN` overrides it). `cargo test --workspace --release` builds it in the
-//! same run; `cargo test -p lingo-tests` needs `cargo build --release -p lingo` first. A binary
-//! older than any source file of the workspace is refused as stale rather than tested.
+//! same run; `cargo test --workspace --test NAME` needs `cargo build --release --workspace --bin
+//! lingo` first. A binary older than any source file of the workspace is refused as stale
+//! rather than tested.
 
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used)] // each test file uses a part
 
@@ -39,8 +40,8 @@ fn find_lingo() -> PathBuf {
     let bin = profile_dir.join("lingo");
     assert!(
         bin.is_file(),
-        "{} is missing: build it with `cargo build --release -p lingo` (cargo test --workspace \
-         --release builds it too), or point LINGO_BIN at a lingo binary",
+        "{} is missing: build it with `cargo build --release --workspace --bin lingo` (cargo \
+         test --workspace --release builds it too), or point LINGO_BIN at a lingo binary",
         bin.display()
     );
     let built = modified(&bin);
@@ -48,8 +49,8 @@ fn find_lingo() -> PathBuf {
         && when > built
     {
         panic!(
-            "{} is older than {}: rebuild it with `cargo build --release -p lingo` (with the \
-             features under test) before running these tests",
+            "{} is older than {}: rebuild it with `cargo build --release --workspace --bin \
+             lingo` (with the features under test) before running these tests",
             bin.display(),
             newest.display()
         );
