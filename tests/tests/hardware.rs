@@ -12,6 +12,9 @@
 
 mod common;
 
+#[cfg(any(feature = "vicon", feature = "openxr"))]
+use lingo_capture::take::TakeReader;
+
 #[cfg(not(any(feature = "vicon", feature = "openxr")))]
 #[test]
 fn hardware_path_tests_skipped() {
