@@ -96,6 +96,7 @@ fn train_ablation(args: &EvalArgs, name: &str) -> Result<PathBuf> {
         threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
         stop: Arc::new(AtomicBool::new(false)),
         text_fallback: true,
+        // The store as given: ablations compare against a checkpoint trained on the same store.
         sources: Vec::new(),
     };
     lingo_train::train(&opts).with_context(|| format!("training ablation {name}"))?;
@@ -139,12 +140,9 @@ pub fn run_ablations(args: &EvalArgs, scenes: &[Prepared]) -> Result<Vec<Ablatio
         .collect()
 }
 
+/// The cell of `metric` among `figures`, "-" when absent.
 fn cell(figures: &[(String, Figure)], metric: &str) -> String {
-    figures
-        .iter()
-        .find(|f| f.0 == metric)
-        .filter(|f| f.1.mean.is_finite())
-        .map_or("-".into(), |f| format!("{:.3} ± {:.3}", f.1.mean, f.1.ci95))
+    figures.iter().find(|f| f.0 == metric).map_or("-".into(), |f| f.1.cell())
 }
 
 /// A table of `rows` (name, figures) over `metrics`.
