@@ -29,8 +29,9 @@ const INSTRUCTIONS: [&str; 2] =
 const SYNTH_FILES: [&str; 6] =
     ["motion.glb", "motion.bvh", "motion.npz", "motion.parquet", "preview.png", "report.json"];
 /// The metrics every protocol of `lingo eval` reports.
-const METRICS: [&str; 7] = [
+const METRICS: [&str; 8] = [
     "pene_vertex_pct",
+    "pene_frames_pct",
     "pene_mean",
     "pene_max",
     "foot_sliding_m_s",
