@@ -4,7 +4,6 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
-use lingo_model::burn::module::Module;
 use lingo_model::burn::nn::{Linear, LinearConfig};
 use lingo_model::burn::tensor::Device;
 use lingo_model::checkpoint::{load_weights, save_weights, weights_bytes};
@@ -28,6 +27,6 @@ fn the_same_weights_give_the_same_bytes_and_load_back() {
     save_weights(&layer, &path).unwrap();
     let fresh: Linear = LinearConfig::new(3, 2).init(&device);
     let loaded = load_weights(fresh, &path).unwrap();
-    let values = |l: &Linear| l.weight.val().into_data().to_vec::<f32>().unwrap();
+    let values = |l: &Linear| l.weight.val().into_data().try_to_vec::<f32>().unwrap();
     assert_eq!(values(&loaded), values(&layer));
 }
