@@ -261,6 +261,16 @@ async fn a_restarted_daemon_answers_a_resent_mark_from_the_event_log() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_slow_stop_leaves_the_runtime_answering() {
     // issue 15 item 8: stop_take joined the writer holding the session's std Mutex on a worker
+    // With that bug every worker ends up blocked and this test's awaits never return, so a
+    // watchdog thread (outside the runtime) fails the test process after a bound instead.
+    let (done, watchdog) = std::sync::mpsc::channel::<()>();
+    std::thread::spawn(move || {
+        let waited = watchdog.recv_timeout(Duration::from_secs(60));
+        if waited == Err(std::sync::mpsc::RecvTimeoutError::Timeout) {
+            eprintln!("a_slow_stop_leaves_the_runtime_answering: the runtime stopped answering");
+            std::process::abort();
+        }
+    });
     let dir = tempfile::tempdir().unwrap();
     let d = start_with(dir.path(), |_| {}).await;
     let mut ctl = console(d.addr, &d.tokens, Role::Controller).await;
@@ -302,6 +312,7 @@ async fn a_slow_stop_leaves_the_runtime_answering() {
     let report = d.stop().await;
     assert_eq!(report.takes.len(), 1);
     assert!(TakeReader::open(&report.takes[0].dir).unwrap().manifest().stop_unix_ns.is_some());
+    let _ = done.send(());
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
