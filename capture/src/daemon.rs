@@ -299,6 +299,9 @@ pub struct DaemonConfig {
     /// with the capture time of the marker frame at which it starts (so unpaced sessions are
     /// timed right too), instead of waiting for a controller console.
     pub sim_auto_advance: bool,
+    /// Instant (Unix ns) whose UTC date names the take ids instead of today's (a seeded
+    /// simulated corpus names its takes alike on every run; `None`: the wall clock).
+    pub take_id_unix_ns: Option<i64>,
 }
 
 impl Default for DaemonConfig {
@@ -324,6 +327,7 @@ impl Default for DaemonConfig {
             sim_seed: 0,
             sim: crate::sim::SimSettings::default(),
             sim_auto_advance: false,
+            take_id_unix_ns: None,
         }
     }
 }
@@ -687,6 +691,7 @@ impl Daemon {
             sources: infos,
             planner_seed: if sim.is_some() { cfg.sim_seed } else { 0 },
             recorder: cfg.recorder.to_recorder_config(),
+            take_id_unix_ns: cfg.take_id_unix_ns,
         };
         let session = Arc::new(Mutex::new(Session::new(
             session_cfg,

@@ -80,6 +80,9 @@ pub struct SessionConfig {
     pub planner_seed: u64,
     /// Recorder settings of every take.
     pub recorder: RecorderConfig,
+    /// Instant (Unix ns) whose UTC date names the take ids instead of today's: a seeded
+    /// simulated corpus names its takes alike on every run (`None`: the wall clock).
+    pub take_id_unix_ns: Option<i64>,
 }
 
 /// The way from source threads to the running take's recorder and to live consumers: the
@@ -302,7 +305,8 @@ impl StartingTake {
     /// Makes the take's directory, manifest and recorder.
     fn open(self) -> Result<OpenedTake, SessionError> {
         let cfg = &self.cfg;
-        let take_id = next_take_id(&cfg.takes_dir, unix_now_ns(), &self.name);
+        let dated = cfg.take_id_unix_ns.unwrap_or_else(unix_now_ns);
+        let take_id = next_take_id(&cfg.takes_dir, dated, &self.name);
         let dir = cfg.takes_dir.join(&take_id);
         std::fs::create_dir_all(&dir)
             .map_err(|source| SessionError::Io { dir: dir.display().to_string(), source })?;

@@ -45,6 +45,7 @@ fn session(
         sources: Vec::new(),
         planner_seed: 0,
         recorder: RecorderConfig { fault: fault.clone(), ..fast_config() },
+        take_id_unix_ns: None,
     };
     let planner = Box::new(ScriptedPlanner::new(Vec::new()));
     (Session::new(cfg, clock.clone(), planner, route, tx), rx)

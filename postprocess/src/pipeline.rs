@@ -30,7 +30,7 @@ use crate::store::{
     StorePaths, TakeOutput, TakeSource, TakeState, check_id, remove_stale_staging,
     write_builtin_scene, write_manifest, write_take,
 };
-use crate::takes::{RawTake, content_hash, list_takes};
+use crate::takes::{RawTake, effective_input_hash, list_takes};
 use crate::text::{Paraphraser, TextConfig};
 
 /// Bumped when the pipeline's output for the same input and settings changes.
@@ -508,13 +508,20 @@ impl<'a> Pipeline<'a> {
     }
 
     fn take_inner(&self, dir: &Path, report: &mut TakeReport) -> Result<TakeStatus, String> {
-        let input_hash = content_hash(dir).map_err(|e| e.to_string())?;
         let take = RawTake::read(dir).map_err(|e| e.to_string())?;
         let m = &take.manifest;
         report.take_id = m.take_id.clone();
         report.scene_id = Some(m.scene_id.clone());
         check_id("take id", &m.take_id).map_err(|e| e.to_string())?;
         check_id("scene id", &m.scene_id).map_err(|e| e.to_string())?;
+        // The markers on their source grid and the events: what the hash of the inputs is
+        // taken over (the events at their times on the take's timeline, not the host clock).
+        let world = WorldTransform::new(m.calibration.as_ref());
+        let mut track = MarkerTrack::from_frames(&take.frames, &self.layout, &world)
+            .map_err(|e| e.to_string())?;
+        let ev = take_events(&take.events);
+        let input_hash = effective_input_hash(&take, &ev, |t| track.time_of_host_ns(t))
+            .map_err(|e| format!("hashing the take's inputs: {e}"))?;
         let state_path = self.paths.state_file(&m.take_id);
         if let Some(s) = TakeState::load(&state_path)
             && s.input_hash == input_hash
@@ -533,10 +540,7 @@ impl<'a> Pipeline<'a> {
                 m.marker_layout, self.layout.name
             ));
         }
-        // Markers: source grid, clean-up, store rate.
-        let world = WorldTransform::new(m.calibration.as_ref());
-        let mut track = MarkerTrack::from_frames(&take.frames, &self.layout, &world)
-            .map_err(|e| e.to_string())?;
+        // Markers: clean-up, store rate.
         warn.append(&mut track.warnings);
         report.source_frames = track.frames.len();
         let (flags, stats) = clean(&mut track.frames, track.rate_hz, &self.settings.cleanup);
@@ -577,7 +581,6 @@ impl<'a> Pipeline<'a> {
         }
 
         // Events on the frame grid.
-        let ev = take_events(&take.events);
         warn.extend(ev.warnings.iter().cloned());
         let frame_of = |host_ns: i64| store_frame_of(track.time_of_host_ns(host_ns), STORE_FPS, n);
         let advances: Vec<Advance> = ev

@@ -7,12 +7,14 @@
 //! `lingo capture repair` first), and the take is reported as bad.
 
 use std::fs::File;
-use std::io::{BufReader, Read};
+use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
 use arrow_ipc::reader::StreamReader;
 use lingo_schemas::{HeadsetSample, Record, SessionEvent, TakeManifest, ViconFrame};
 use sha2::{Digest, Sha256};
+
+use crate::events::TakeEvents;
 
 /// File name of a take's manifest.
 pub const MANIFEST_FILE: &str = "take.json";
@@ -186,29 +188,43 @@ fn has_segments(dir: &Path) -> bool {
         .is_ok_and(|it| it.flatten().any(|e| e.path().extension().is_some_and(|x| x == "arrows")))
 }
 
-/// SHA-256 over a take's inputs: the manifest and every segment file (names and bytes, in
-/// name order). Any change to a recorded byte changes the hash; other files are ignored.
-pub fn content_hash(dir: &Path) -> Result<String, TakeReadError> {
-    let mut files = vec![dir.join(MANIFEST_FILE)];
-    for stream in ["markers", "headset", "events"] {
-        files.extend(segment_files(dir, stream)?);
-    }
+/// SHA-256 over a take's effective inputs, what post-processing reads of it: the manifest
+/// without its wall-clock and file bookkeeping (`start_unix_ns`, `stop_unix_ns`,
+/// `host_epoch_unix_ns`, `segments`), every marker frame without its host stamps, and the
+/// instruction advances and hand marks at their times on the take's own timeline
+/// (`time_of`: host ns to seconds from the first frame, as the pipeline places them).
+///
+/// A change that can change the store changes the hash; the host clock and the recorder's
+/// batch and segment boundaries do not. So a seeded simulation recorded twice unpaced (whose
+/// frames arrive at other host times) makes the same store, byte for byte.
+pub fn effective_input_hash(
+    take: &RawTake,
+    events: &TakeEvents,
+    time_of: impl Fn(i64) -> f64,
+) -> Result<String, serde_json::Error> {
     let mut h = Sha256::new();
-    let mut buf = vec![0u8; 1 << 16];
-    for f in files {
-        let name = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        h.update((name.len() as u64).to_le_bytes());
-        h.update(name.as_bytes());
-        let mut file = File::open(&f).map_err(|e| io(&f, e))?;
-        let len = file.metadata().map_err(|e| io(&f, e))?.len();
-        h.update(len.to_le_bytes());
-        loop {
-            let n = file.read(&mut buf).map_err(|e| io(&f, e))?;
-            if n == 0 {
-                break;
-            }
-            h.update(&buf[..n]);
+    let mut put = |bytes: &[u8]| {
+        h.update((bytes.len() as u64).to_le_bytes());
+        h.update(bytes);
+    };
+    let mut manifest = serde_json::to_value(&take.manifest)?;
+    if let Some(m) = manifest.as_object_mut() {
+        for key in ["start_unix_ns", "stop_unix_ns", "host_epoch_unix_ns", "segments"] {
+            m.remove(key);
         }
+    }
+    put(&serde_json::to_vec(&manifest)?);
+    for f in &take.frames {
+        let unstamped = ViconFrame { host_receive_ns: 0, est_capture_ns: 0, ..f.clone() };
+        put(&serde_json::to_vec(&unstamped)?);
+    }
+    for (t, instruction) in &events.advances {
+        put(&time_of(*t).to_le_bytes());
+        put(&serde_json::to_vec(instruction)?);
+    }
+    for m in &events.marks {
+        put(&time_of(m.host_ns).to_le_bytes());
+        put(&serde_json::to_vec(&(m.grasp, m.hand, &m.object_id))?);
     }
     Ok(hex::encode(h.finalize()))
 }
