@@ -11,6 +11,7 @@ mod bench_vicon;
 mod body_cmd;
 mod capture_cmd;
 mod console_cmd;
+mod corpus_cmd;
 mod demo;
 mod eval_ablation;
 mod eval_cmd;
@@ -77,6 +78,9 @@ enum Command {
     /// Turn raw takes into the Parquet store: marker clean-up, body fit, objects, clips,
     /// paraphrases, mirroring (idempotent, resumable, sharded).
     Postprocess(postprocess_cmd::PostprocessArgs),
+    /// A simulated training corpus: the built-in rooms plus K random composed rooms, the
+    /// simulated actor's seeded plans recorded through the daemon, post-processed into a store.
+    Corpus(corpus_cmd::CorpusArgs),
     /// Import datasets into the store: the LINGO release, AMASS npz (with HumanML3D texts),
     /// BVH files; a bad file is reported and the others imported.
     #[command(subcommand)]
@@ -120,6 +124,7 @@ fn main() -> ExitCode {
         Command::Plan(args) => plan_cmd::run(&args),
         Command::Console(args) => console_cmd::run(&args),
         Command::Postprocess(args) => postprocess_cmd::run(&args),
+        Command::Corpus(args) => corpus_cmd::run(&args),
         Command::Import(cmd) => import_cmd::run(cmd),
         Command::Train(args) => train_cmd::run(&args),
         Command::TrainEvaluator(args) => train_evaluator_cmd::run(&args),

@@ -13,6 +13,7 @@ pub mod context;
 pub mod decompose;
 pub mod markov;
 pub mod rng;
+pub mod rooms;
 pub mod scripted;
 pub mod state;
 

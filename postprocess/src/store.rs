@@ -542,11 +542,29 @@ pub fn write_builtin_scene(paths: &StorePaths, scene: &str) -> Result<bool, Stor
     if dir.join("spec.json").exists() && dir.join("scene.glb").exists() {
         return Ok(true);
     }
-    let json = serde_json::to_vec_pretty(&spec).map_err(|source| StoreError::Json {
+    write_scene(paths, scene, &spec, glb)?;
+    Ok(true)
+}
+
+/// Writes a scene's interaction spec and GLB under `scenes/<id>/` (a composed room of the
+/// simulated corpus, say), replacing what is there when it differs.
+pub fn write_scene(
+    paths: &StorePaths,
+    scene: &str,
+    spec: &lingo_scene::InteractionSpec,
+    glb: &[u8],
+) -> Result<(), StoreError> {
+    check_id("scene id", scene)?;
+    let dir = paths.scene_dir(scene);
+    let json = serde_json::to_vec_pretty(spec).map_err(|source| StoreError::Json {
         file: dir.join("spec.json").display().to_string(),
         source,
     })?;
-    write_atomic(&dir.join("spec.json"), &json)?;
-    write_atomic(&dir.join("scene.glb"), glb)?;
-    Ok(true)
+    for (name, bytes) in [("spec.json", json.as_slice()), ("scene.glb", glb)] {
+        let path = dir.join(name);
+        if std::fs::read(&path).ok().as_deref() != Some(bytes) {
+            write_atomic(&path, bytes)?;
+        }
+    }
+    Ok(())
 }

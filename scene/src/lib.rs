@@ -4,6 +4,7 @@
 
 pub mod builtin;
 pub mod compose;
+pub mod compose_random;
 pub mod error;
 pub mod furniture;
 pub mod glb;
