@@ -43,7 +43,7 @@ pub struct CorpusArgs {
 }
 
 /// Draws per composed room before it gives up on a walkable layout.
-const ROOM_TRIES: usize = 25;
+const ROOM_TRIES: usize = 60;
 
 /// One room of the corpus: its scene id and what the daemon's `sim:` source is given.
 #[derive(Debug, Clone)]

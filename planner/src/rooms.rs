@@ -4,6 +4,8 @@
 //! spot reachable from the plan's start. An unwalkable draw is redrawn, a bounded number of
 //! times.
 
+use std::collections::BTreeMap;
+
 use lingo_scene::compose::{ColouredMeshes, ComposeError, Layout, compose};
 use lingo_scene::compose_random::random_layout;
 use lingo_scene::furniture::{Catalog, CatalogError};
@@ -23,7 +25,8 @@ pub enum RoomError {
         /// The catalogue's error.
         source: CatalogError,
     },
-    /// Composing a drawn layout failed (a bug of the drawing, named with its layout).
+    /// Composing a drawn layout failed otherwise than by a refused placement (the catalogue,
+    /// a model).
     #[error("room '{scene}': {source}")]
     Compose {
         /// The room's id.
@@ -32,7 +35,7 @@ pub enum RoomError {
         source: ComposeError,
     },
     /// Every draw was unplaceable or unwalkable.
-    #[error("room '{scene}': no walkable layout in {tries} draws (seed {seed}); the last: {last}")]
+    #[error("room '{scene}': no walkable layout in {tries} draws (seed {seed}): {why}")]
     Unwalkable {
         /// The room's id.
         scene: String,
@@ -40,8 +43,8 @@ pub enum RoomError {
         seed: u64,
         /// Draws made.
         tries: usize,
-        /// Why the last draw was refused.
-        last: String,
+        /// Why the draws were refused, each reason with its count.
+        why: String,
     },
 }
 
@@ -67,22 +70,31 @@ pub fn random_room(
     tries: usize,
 ) -> Result<RandomRoom, RoomError> {
     let mut rng = SplitMix64(seed);
-    let mut last = String::from("no draw made");
+    let mut refused: BTreeMap<String, usize> = BTreeMap::new();
+    let mut refuse = |why: String| *refused.entry(why).or_default() += 1;
     for draw in 1..=tries {
         let drawn = random_layout(catalog, scene, &mut || rng.unit())
             .map_err(|source| RoomError::Catalog { scene: scene.into(), source })?;
         let Some(layout) = drawn else {
-            last = "a piece found no place".into();
+            refuse("a piece found no place".into());
             continue;
         };
-        let (meshes, spec) = compose(catalog, &layout, &format!("random room '{scene}'"))
-            .map_err(|source| RoomError::Compose { scene: scene.into(), source })?;
+        let (meshes, spec) = match compose(catalog, &layout, "the drawn layout") {
+            Ok(room) => room,
+            // A blocked anchor (a TV facing a wardrobe): a draw to refuse, not a failure.
+            Err(ComposeError::Layout { field, what, .. }) => {
+                refuse(format!("{field}: {what}"));
+                continue;
+            }
+            Err(source) => return Err(RoomError::Compose { scene: scene.into(), source }),
+        };
         match unwalkable_reason(&meshes, &spec) {
             None => return Ok(RandomRoom { layout, meshes, spec, draws: draw }),
-            Some(why) => last = why,
+            Some(why) => refuse(why),
         }
     }
-    Err(RoomError::Unwalkable { scene: scene.into(), seed, tries, last })
+    let why: Vec<String> = refused.iter().map(|(w, n)| format!("{n}x {w}")).collect();
+    Err(RoomError::Unwalkable { scene: scene.into(), seed, tries, why: why.join("; ") })
 }
 
 /// Why a composed room is not walkable for the planner, or `None` when it is: every object

@@ -10,7 +10,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{Oracle, TakeSpec, snapshot, truth, write_take};
+use common::{Oracle, TakeSpec, snapshot, truth, write_take, write_take_at};
 use lingo_body::{BodyModel, BodyParams, MarkerLayout, select_motion_joints};
 use lingo_postprocess::mirror::{marker_mirror_map, mirror_clip, mirror_frame};
 use lingo_postprocess::pipeline::{MarkerFitter, Pipeline, Settings, Shard, TakeStatus};
@@ -472,4 +472,29 @@ fn a_rerun_removes_the_staging_of_dead_runs_and_reports_it() {
     assert!(live.exists(), "a live process's staging folder was removed");
     assert_eq!(report.stale_staging_removed, vec![stale.clone()]);
     assert!(report.table().contains(&stale.display().to_string()), "{}", report.table());
+}
+
+// issue 12 item 1: the same seeded simulation recorded twice arrives at other host times;
+// the store keyed takes by their bytes, so it was never the same store twice
+#[test]
+fn a_take_recorded_again_at_other_host_times_is_unchanged_but_a_moved_advance_is_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let takes = dir.path().join("takes");
+    let store = dir.path().join("store");
+    let spec = TakeSpec::standard("h-1", 0.0);
+    write_take(&takes, &spec);
+    let oracle = Oracle::new(std::slice::from_ref(&spec));
+    assert_eq!(run(&takes, &store, &oracle, 1).processed, 1);
+    let before = snapshot(&store);
+    // Every host and wall time 7.3 s later: the same performance, other bytes.
+    write_take_at(&takes, &spec, 7_300_000_000);
+    let again = run(&takes, &store, &oracle, 1);
+    assert_eq!((again.processed, again.skipped), (0, 1), "{}", again.table());
+    assert_eq!(snapshot(&store), before, "a re-recording changed the store");
+    // An advance 0.1 s later on the take's timeline is a change.
+    let mut moved = spec.clone();
+    moved.advances[2].0 += 0.1;
+    write_take_at(&takes, &moved, 7_300_000_000);
+    let third = run(&takes, &store, &oracle, 1);
+    assert_eq!((third.processed, third.skipped), (1, 0), "{}", third.table());
 }

@@ -73,7 +73,7 @@ const EXTRAS: &[HeldKind] = &[
 ];
 
 /// Walk space kept between pieces that are not grouped, metres.
-const WALKWAY: f32 = 0.8;
+const WALKWAY: f32 = 0.7;
 /// Gap between a piece's back and its wall, metres.
 const WALL_GAP: f32 = 0.03;
 /// Placement tries per piece before the layout is given up.
@@ -348,12 +348,12 @@ fn table_group<D: FnMut() -> f64>(d: &mut Draft<'_, D>) -> Result<bool, CatalogE
     let [cw, _, cd] = d.model_size(chair)?;
     let group = d.items.len();
     let [sx, sz] = d.size;
-    let margin = cd + 0.4;
+    // The chairs' depth beside the table (the walkway to other pieces is kept on top).
+    let margin = cd + 0.25;
     for _ in 0..TRIES {
         let x = d.uniform(-sx / 2.0 + tw / 2.0 + margin, sx / 2.0 - tw / 2.0 - margin);
         let z = d.uniform(-sz / 2.0 + td / 2.0 + margin, sz / 2.0 - td / 2.0 - margin);
         let rect = [x - tw / 2.0, z - td / 2.0, x + tw / 2.0, z + td / 2.0];
-        // The chairs stand in the margin, so the whole group keeps the walkway.
         let group_rect = [rect[0] - margin, rect[1] - margin, rect[2] + margin, rect[3] + margin];
         if !(x.is_finite() && z.is_finite()) || !d.is_free(&group_rect, group) {
             continue;
@@ -377,7 +377,8 @@ fn table_group<D: FnMut() -> f64>(d: &mut Draft<'_, D>) -> Result<bool, CatalogE
 /// A chair of depth `cd` at side `side` (0: +z, 1: +x, 2: -z, 3: -x) of a table at `c` of
 /// size `[tw, td]`, its front towards the table.
 fn chair_spot(c: [f32; 2], [tw, td]: [f32; 2], cd: f32, side: usize) -> ([f32; 2], f32) {
-    let gap = cd / 2.0 + 0.05;
+    // A hand's breadth between the seat's front and the table, as a chair is left.
+    let gap = cd / 2.0 + 0.15;
     match side {
         0 => ([c[0], c[1] + td / 2.0 + gap], 180.0),
         1 => ([c[0] + tw / 2.0 + gap, c[1]], 270.0),

@@ -103,6 +103,13 @@ pub fn host_ns(t: f64) -> i64 {
 /// Writes a take folder under `root`; returns its path. Marker damage: marker 5 occluded for
 /// 6 frames (spline), marker 10 for 120 frames (rigid fill), one spike on marker 3.
 pub fn write_take(root: &Path, spec: &TakeSpec) -> PathBuf {
+    write_take_at(root, spec, 0)
+}
+
+/// [`write_take`] with every host time `shift_ns` later and the wall times with them, as
+/// a second recording of the same performance would be.
+pub fn write_take_at(root: &Path, spec: &TakeSpec, shift_ns: i64) -> PathBuf {
+    let host_ns = |t: f64| host_ns(t) + shift_ns;
     let dir = root.join(&spec.id);
     std::fs::create_dir_all(&dir).unwrap();
     let layout = MarkerLayout::builtin();
@@ -193,8 +200,8 @@ pub fn write_take(root: &Path, spec: &TakeSpec) -> PathBuf {
         }],
         calibration: None,
         planner_seed: 1,
-        start_unix_ns: 1_700_000_000_000_000_000,
-        stop_unix_ns: Some(1_700_000_004_000_000_000),
+        start_unix_ns: 1_700_000_000_000_000_000 + shift_ns,
+        stop_unix_ns: Some(1_700_000_004_000_000_000 + shift_ns),
         host_epoch_unix_ns: None,
         recorder_failure: None,
         repairs: Vec::new(),
