@@ -23,7 +23,9 @@ use crate::machine::Machine;
 /// `consoles.*` (a console message's ack round trip through a real daemon, and one software
 /// render of a console frame), and `train.*` (training steps/s of burn on the CPU for `tiny`
 /// and `paper` at batch 32, beside the same step in PyTorch from scripts/bench_torch.py), and
-/// `synth.*` (seconds of motion per wall second for `tiny` and `paper`, DDPM 100 and DDIM 10).
+/// `synth.*` (seconds of motion per wall second for `tiny` and `paper`, DDPM 100 and DDIM 10),
+/// and `corpus.*` (minutes of simulated motion per wall minute of `lingo corpus`, recording
+/// and post-processing apart, extrapolated to the hour over 9 rooms).
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
     /// Run only the benchmarks whose name contains this text (e.g. `capture`, `scene`, `body`).
@@ -44,6 +46,9 @@ pub struct BenchArgs {
     /// Training steps timed for the `paper` config in `train` (tiny times 20).
     #[arg(long, default_value_t = 3)]
     pub train_steps: usize,
+    /// Minutes of motion of the `corpus` benchmark's small corpus.
+    #[arg(long, default_value_t = 2.0)]
+    pub corpus_minutes: f64,
     /// Let `train` create the PyTorch venv of scripts/bench_torch.py if it is missing
     /// (downloads torch from PyPI, once).
     #[arg(long)]
@@ -232,6 +237,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         ["tiny", "paper"].into_iter().filter(|c| wanted(&format!("synth.{c}"))).collect();
     if !synth_configs.is_empty() {
         crate::bench_synth::run(&machine, &synth_configs)?;
+    }
+    if wanted("corpus.minutes_per_wall_minute") {
+        crate::bench_corpus::run(&machine, args.corpus_minutes)?;
     }
     Ok(())
 }

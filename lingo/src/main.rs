@@ -4,6 +4,7 @@
 //! their help, and exit with an error when run, so that nothing pretends to work.
 
 mod bench;
+mod bench_corpus;
 mod bench_synth;
 mod bench_train;
 #[cfg(feature = "vicon")]
