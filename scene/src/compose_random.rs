@@ -355,7 +355,8 @@ fn table_group<D: FnMut() -> f64>(d: &mut Draft<'_, D>) -> Result<bool, CatalogE
         let z = d.uniform(-sz / 2.0 + td / 2.0 + margin, sz / 2.0 - td / 2.0 - margin);
         let rect = [x - tw / 2.0, z - td / 2.0, x + tw / 2.0, z + td / 2.0];
         let group_rect = [rect[0] - margin, rect[1] - margin, rect[2] + margin, rect[3] + margin];
-        if !(x.is_finite() && z.is_finite()) || !d.is_free(&group_rect, group) {
+        let placeable = x.is_finite() && z.is_finite() && d.is_free(&group_rect, group);
+        if !placeable {
             continue;
         }
         d.push_static("table_0", "table", table, [x, z], 0.0, &[Affordance::PutDown], rect, group);
