@@ -55,6 +55,7 @@ fn session_with_plan(
         sources: Vec::new(),
         planner_seed: 0,
         recorder: RecorderConfig { fault: fault.clone(), ..fast_config() },
+        take_id_unix_ns: None,
     };
     let planner = Box::new(ScriptedPlanner::new(plan));
     (Session::new(cfg, clock.clone(), planner, route, tx), rx)
