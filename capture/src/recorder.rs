@@ -422,7 +422,48 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
+/// The names the manifest gives the take's marker and headset sources, for their gap events.
+fn source_names(manifest: &TakeManifest) -> (String, String) {
+    let source_of = |kinds: &[SourceKind], fallback: &str| {
+        manifest
+            .sources
+            .iter()
+            .find(|s| kinds.contains(&s.kind))
+            .map_or_else(|| fallback.to_string(), |s| s.name.clone())
+    };
+    (
+        source_of(&[SourceKind::Vicon, SourceKind::Simulated, SourceKind::Replay], "markers"),
+        source_of(&[SourceKind::Headset], "headset"),
+    )
+}
+
 impl Shared {
+    /// Fresh counters for a take recorded against `clock`.
+    fn new(clock: HostClock) -> Shared {
+        Shared {
+            clock,
+            pause: WriterPause::default(),
+            frames_written: AtomicU64::new(0),
+            headset_written: AtomicU64::new(0),
+            events_written: AtomicU64::new(0),
+            frames_dropped: AtomicU64::new(0),
+            headset_dropped: AtomicU64::new(0),
+            events_dropped: AtomicU64::new(0),
+            headset_offered: AtomicU64::new(0),
+            bytes_written: AtomicU64::new(0),
+            last_durable_host_ns: AtomicI64::new(-1),
+            oldest_pending_host_ns: AtomicI64::new(i64::MAX),
+            write_started_ns: AtomicI64::new(i64::MAX),
+            disk_stalls: AtomicU64::new(0),
+            frames_held_back: AtomicU64::new(0),
+            gaps_pending: AtomicBool::new(false),
+            failed: AtomicBool::new(false),
+            gaps: Mutex::new(Gaps::default()),
+            latency: Mutex::new(LatencyHistogram::new()),
+            failure: Mutex::new(None),
+        }
+    }
+
     fn note_drop(&self, stream: Stream, frame: u64) {
         match stream {
             Stream::Markers => self.frames_dropped.fetch_add(1, Ordering::Relaxed),
@@ -588,39 +629,9 @@ impl Recorder {
         if occupied {
             return Err(RecorderError::TakeExists { dir: take_dir.display().to_string() });
         }
-        let source_of = |kinds: &[SourceKind], fallback: &str| {
-            manifest
-                .sources
-                .iter()
-                .find(|s| kinds.contains(&s.kind))
-                .map_or_else(|| fallback.to_string(), |s| s.name.clone())
-        };
-        let marker_source =
-            source_of(&[SourceKind::Vicon, SourceKind::Simulated, SourceKind::Replay], "markers");
-        let headset_source = source_of(&[SourceKind::Headset], "headset");
+        let (marker_source, headset_source) = source_names(&manifest);
 
-        let shared = Arc::new(Shared {
-            clock: clock.clone(),
-            pause: WriterPause::default(),
-            frames_written: AtomicU64::new(0),
-            headset_written: AtomicU64::new(0),
-            events_written: AtomicU64::new(0),
-            frames_dropped: AtomicU64::new(0),
-            headset_dropped: AtomicU64::new(0),
-            events_dropped: AtomicU64::new(0),
-            headset_offered: AtomicU64::new(0),
-            bytes_written: AtomicU64::new(0),
-            last_durable_host_ns: AtomicI64::new(-1),
-            oldest_pending_host_ns: AtomicI64::new(i64::MAX),
-            write_started_ns: AtomicI64::new(i64::MAX),
-            disk_stalls: AtomicU64::new(0),
-            frames_held_back: AtomicU64::new(0),
-            gaps_pending: AtomicBool::new(false),
-            failed: AtomicBool::new(false),
-            gaps: Mutex::new(Gaps::default()),
-            latency: Mutex::new(LatencyHistogram::new()),
-            failure: Mutex::new(None),
-        });
+        let shared = Arc::new(Shared::new(clock.clone()));
         let mut sum_log = ChecksumLog::create(&dir, cfg.fault.clone())?;
         let fault = &cfg.fault;
         let mut markers = SegmentedStream::<ViconFrame>::open(&dir, Stream::Markers, fault, |f| {
