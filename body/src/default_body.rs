@@ -444,6 +444,8 @@ fn generate() -> BodyModel {
         faces: net.faces,
         num_betas: nb,
         shapedirs: sd,
+        num_expression: 0,
+        exprdirs: Vec::new(),
         posedirs: None,
         j_regressor: j_reg,
         parents,

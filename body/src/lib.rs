@@ -4,8 +4,10 @@
 //! layout (so that everything runs without licensed model files).
 //!
 //! Conventions (see DESIGN.md): Y up, metres, AMASS pose layout (55 x 3 axis-angle = 165).
-//! Pose vectors are absolute (as AMASS stores them; no hand mean is added). `betas` index the
-//! file's `shapedirs` columns directly; in SMPL-X 2020 files columns 300..400 are expression.
+//! Pose vectors are absolute (as AMASS stores them; no hand mean is added). `betas` are the
+//! shape columns of the file's `shapedirs` only: in SMPL-X 2020 files the first 300 of 400
+//! (the last 100 are expression), in older SMPL-X files the first 10 of 20. Expression
+//! columns are kept for writing the file back but not skinned (the face stays neutral).
 //!
 //! ```
 //! use lingo_body::{BodyModel, BodyParams, MarkerLayout, mirror_pose};

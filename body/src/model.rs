@@ -116,6 +116,9 @@ pub struct BodyModel {
     pub(crate) faces: Vec<[u32; 3]>,
     pub(crate) num_betas: usize,
     pub(crate) shapedirs: Vec<f32>,
+    /// Expression blend shapes `[v][c][e]`, kept for writing the file back; not skinned.
+    pub(crate) num_expression: usize,
+    pub(crate) exprdirs: Vec<f32>,
     /// `None` when all pose correctives are zero (detected at load; skinning skips them).
     pub(crate) posedirs: Option<Vec<f32>>,
     /// Dense 55 x V regressor as stored.
@@ -137,6 +140,8 @@ impl PartialEq for BodyModel {
             && self.faces == o.faces
             && self.num_betas == o.num_betas
             && self.shapedirs == o.shapedirs
+            && self.num_expression == o.num_expression
+            && self.exprdirs == o.exprdirs
             && self.posedirs == o.posedirs
             && self.j_regressor == o.j_regressor
             && self.parents == o.parents
@@ -156,8 +161,11 @@ pub struct BodyInfo {
     pub faces: usize,
     /// Joint count (55).
     pub joints: usize,
-    /// Number of shape coefficients (betas) the model has.
+    /// Number of shape coefficients (betas) the model has, expression columns not counted.
     pub betas: usize,
+    /// Number of expression coefficients in the file's `shapedirs` (not skinned by lingo).
+    #[serde(default)]
+    pub expression: usize,
     /// Whether the model has nonzero pose-corrective blend shapes.
     pub has_pose_correctives: bool,
     /// Whether hand PCA components are present.
@@ -174,6 +182,8 @@ pub(crate) struct RawModel {
     pub faces: Vec<[u32; 3]>,
     pub num_betas: usize,
     pub shapedirs: Vec<f32>,
+    pub num_expression: usize,
+    pub exprdirs: Vec<f32>,
     /// `None` means all zero.
     pub posedirs: Option<Vec<f32>>,
     pub j_regressor: Vec<f64>,
@@ -272,6 +282,8 @@ impl BodyModel {
             faces: raw.faces,
             num_betas: nb,
             shapedirs: raw.shapedirs,
+            num_expression: raw.num_expression,
+            exprdirs: raw.exprdirs,
             posedirs,
             j_regressor: raw.j_regressor,
             parents: raw.parents,
@@ -293,7 +305,8 @@ impl BodyModel {
         out.array("v_template", &[nv, 3], flat.iter().copied())?;
         let f: Vec<u32> = self.faces.iter().flatten().copied().collect();
         out.array("f", &[self.faces.len() as u64, 3], f.iter().copied())?;
-        out.array("shapedirs", &[nv, 3, self.num_betas as u64], self.shapedirs.iter().copied())?;
+        let columns = (self.num_betas + self.num_expression) as u64;
+        out.array("shapedirs", &[nv, 3, columns], self.shape_and_expression_columns())?;
         match &self.posedirs {
             Some(p) => out.array("posedirs", &[nv, 3, POSE_FEATURES as u64], p.iter().copied())?,
             None => {
@@ -356,9 +369,23 @@ impl BodyModel {
     pub fn num_vertices(&self) -> usize {
         self.v_template.len()
     }
-    /// Number of shape coefficients (betas) available.
+    /// Number of shape coefficients (betas) available; expression columns are not counted.
     pub fn num_betas(&self) -> usize {
         self.num_betas
+    }
+    /// Number of expression coefficients the file carried after its shape columns.
+    pub fn num_expression(&self) -> usize {
+        self.num_expression
+    }
+
+    /// `shapedirs` as the npz stores it: per vertex and axis, the shape columns, then the
+    /// expression columns.
+    fn shape_and_expression_columns(&self) -> impl Iterator<Item = f32> + '_ {
+        let (nb, ne) = (self.num_betas, self.num_expression);
+        (0..self.v_template.len() * 3).flat_map(move |row| {
+            let shape = self.shapedirs[row * nb..(row + 1) * nb].iter();
+            shape.chain(self.exprdirs[row * ne..(row + 1) * ne].iter()).copied()
+        })
     }
     /// Parent of each joint (`None` for the pelvis).
     pub fn parents(&self) -> &[Option<usize>; NUM_JOINTS] {
@@ -459,6 +486,7 @@ impl BodyModel {
             faces: self.faces.len(),
             joints: NUM_JOINTS,
             betas: self.num_betas,
+            expression: self.num_expression,
             has_pose_correctives: self.posedirs.is_some(),
             has_hand_pca: self.hands.is_some(),
             has_mirror_correspondence: self.mirror_perm.is_some(),
@@ -521,7 +549,8 @@ fn read_raw<R: std::io::Read + std::io::Seek>(npz: &mut NpzIn<R>) -> Result<RawM
         &format!("({nv}, 3, B)"),
     )?;
     check_finite(&file, "shapedirs", sd.data.iter().map(|&x| f64::from(x)))?;
-    let num_betas = sd.shape[2] as usize;
+    let (num_betas, num_expression) = shape_expression_split(nv, sd.shape[2] as usize);
+    let (shapedirs, exprdirs) = split_columns(&sd.data, num_betas, num_expression);
 
     let pd = npz.require_f32("posedirs", "(V, 3, 486)")?;
     let pd_words = format!("({nv}, 3, 486)");
@@ -585,13 +614,45 @@ fn read_raw<R: std::io::Read + std::io::Seek>(npz: &mut NpzIn<R>) -> Result<RawM
         v_template,
         faces,
         num_betas,
-        shapedirs: sd.data,
+        shapedirs,
+        num_expression,
+        exprdirs,
         posedirs: Some(posedirs),
         j_regressor: jr.data,
         parents,
         weights,
         hands,
     })
+}
+
+/// Vertex count of the official SMPL-X topology.
+const SMPLX_VERTICES: usize = 10_475;
+
+/// How a file's `shapedirs` columns divide into shape and expression, as the SMPL-X release
+/// lays them out: 2020 files (400 or more columns) hold 300 shape then expression columns;
+/// older files of the SMPL-X topology hold 10 shape then expression columns. Any other file
+/// (the built-in body, another topology) is all shape.
+pub(crate) fn shape_expression_split(vertices: usize, columns: usize) -> (usize, usize) {
+    if columns >= 400 {
+        (300, columns - 300)
+    } else if vertices == SMPLX_VERTICES && columns > 10 {
+        (10, columns - 10)
+    } else {
+        (columns, 0)
+    }
+}
+
+/// Splits `[v][c][b]` columns into the first `nb` (shape) and the next `ne` (expression).
+fn split_columns(data: &[f32], nb: usize, ne: usize) -> (Vec<f32>, Vec<f32>) {
+    let width = nb + ne;
+    let rows = data.len().checked_div(width).unwrap_or(0);
+    let mut shape = Vec::with_capacity(rows * nb);
+    let mut expr = Vec::with_capacity(rows * ne);
+    for row in data.chunks_exact(width.max(1)) {
+        shape.extend_from_slice(&row[..nb]);
+        expr.extend_from_slice(&row[nb..]);
+    }
+    (shape, expr)
 }
 
 fn read_hands<R: std::io::Read + std::io::Seek>(
@@ -612,4 +673,24 @@ fn read_hands<R: std::io::Read + std::io::Seek>(
     let l = side("hands_componentsl", "hands_meanl")?;
     let r = side("hands_componentsr", "hands_meanr")?;
     Ok(Some((l, r)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{shape_expression_split, split_columns};
+
+    /// The SMPL-X release's layouts: 2020 (300 + 100), v1.0 of the SMPL-X topology (10 + 10),
+    /// and everything else all shape.
+    #[test]
+    fn shapedirs_columns_split_as_the_smplx_release_lays_them_out() {
+        assert_eq!(shape_expression_split(10_475, 400), (300, 100));
+        assert_eq!(shape_expression_split(10_475, 20), (10, 10));
+        assert_eq!(shape_expression_split(10_475, 10), (10, 0));
+        assert_eq!(shape_expression_split(9_383, 20), (20, 0));
+        assert_eq!(shape_expression_split(6, 400), (300, 100));
+        let data: Vec<f32> = (0..12).map(|x| x as f32).collect();
+        let (s, e) = split_columns(&data, 2, 1);
+        assert_eq!(s, [0.0, 1.0, 3.0, 4.0, 6.0, 7.0, 9.0, 10.0]);
+        assert_eq!(e, [2.0, 5.0, 8.0, 11.0]);
+    }
 }

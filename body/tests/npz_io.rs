@@ -235,3 +235,79 @@ fn written_members_carry_the_zip_epoch_not_the_time_of_writing() {
         assert_eq!(date, (1980, 1, 1, 0, 0, 0), "{}", member.name());
     }
 }
+
+/// The synthetic model with `columns` shapedirs columns whose expression part (from column
+/// `shape` on) is large, so that skinning it by mistake would move the vertices.
+fn with_columns(columns: usize, shape: usize) -> (Vec<(&'static str, Arr)>, Vec<f32>) {
+    let s = synthetic();
+    let sd: Vec<f32> = (0..s.nv * 3 * columns)
+        .map(|i| {
+            let b = i % columns;
+            let base = ((i * 13 % 7) as f32 - 3.0) * 0.01;
+            if b < shape { base } else { 10.0 + base }
+        })
+        .collect();
+    (replace("shapedirs", Arr::F32(vec![s.nv as u64, 3, columns as u64], sd.clone())), sd)
+}
+
+/// Issue 18 item 8: a 2020 file's 400 columns are 300 shape and 100 expression; betas index
+/// the shape columns only, expression is neither counted nor skinned, and the file writes back
+/// with all 400 columns.
+#[test]
+fn smplx_2020_shapedirs_count_300_shape_and_100_expression_columns() {
+    let (arrays, sd) = with_columns(400, 300);
+    let m = load_with(arrays, &[]).unwrap();
+    assert_eq!((m.num_betas(), m.num_expression()), (300, 100));
+    let info = m.info();
+    assert_eq!((info.betas, info.expression), (300, 100));
+    assert_eq!(m.shapedirs().len(), m.num_vertices() * 3 * 300);
+
+    // every shape column is usable; a 301st coefficient is refused rather than skinned
+    let pose = vec![0.1; 165];
+    let betas: Vec<f64> = (0..300).map(|b| ((b % 5) as f64 - 2.0) * 0.1).collect();
+    let out = m.skin(&BodyParams { betas: &betas, pose: &pose, trans: [0.0; 3] }).unwrap();
+    let s = synthetic();
+    let f = |x: f64| f64::from(x as f32);
+    let vt: Vec<[f64; 3]> = s.v_template.chunks(3).map(|c| [f(c[0]), f(c[1]), f(c[2])]).collect();
+    let sd64: Vec<f64> = sd.iter().map(|&x| f64::from(x)).collect();
+    let pd: Vec<f64> = s.posedirs.iter().map(|&x| f(x)).collect();
+    let (_, want) = common::reference_pose(
+        &vt,
+        &sd64,
+        400,
+        Some(&pd),
+        &s.j_regressor,
+        &s.weights,
+        &betas,
+        &pose,
+        [0.0; 3],
+    );
+    for (a, b) in out.vertices.iter().zip(&want) {
+        for c in 0..3 {
+            assert!((a[c] - b[c]).abs() < 1e-5, "vertex differs: {a:?} vs {b:?}");
+        }
+    }
+    let too_many = vec![0.0; 301];
+    assert!(m.skin(&BodyParams { betas: &too_many, pose: &pose, trans: [0.0; 3] }).is_err());
+
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("back.npz");
+    m.write_npz(&path).unwrap();
+    let back = BodyModel::load(&path).unwrap();
+    assert!(back == m, "the written file does not load back as the same model");
+    assert_eq!((back.num_betas(), back.num_expression()), (300, 100));
+}
+
+/// Files of another topology (the built-in body's, or a custom model's) are all shape, and an
+/// older SMPL-X-layout file of under 400 columns is not split unless it has the SMPL-X
+/// vertex count.
+#[test]
+fn files_of_other_topologies_are_all_shape_columns() {
+    for columns in [2usize, 16, 20, 399] {
+        let (arrays, _) = with_columns(columns, columns);
+        let m = load_with(arrays, &[]).unwrap();
+        assert_eq!((m.num_betas(), m.num_expression()), (columns, 0), "{columns} columns");
+    }
+    let b = BodyModel::builtin().info();
+    assert_eq!((b.betas, b.expression), (10, 0));
+}

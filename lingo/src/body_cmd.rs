@@ -93,7 +93,7 @@ pub fn info_text(info: &BodyInfo) -> String {
          vertices:              {}\n\
          faces:                 {}\n\
          joints:                {}\n\
-         betas:                 {}\n\
+         betas:                 {} shape, {} expression (not used)\n\
          pose correctives:      {}\n\
          hand PCA:              {}\n\
          mirror correspondence: {}\n\
@@ -103,6 +103,7 @@ pub fn info_text(info: &BodyInfo) -> String {
         info.faces,
         info.joints,
         info.betas,
+        info.expression,
         yes(info.has_pose_correctives),
         yes(info.has_hand_pca),
         yes(info.has_mirror_correspondence),
