@@ -1,8 +1,9 @@
 //! The capture daemon: VICON and headset source adapters, time alignment, VR-to-VICON
 //! calibration, the crash-safe take recorder and the control server for the consoles.
 //!
-//! Hardware bridges (VICON DataStream FFI, OpenXR) come in a later issue behind cargo features;
-//! everything here runs on replayed, imported or synthetic sources behind the same traits.
+//! The hardware bridges (VICON DataStream through the SDK's C API, OpenXR through the Khronos
+//! loader) are behind the `vicon` and `openxr` cargo features; everything else runs on
+//! replayed, imported, emulated or simulated sources behind the same traits.
 
 pub mod align;
 pub mod c3d;
