@@ -19,17 +19,18 @@
 //!    are outliers and a final unweighted refinement uses the inliers only.
 //!
 //! [`Calibrator`] re-estimates continuously over a sliding window of pairs during a take;
-//! [`estimate_event`] turns each estimate into a session event (a `note` whose text is
-//! `calibration {json}`), and [`pairs_from_take`] builds pairs from a recorded take for
-//! `lingo capture calibrate`.
+//! [`estimate_event`] turns each estimate into a `calibration_estimated` session event
+//! ([`estimate_of`] also reads the `calibration {json}` notes of 1.0 takes),
+//! [`pairs_from_take`] builds pairs from a recorded take for `lingo capture calibrate`, and
+//! [`write_calibration`] stores an offline estimate in the take's manifest.
 
 use std::collections::VecDeque;
+use std::path::Path;
 
-use lingo_schemas::{Calibration, EventKind, HeadsetSample, SourceKind, ViconFrame};
+use lingo_schemas::{Calibration, EventKind, HeadsetSample, SourceKind, TakeManifest, ViconFrame};
 use nalgebra::{
     Isometry3, Matrix3, Quaternion, SMatrix, SVector, Translation3, UnitQuaternion, Vector3,
 };
-use serde::{Deserialize, Serialize};
 
 use crate::take::{TakeError, TakeReader};
 
@@ -103,49 +104,24 @@ pub enum CalibrationError {
     NoConsensus(String),
 }
 
-/// One calibration estimate with its residuals.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct CalibrationEstimate {
-    /// Stage → VICON world: rotation x y z w.
-    pub stage_to_vicon_rotation_xyzw: [f64; 4],
-    /// Stage → VICON world: translation, metres.
-    pub stage_to_vicon_translation_m: [f64; 3],
-    /// The rigid body's pose in the headset VIEW frame: rotation x y z w.
-    pub body_in_headset_rotation_xyzw: [f64; 4],
-    /// The rigid body's pose in the headset VIEW frame: translation, metres.
-    pub body_in_headset_translation_m: [f64; 3],
-    /// RMS position residual over the inliers, metres.
-    pub rms_position_m: f64,
-    /// RMS rotation residual over the inliers, degrees.
-    pub rms_angle_deg: f64,
-    /// Pairs used (inliers).
-    pub inliers: usize,
-    /// Pairs given.
-    pub pairs: usize,
-    /// Host time of the newest pair, ns.
-    pub host_ns: i64,
+/// One calibration estimate with its residuals (the data contract's type, so that a take's
+/// events and manifest carry it).
+pub use lingo_schemas::CalibrationEstimate;
+
+/// The estimate's two transforms as poses.
+pub trait EstimatePoses {
+    /// `X`, stage → VICON world.
+    fn stage_to_vicon(&self) -> Pose;
+    /// `Y`, the rigid body in the headset VIEW frame.
+    fn body_in_headset(&self) -> Pose;
 }
 
-impl CalibrationEstimate {
-    /// `X`, stage → VICON world.
-    pub fn stage_to_vicon(&self) -> Pose {
+impl EstimatePoses for CalibrationEstimate {
+    fn stage_to_vicon(&self) -> Pose {
         pose_of(self.stage_to_vicon_rotation_xyzw, self.stage_to_vicon_translation_m)
     }
-
-    /// `Y`, the rigid body in the headset VIEW frame.
-    pub fn body_in_headset(&self) -> Pose {
+    fn body_in_headset(&self) -> Pose {
         pose_of(self.body_in_headset_rotation_xyzw, self.body_in_headset_translation_m)
-    }
-
-    /// The manifest's [`Calibration`] (the world transform; scale 1).
-    pub fn to_manifest(&self, calibrated_unix_ns: i64) -> Calibration {
-        Calibration {
-            rotation_xyzw: self.stage_to_vicon_rotation_xyzw,
-            translation_m: self.stage_to_vicon_translation_m,
-            scale: 1.0,
-            rms_residual_m: self.rms_position_m,
-            calibrated_unix_ns,
-        }
     }
 }
 
@@ -160,15 +136,40 @@ fn xyzw(q: &UnitQuaternion<f64>) -> [f64; 4] {
     [q.i, q.j, q.k, q.w]
 }
 
-/// The session event recording an estimate: a `note` with text `calibration {json}`.
+/// The session event recording an estimate.
 pub fn estimate_event(estimate: &CalibrationEstimate) -> EventKind {
-    let json = serde_json::to_string(estimate).unwrap_or_else(|_| "{}".into());
-    EventKind::Note { text: format!("calibration {json}") }
+    EventKind::CalibrationEstimated(estimate.clone())
 }
 
-/// Parses the estimate back from an [`estimate_event`] text; `None` for other notes.
+/// Parses an estimate from the `calibration {json}` note that schema 1.0 takes recorded;
+/// `None` for other notes.
 pub fn parse_estimate_note(text: &str) -> Option<CalibrationEstimate> {
     serde_json::from_str(text.strip_prefix("calibration ")?).ok()
+}
+
+/// The estimate an event records: the typed event, or a 1.0 take's note.
+pub fn estimate_of(kind: &EventKind) -> Option<CalibrationEstimate> {
+    match kind {
+        EventKind::CalibrationEstimated(e) => Some(e.clone()),
+        EventKind::Note { text } => parse_estimate_note(text),
+        _ => None,
+    }
+}
+
+/// Stores `estimate` as the take's calibration in its `take.json` (atomically; everything
+/// else in the manifest is kept), for `lingo capture calibrate --write`: post-processing then
+/// uses it in place of the fixed axis turn. Returns what was written.
+pub fn write_calibration(
+    dir: &Path,
+    estimate: &CalibrationEstimate,
+    calibrated_unix_ns: i64,
+) -> Result<Calibration, TakeError> {
+    let path = dir.join(crate::take::MANIFEST_FILE);
+    let mut manifest = TakeManifest::load(&path)?;
+    let calibration = estimate.to_manifest(calibrated_unix_ns);
+    manifest.calibration = Some(calibration.clone());
+    crate::take::write_manifest_atomic(dir, &manifest)?;
+    Ok(calibration)
 }
 
 /// The per-pair residual: position (m) and rotation (rad), of `X A Y` against `B`.

@@ -736,7 +736,8 @@ impl Daemon {
         }
 
         // VR-to-VICON calibration, re-estimated continuously while a headset and markers run;
-        // each estimate is recorded in the running take as a `calibration {json}` note.
+        // each estimate becomes the daemon's calibration (status, take manifests) and is
+        // recorded in the running take as a `calibration_estimated` event.
         if headset.is_some() {
             let frames = crate::live::spawn_live_aligner(
                 lock(&session).route().hub().subscribe(),
@@ -751,7 +752,7 @@ impl Daemon {
                 vicon_to_m,
                 crate::calibrate::CalibratorConfig::default(),
                 move |est| {
-                    route.record_event("calibration", crate::calibrate::estimate_event(est));
+                    route.accept_calibration(est);
                 },
             );
             if let Err(err) = spawned {
@@ -877,6 +878,12 @@ impl Daemon {
         lock(&self.session).route().hub().subscribe()
     }
 
+    /// Every message the daemon broadcasts to the consoles from now on (status at 10 Hz,
+    /// recorded events), as a console would receive them.
+    pub fn subscribe_messages(&self) -> broadcast::Receiver<ServerMessage> {
+        self.shared.broadcast.subscribe()
+    }
+
     /// VICON frames paired with the headset pose at each frame's capture time (slerp), for
     /// live views; waits at most 25 ms for the headset sample after a frame.
     pub fn subscribe_aligned(&self) -> broadcast::Receiver<Arc<crate::live::LiveFrame>> {
@@ -898,7 +905,7 @@ impl Daemon {
                 .collect(),
             recorder,
             instruction: session.current_instruction().cloned(),
-            calibration: None,
+            calibration: session.route().calibration(),
             clients: self.shared.clients.load(Ordering::Relaxed),
             instructions_total: session.instructions_total(),
             live,

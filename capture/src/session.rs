@@ -14,8 +14,9 @@ use std::sync::{Arc, Mutex};
 use lingo_planner::Planner;
 use lingo_schemas::control::{RecorderStatus, TakeStatus};
 use lingo_schemas::{
-    ActorInfo, ClientBody, ClientMessage, ErrorCode, EventKind, Instruction, Role, SCHEMA_VERSION,
-    ServerMessage, SessionEvent, SourceInfo, SourceKind, TakeManifest,
+    ActorInfo, Calibration, CalibrationEstimate, ClientBody, ClientMessage, ErrorCode, EventKind,
+    Instruction, Role, SCHEMA_VERSION, ServerMessage, SessionEvent, SourceInfo, SourceKind,
+    TakeManifest,
 };
 use tokio::sync::broadcast;
 
@@ -29,6 +30,9 @@ use crate::source::runner::SourceOutput;
 
 /// Origin of events the daemon itself writes (instruction shown, take start/stop).
 pub const DAEMON_ORIGIN: &str = "daemon";
+
+/// Origin of the live calibration's events.
+pub const CALIBRATION_ORIGIN: &str = "calibration";
 
 /// How many upcoming instructions the `instruction` message lists.
 pub const UPCOMING_SHOWN: usize = 3;
@@ -96,6 +100,9 @@ pub struct TakeRoute {
     ids: Arc<AtomicU64>,
     clock: HostClock,
     broadcast: broadcast::Sender<ServerMessage>,
+    /// The newest accepted VR-to-VICON calibration: every take started after it carries it
+    /// in its manifest, and the status reports it.
+    calibration: Arc<Mutex<Option<Calibration>>>,
 }
 
 /// The recorder of a running take as the hub's [`RecordSink`]: frames and samples go to its
@@ -140,7 +147,25 @@ impl TakeRoute {
             ids: Arc::new(AtomicU64::new(1)),
             clock,
             broadcast,
+            calibration: Arc::new(Mutex::new(None)),
         }
+    }
+
+    /// The newest accepted calibration, if any.
+    pub fn calibration(&self) -> Option<Calibration> {
+        self.calibration.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    }
+
+    /// Accepts a new calibration estimate: it becomes the daemon's calibration (for the status
+    /// and for the manifest of the running and later takes) and is recorded in the running
+    /// take as a `calibration_estimated` event, shown to the consoles once recorded.
+    pub fn accept_calibration(&self, estimate: &CalibrationEstimate) -> Option<SessionEvent> {
+        let calibration = estimate.to_manifest(self.clock.origin_unix_ns() + self.clock.now_ns());
+        *self.calibration.lock().unwrap_or_else(|p| p.into_inner()) = Some(calibration);
+        let event = self
+            .record_event(CALIBRATION_ORIGIN, EventKind::CalibrationEstimated(estimate.clone()))?;
+        let _ = self.broadcast.send(ServerMessage::Event { event: event.clone() });
+        Some(event)
     }
 
     /// The hub the sources publish to.
@@ -306,6 +331,7 @@ impl TakeJob {
 struct StartingTake {
     cfg: SessionConfig,
     clock: HostClock,
+    calibration: Option<Calibration>,
     name: String,
     origin: String,
     on_failure: FailureNotice,
@@ -338,7 +364,7 @@ impl StartingTake {
             units: "none".into(),
             nominal_rate_hz: None,
         });
-        let manifest = new_take_manifest(
+        let mut manifest = new_take_manifest(
             &take_id,
             &cfg.scene_id,
             &cfg.actor_id,
@@ -346,6 +372,7 @@ impl StartingTake {
             sources,
             cfg.planner_seed,
         );
+        manifest.calibration = self.calibration;
         let mut recorder_cfg = cfg.recorder.clone();
         recorder_cfg.on_failure = Some(self.on_failure);
         let (recorder, handle) =
@@ -361,12 +388,20 @@ struct StoppingTake {
     take_id: String,
     dir: PathBuf,
     recorder: Recorder,
+    route: TakeRoute,
 }
 
 impl StoppingTake {
     /// The recorder's final flush, its join and the manifest with the stop time.
     fn finish(self) -> Result<FinishedTake, SessionError> {
-        self.recorder.stop(unix_now_ns()).map_err(|e| SessionError::Recorder {
+        // the newest calibration, which may have been accepted while the take ran
+        let calibration = self.route.calibration();
+        let keep = |m: &mut TakeManifest| {
+            if calibration.is_some() {
+                m.calibration = calibration;
+            }
+        };
+        self.recorder.stop_with(unix_now_ns(), keep).map_err(|e| SessionError::Recorder {
             take_id: self.take_id.clone(),
             message: e.to_string(),
         })?;
@@ -530,6 +565,7 @@ impl Session {
         Ok(StartingTake {
             cfg: self.cfg.clone(),
             clock: self.clock.clone(),
+            calibration: self.route.calibration(),
             name: name.to_string(),
             origin: origin.to_string(),
             on_failure: failure_notice(self.broadcast.clone(), self.route.clone()),
@@ -589,7 +625,12 @@ impl Session {
         let _ = self.record(stop);
         self.route.set(None);
         drop(t.handle);
-        Ok(StoppingTake { take_id: t.take_id, dir: t.dir, recorder: t.recorder })
+        Ok(StoppingTake {
+            take_id: t.take_id,
+            dir: t.dir,
+            recorder: t.recorder,
+            route: self.route.clone(),
+        })
     }
 
     fn finish_stop(

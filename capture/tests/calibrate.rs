@@ -4,10 +4,10 @@
 //! 2 mm and 0.2°. The generator here is independent of the estimator (it only composes poses).
 
 use lingo_capture::calibrate::{
-    CalibrationConfig, CalibrationError, Calibrator, CalibratorConfig, PosePair, calibrate,
-    estimate_event, parse_estimate_note,
+    CalibrationConfig, CalibrationError, Calibrator, CalibratorConfig, EstimatePoses, PosePair,
+    calibrate, estimate_event, estimate_of,
 };
-use lingo_schemas::EventKind;
+use lingo_schemas::{EventKind, SessionEvent};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 struct Rng(u64);
@@ -200,15 +200,30 @@ fn calibrator_re_estimates_over_a_take_and_events_round_trip() {
     for e in &estimates {
         let (xt, xa) = errors(&e.stage_to_vicon(), &true_x());
         assert!(xt < 0.002 && xa < 0.2, "window estimate off: {xt} m {xa}°");
-        let EventKind::Note { text } = estimate_event(e) else { panic!("a note") };
-        // JSON keeps the numbers to within an ulp (serde_json's float parsing).
-        let back = parse_estimate_note(&text).expect("parses back");
-        assert_eq!((back.inliers, back.pairs, back.host_ns), (e.inliers, e.pairs, e.host_ns));
-        let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-12);
-        assert!(close(&back.stage_to_vicon_rotation_xyzw, &e.stage_to_vicon_rotation_xyzw));
-        assert!(close(&back.stage_to_vicon_translation_m, &e.stage_to_vicon_translation_m));
-        assert!(close(&back.body_in_headset_rotation_xyzw, &e.body_in_headset_rotation_xyzw));
-        assert!(close(&back.body_in_headset_translation_m, &e.body_in_headset_translation_m));
+        // the typed event through the events table's Arrow encoding, and a schema 1.0 take's
+        // `calibration {json}` note: both give the estimate back
+        let event = SessionEvent {
+            id: 1,
+            host_ns: 0,
+            origin: "calibration".into(),
+            kind: estimate_event(e),
+        };
+        let batch = lingo_schemas::event::to_record_batch(std::slice::from_ref(&event)).unwrap();
+        let decoded = lingo_schemas::event::from_record_batch(&batch).unwrap();
+        assert_eq!(decoded[0].kind.name(), "calibration_estimated");
+        let old_note =
+            EventKind::Note { text: format!("calibration {}", serde_json::to_string(e).unwrap()) };
+        for back in [estimate_of(&decoded[0].kind), estimate_of(&old_note)] {
+            // JSON keeps the numbers to within an ulp (serde_json's float parsing).
+            let back = back.expect("parses back");
+            assert_eq!((back.inliers, back.pairs, back.host_ns), (e.inliers, e.pairs, e.host_ns));
+            let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-12);
+            assert!(close(&back.stage_to_vicon_rotation_xyzw, &e.stage_to_vicon_rotation_xyzw));
+            assert!(close(&back.stage_to_vicon_translation_m, &e.stage_to_vicon_translation_m));
+            assert!(close(&back.body_in_headset_rotation_xyzw, &e.body_in_headset_rotation_xyzw));
+            assert!(close(&back.body_in_headset_translation_m, &e.body_in_headset_translation_m));
+        }
+        assert_eq!(estimate_of(&EventKind::Note { text: "calibration".into() }), None);
     }
     assert_eq!(cal.len(), 500);
 }

@@ -5,7 +5,9 @@
 
 use std::time::Duration;
 
-use lingo_capture::calibrate::{CalibrationConfig, PairsError, calibrate, pairs_from_take};
+use lingo_capture::calibrate::{
+    CalibrationConfig, EstimatePoses, PairsError, calibrate, pairs_from_take,
+};
 use lingo_capture::clock::HostClock;
 use lingo_capture::recorder::bench::{bench_manifest, synthetic_frame};
 use lingo_capture::recorder::{Recorder, RecorderConfig};

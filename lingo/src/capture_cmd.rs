@@ -69,7 +69,10 @@ pub enum CaptureCommand {
     /// window of --window pairs, as the daemon does live, and prints each estimate with its
     /// residuals: a line per estimate, or JSON lines with --json (the last is the final one).
     ///
-    /// Example: lingo capture calibrate takes/2026-12-14-001-warmup --segment HMD
+    /// With --write the final estimate becomes the take's calibration (take.json), which
+    /// `lingo postprocess` then uses to map the markers to the stage.
+    ///
+    /// Example: lingo capture calibrate takes/2026-12-14-001-warmup --segment HMD --write
     #[command(verbatim_doc_comment)]
     Calibrate(CalibrateArgs),
     /// Import a C3D or CSM marker file into a new take, offline (no daemon, no consoles).
@@ -129,6 +132,14 @@ pub struct CalibrateArgs {
     /// Print JSON lines instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Store the final estimate as the take's calibration in its take.json, so that
+    /// `lingo postprocess` maps the markers to the stage with it instead of the fixed turn.
+    #[arg(long)]
+    pub write: bool,
+    /// With --write: also write a take that has no stop time (one that crashed; a take still
+    /// being recorded would overwrite the manifest when it stops).
+    #[arg(long, requires = "write")]
+    pub force: bool,
 }
 
 /// Flags of `lingo capture serve`; each overrides the config file.
@@ -320,7 +331,38 @@ fn calibrate(args: &CalibrateArgs) -> anyhow::Result<()> {
     if !args.json {
         println!("final:");
     }
-    show(&last)
+    show(&last)?;
+    if args.write {
+        write_calibration(args, reader.manifest(), &last)?;
+    }
+    Ok(())
+}
+
+/// `--write`: the estimate into the take's manifest, refused for a take with no stop time
+/// unless forced.
+fn write_calibration(
+    args: &CalibrateArgs,
+    manifest: &lingo_schemas::TakeManifest,
+    estimate: &lingo_capture::calibrate::CalibrationEstimate,
+) -> anyhow::Result<()> {
+    if manifest.stop_unix_ns.is_none() && !args.force {
+        anyhow::bail!(
+            "take {} has no stop time: it is still being recorded (its recorder would overwrite \
+             take.json at the stop) or it crashed; pass --force to write it anyway",
+            args.take.display()
+        );
+    }
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX));
+    let written = lingo_capture::calibrate::write_calibration(&args.take, estimate, now)
+        .with_context(|| format!("writing the calibration into {}", args.take.display()))?;
+    eprintln!(
+        "wrote the calibration (rms {:.2} mm) into {}/take.json",
+        written.rms_residual_m * 1e3,
+        args.take.display()
+    );
+    Ok(())
 }
 
 fn serve_config(args: ServeArgs) -> anyhow::Result<DaemonConfig> {

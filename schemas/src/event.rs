@@ -18,6 +18,7 @@ use crate::EVENTS_TABLE as TABLE;
 use crate::columns::{At, Reader, fixed_array, fixed_type, prim, table_schema};
 use crate::error::SchemaError;
 use crate::hand::Hand;
+use crate::manifest::CalibrationEstimate;
 use crate::validate::{finite, monotonic, require};
 
 /// One session event.
@@ -240,6 +241,9 @@ pub enum EventKind {
         /// Time from the first failure to the open that worked, ns.
         waited_ns: i64,
     },
+    /// The live VR-to-VICON calibration accepted a new estimate (schema 1.1; a 1.0 take
+    /// records estimates as `calibration {json}` notes instead).
+    CalibrationEstimated(CalibrationEstimate),
     /// A free-text note from a console.
     Note {
         /// The note.
@@ -272,6 +276,7 @@ impl EventKind {
             Self::DiskStall { .. } => "disk_stall",
             Self::RecorderFailed { .. } => "recorder_failed",
             Self::SegmentRetried { .. } => "segment_retried",
+            Self::CalibrationEstimated(_) => "calibration_estimated",
             Self::Note { .. } => "note",
             Self::Correction { .. } => "correction",
         }
@@ -281,7 +286,7 @@ impl EventKind {
 /// Every `kind` string, for error messages and documentation.
 pub const KIND_NAMES: &str = "instruction_shown|instruction_advanced|grasp|release|\
 locomotion_hint|take_start|take_stop|source_up|source_down|source_gap|late_frame|disk_stall|\
-recorder_failed|segment_retried|note|correction";
+recorder_failed|segment_retried|calibration_estimated|note|correction";
 
 /// The Arrow schema of session events.
 pub fn schema() -> SchemaRef {
@@ -427,6 +432,12 @@ impl Row {
                 duration_ns: Some(*waited_ns),
                 ..Row::default()
             },
+            EventKind::CalibrationEstimated(estimate) => {
+                // serialising plain numbers and strings cannot fail; NaN would become null,
+                // which decoding then refuses by name
+                let json = serde_json::to_string(estimate).unwrap_or_default();
+                Row { text: Some(json), ..Row::default() }
+            }
             EventKind::Note { text } => Row { text: Some(text.clone()), ..Row::default() },
             EventKind::Correction { corrects, action } => {
                 let mut row = Row {
@@ -624,6 +635,17 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<SessionEvent>, Schem
                 attempts: u(frame_count, "frame_count")?,
                 waited_ns: i(duration, "duration_ns")?,
             },
+            "calibration_estimated" => {
+                let json = s(text, "text")?;
+                let estimate = serde_json::from_str(&json).map_err(|e| {
+                    at.invalid(
+                        "text".into(),
+                        &json,
+                        &format!("a calibration estimate as JSON ({e})"),
+                    )
+                })?;
+                EventKind::CalibrationEstimated(estimate)
+            }
             "note" => EventKind::Note { text: s(text, "text")? },
             "correction" => {
                 let action = match s(correction, "correction")?.as_str() {

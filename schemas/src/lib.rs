@@ -37,8 +37,8 @@ pub use event::{CorrectionAction, EventKind, Instruction, LocomotionDirection, S
 pub use hand::Hand;
 pub use headset::{HeadsetSample, LocationFlags};
 pub use manifest::{
-    ActorInfo, Calibration, RecorderFailure, RepairCut, SegmentFile, SourceInfo, SourceKind,
-    StreamSegments, TakeManifest,
+    ActorInfo, Calibration, CalibrationEstimate, RecorderFailure, RepairCut, SegmentFile,
+    SourceInfo, SourceKind, StreamSegments, TakeManifest,
 };
 pub use record::Record;
 pub use store::{ClipRow, FrameRow, GoalKind, ObjectPose, Stage};

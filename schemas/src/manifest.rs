@@ -152,6 +152,44 @@ pub struct Calibration {
     pub calibrated_unix_ns: i64,
 }
 
+/// One VR-to-VICON calibration estimate, as the live calibration (or `lingo capture
+/// calibrate`) found it: the stage → VICON transform `X`, the rigid body in the headset frame
+/// `Y`, and the residuals over the inlier pose pairs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationEstimate {
+    /// Stage → VICON world: rotation x y z w.
+    pub stage_to_vicon_rotation_xyzw: [f64; 4],
+    /// Stage → VICON world: translation, metres.
+    pub stage_to_vicon_translation_m: [f64; 3],
+    /// The rigid body's pose in the headset VIEW frame: rotation x y z w.
+    pub body_in_headset_rotation_xyzw: [f64; 4],
+    /// The rigid body's pose in the headset VIEW frame: translation, metres.
+    pub body_in_headset_translation_m: [f64; 3],
+    /// RMS position residual over the inliers, metres.
+    pub rms_position_m: f64,
+    /// RMS rotation residual over the inliers, degrees.
+    pub rms_angle_deg: f64,
+    /// Pairs used (inliers).
+    pub inliers: usize,
+    /// Pairs given.
+    pub pairs: usize,
+    /// Host time of the newest pair, ns.
+    pub host_ns: i64,
+}
+
+impl CalibrationEstimate {
+    /// The manifest's [`Calibration`] (the world transform; scale 1).
+    pub fn to_manifest(&self, calibrated_unix_ns: i64) -> Calibration {
+        Calibration {
+            rotation_xyzw: self.stage_to_vicon_rotation_xyzw,
+            translation_m: self.stage_to_vicon_translation_m,
+            scale: 1.0,
+            rms_residual_m: self.rms_position_m,
+            calibrated_unix_ns,
+        }
+    }
+}
+
 /// The segment files of one stream, in write order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StreamSegments {

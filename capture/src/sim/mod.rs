@@ -119,6 +119,10 @@ pub struct SimConfig {
     /// 2.3 s, as an actor does for the VR-to-VICON calibration, whose estimator needs head
     /// rotations about more than one axis.
     pub look_around_deg: f64,
+    /// Tilt of the VICON world about its x axis, degrees, on top of the axis turn (0: VICON's
+    /// floor is the stage's): a lab whose VICON origin was set on a slope, or in a Y-up
+    /// convention (90°). The live calibration has to find it; the fixed turn cannot.
+    pub vicon_tilt_deg: f64,
 }
 
 /// Where `scripts/fetch-test-data` unpacks the DeepMimic clips: `LINGO_DEEPMIMIC_DIR`, else
@@ -149,6 +153,7 @@ impl Default for SimConfig {
             motion_dir: Some(lingo_body::bvh::CMU_BVH_DIR.into()),
             deepmimic_dir: default_deepmimic_dir(),
             look_around_deg: 0.0,
+            vicon_tilt_deg: 0.0,
         }
     }
 }
@@ -175,6 +180,8 @@ pub struct SimSettings {
     /// Walk with a captured cycle when its clips are installed (CMU, else DeepMimic); false:
     /// always the procedural gait, so the performance is the same on every machine.
     pub captured_gait: bool,
+    /// Tilt of the VICON world, degrees (see [`SimConfig::vicon_tilt_deg`]).
+    pub vicon_tilt_deg: f64,
 }
 
 impl Default for SimSettings {
@@ -189,13 +196,15 @@ impl Default for SimSettings {
             dropout_prob: d.dropout_prob,
             look_around_deg: d.look_around_deg,
             captured_gait: true,
+            vicon_tilt_deg: d.vicon_tilt_deg,
         }
     }
 }
 
 impl SimSettings {
     /// These settings over `base` (rates must be positive, probabilities in [0, 1], noise
-    /// non-negative, the look-around in [0°, 90°]; out-of-range values keep the base's).
+    /// non-negative, the look-around in [0°, 90°], the tilt in [-180°, 180°]; out-of-range
+    /// values keep the base's).
     /// Without `captured_gait` the base's clip directories are dropped.
     pub fn apply(&self, base: SimConfig) -> SimConfig {
         let rate = |v: f64, d: f64| if v.is_finite() && v > 0.0 { v } else { d };
@@ -215,6 +224,11 @@ impl SimSettings {
                 self.look_around_deg
             } else {
                 base.look_around_deg
+            },
+            vicon_tilt_deg: if (-180.0..=180.0).contains(&self.vicon_tilt_deg) {
+                self.vicon_tilt_deg
+            } else {
+                base.vicon_tilt_deg
             },
             motion_dir: if self.captured_gait { base.motion_dir.clone() } else { None },
             deepmimic_dir: if self.captured_gait { base.deepmimic_dir.clone() } else { None },

@@ -39,6 +39,35 @@ pub fn stage_to_vicon_rotation(q: [f64; 4]) -> [f64; 4] {
     [v.coords.x, v.coords.y, v.coords.z, v.coords.w]
 }
 
+/// The stage → VICON map of a take whose VICON world is tilted by `tilt_deg` about its x axis
+/// after the axis turn ([`SimConfig::vicon_tilt_deg`](super::SimConfig::vicon_tilt_deg)).
+#[derive(Debug, Clone, Copy)]
+struct StageToVicon {
+    tilt: UnitQuaternion<f64>,
+}
+
+impl StageToVicon {
+    fn new(tilt_deg: f64) -> StageToVicon {
+        StageToVicon {
+            tilt: UnitQuaternion::from_axis_angle(&Vector3::x_axis(), tilt_deg.to_radians()),
+        }
+    }
+
+    /// A stage point (m) in the tilted VICON world (mm).
+    fn point_mm(&self, p: [f64; 3]) -> [f64; 3] {
+        let v = self.tilt * Vector3::from(stage_to_vicon_mm(p));
+        [v.x, v.y, v.z]
+    }
+
+    /// A stage orientation of the headset rigid body in the tilted VICON world.
+    fn rotation(&self, q: [f64; 4]) -> [f64; 4] {
+        let v = stage_to_vicon_rotation(q);
+        let r = self.tilt
+            * UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(v[3], v[0], v[1], v[2]));
+        [r.coords.x, r.coords.y, r.coords.z, r.coords.w]
+    }
+}
+
 /// Marker source `sim`: the actor's markers and its headset rigid body, in VICON convention.
 pub struct SimMarkerSource {
     actor: Arc<SimActor>,
@@ -78,6 +107,7 @@ impl SimMarkerSource {
         host_receive_ns: i64,
     ) -> Result<ViconFrame, SourceError> {
         let cfg = self.actor.config().clone();
+        let to_vicon = StageToVicon::new(cfg.vicon_tilt_deg);
         let t = self.time_of(index);
         let bad = |e: super::SimError| SourceError::BadInput {
             source_name: SIM_SOURCE_NAME.into(),
@@ -93,7 +123,7 @@ impl SimMarkerSource {
             .iter()
             .zip(&self.clean)
             .map(|(name, p)| {
-                let v = stage_to_vicon_mm(*p);
+                let v = to_vicon.point_mm(*p);
                 let noisy = v.map(|c| c + cfg.noise_mm * rng.normal());
                 if rng.unit() < cfg.occlusion_prob {
                     LabeledMarker { name: name.clone(), xyz: [0.0; 3], occluded: true }
@@ -125,8 +155,8 @@ impl SimMarkerSource {
                 markers,
                 segments: vec![SegmentPose {
                     name: "headset".into(),
-                    translation: stage_to_vicon_mm(hp),
-                    rotation_xyzw: stage_to_vicon_rotation(hq),
+                    translation: to_vicon.point_mm(hp),
+                    rotation_xyzw: to_vicon.rotation(hq),
                     occluded: false,
                 }],
             }],
