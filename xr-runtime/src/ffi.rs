@@ -1,5 +1,6 @@
 //! The OpenXR entry points: loader negotiation, `xrGetInstanceProcAddr` and the functions a
-//! headless session needs. Everything else answers `XR_ERROR_FUNCTION_UNSUPPORTED`.
+//! headless or Vulkan-bound session needs (the Vulkan functions are in [`crate::vulkan`], the
+//! frame loop in [`crate::frames`]). Everything else answers `XR_ERROR_FUNCTION_UNSUPPORTED`.
 //!
 //! State lives in one process-wide table behind a mutex, keyed by handle values (counters, never
 //! pointers), so a stale or foreign handle is answered with `XR_ERROR_HANDLE_INVALID` instead
@@ -17,13 +18,15 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use openxr_sys as xr;
 use xr::Handle as _;
 
+use crate::frames::FrameClock;
 use crate::pose::Pose;
 use crate::script::{FLAGS_ALL, Script};
+use crate::vulkan::VkObjects;
 
 /// Our runtime's own version, reported by `xrGetInstanceProperties`.
 const RUNTIME_VERSION: xr::Version = xr::Version::new(0, 1, 0);
 /// The one system we offer.
-const SYSTEM_ID: u64 = 1;
+pub(crate) const SYSTEM_ID: u64 = 1;
 
 /// Set once a scripted runtime loss has happened in this process, so the instance the
 /// application creates afterwards runs to the end of the script.
@@ -32,19 +35,25 @@ static LOST_ONCE: AtomicBool = AtomicBool::new(false);
 static STATE: Mutex<Option<Runtime>> = Mutex::new(None);
 
 #[derive(Default)]
-struct Runtime {
+pub(crate) struct Runtime {
     next_handle: u64,
-    instances: HashMap<u64, Inst>,
-    sessions: HashMap<u64, Sess>,
+    pub(crate) instances: HashMap<u64, Inst>,
+    pub(crate) sessions: HashMap<u64, Sess>,
     spaces: HashMap<u64, Space>,
 }
 
-struct Inst {
+pub(crate) struct Inst {
     script: Arc<Script>,
-    epoch_mono_ns: i64,
+    pub(crate) epoch_mono_ns: i64,
     headless: bool,
     timespec: bool,
-    lost: bool,
+    /// `XR_KHR_vulkan_enable2` enabled.
+    pub(crate) vulkan2: bool,
+    /// `xrGetVulkanGraphicsRequirements2KHR` called (a bound session needs it first).
+    pub(crate) requirements_queried: bool,
+    /// The Vulkan objects made through `XR_KHR_vulkan_enable2`.
+    pub(crate) vk: Option<VkObjects>,
+    pub(crate) lost: bool,
     events: VecDeque<Event>,
 }
 
@@ -53,10 +62,13 @@ enum Event {
     LossPending { time: i64 },
 }
 
-struct Sess {
-    instance: u64,
-    state: xr::SessionState,
-    running: bool,
+pub(crate) struct Sess {
+    pub(crate) instance: u64,
+    pub(crate) state: xr::SessionState,
+    pub(crate) running: bool,
+    /// Bound to a Vulkan device (else headless): focus waits for the first ended frame.
+    pub(crate) graphics: bool,
+    pub(crate) frame: FrameClock,
 }
 
 struct Space {
@@ -79,7 +91,7 @@ fn state() -> MutexGuard<'static, Option<Runtime>> {
 }
 
 /// Runs an entry point body, turning a panic into `XR_ERROR_RUNTIME_FAILURE`.
-fn guarded(body: impl FnOnce(&mut Runtime) -> xr::Result) -> xr::Result {
+pub(crate) fn guarded(body: impl FnOnce(&mut Runtime) -> xr::Result) -> xr::Result {
     catch_unwind(AssertUnwindSafe(|| {
         let mut guard = state();
         let rt = guard.get_or_insert_with(Runtime::default);
@@ -89,7 +101,7 @@ fn guarded(body: impl FnOnce(&mut Runtime) -> xr::Result) -> xr::Result {
 }
 
 /// `CLOCK_MONOTONIC` now, ns.
-fn monotonic_ns() -> i64 {
+pub(crate) fn monotonic_ns() -> i64 {
     let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
     // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
@@ -101,7 +113,7 @@ fn timespec_ns(ts: &libc::timespec) -> i64 {
 }
 
 impl Inst {
-    fn xr_time_of_mono(&self, mono_ns: i64) -> i64 {
+    pub(crate) fn xr_time_of_mono(&self, mono_ns: i64) -> i64 {
         mono_ns - self.epoch_mono_ns + self.script.xr_time_base_ns
     }
 
@@ -253,9 +265,7 @@ unsupported! {
     EnumerateEnvironmentBlendModes => enumerate_environment_blend_modes(xr::Instance, xr::SystemId, xr::ViewConfigurationType, u32, *mut u32, *mut xr::EnvironmentBlendMode);
     GetViewConfigurationProperties => get_view_configuration_properties(xr::Instance, xr::SystemId, xr::ViewConfigurationType, *mut xr::ViewConfigurationProperties);
     EnumerateViewConfigurationViews => enumerate_view_configuration_views(xr::Instance, xr::SystemId, xr::ViewConfigurationType, u32, *mut u32, *mut xr::ViewConfigurationView);
-    BeginFrame => begin_frame(xr::Session, *const xr::FrameBeginInfo);
     LocateViews => locate_views(xr::Session, *const xr::ViewLocateInfo, *mut xr::ViewState, u32, *mut u32, *mut xr::View);
-    WaitFrame => wait_frame(xr::Session, *const xr::FrameWaitInfo, *mut xr::FrameState);
     ApplyHapticFeedback => apply_haptic_feedback(xr::Session, *const xr::HapticActionInfo, *const xr::HapticBaseHeader);
     StopHapticFeedback => stop_haptic_feedback(xr::Session, *const xr::HapticActionInfo);
     StringToPath => string_to_path(xr::Instance, *const c_char, *mut xr::Path);
@@ -274,7 +284,6 @@ unsupported! {
     GetCurrentInteractionProfile => get_current_interaction_profile(xr::Session, xr::Path, *mut xr::InteractionProfileState);
     EnumerateBoundSourcesForAction => enumerate_bound_sources_for_action(xr::Session, *const xr::BoundSourcesForActionEnumerateInfo, u32, *mut u32, *mut xr::Path);
     GetInputSourceLocalizedName => get_input_source_localized_name(xr::Session, *const xr::InputSourceLocalizedNameGetInfo, u32, *mut u32, *mut c_char);
-    EndFrame => end_frame(xr::Session, *const xr::FrameEndInfo);
     SyncActions => sync_actions(xr::Session, *const xr::ActionsSyncInfo);
 }
 
@@ -308,37 +317,7 @@ unsafe extern "system" fn get_instance_proc_addr(
             unsafe { *function = None };
             return xr::Result::ERROR_HANDLE_INVALID;
         }
-        match name {
-            b"xrDestroyInstance" => entry!(pfn::DestroyInstance, destroy_instance),
-            b"xrGetInstanceProperties" => {
-                entry!(pfn::GetInstanceProperties, get_instance_properties)
-            }
-            b"xrPollEvent" => entry!(pfn::PollEvent, poll_event),
-            b"xrResultToString" => entry!(pfn::ResultToString, result_to_string),
-            b"xrStructureTypeToString" => {
-                entry!(pfn::StructureTypeToString, structure_type_to_string)
-            }
-            b"xrGetSystem" => entry!(pfn::GetSystem, get_system),
-            b"xrGetSystemProperties" => entry!(pfn::GetSystemProperties, get_system_properties),
-            b"xrCreateSession" => entry!(pfn::CreateSession, create_session),
-            b"xrDestroySession" => entry!(pfn::DestroySession, destroy_session),
-            b"xrBeginSession" => entry!(pfn::BeginSession, begin_session),
-            b"xrEndSession" => entry!(pfn::EndSession, end_session),
-            b"xrRequestExitSession" => entry!(pfn::RequestExitSession, request_exit_session),
-            b"xrEnumerateReferenceSpaces" => {
-                entry!(pfn::EnumerateReferenceSpaces, enumerate_reference_spaces)
-            }
-            b"xrCreateReferenceSpace" => entry!(pfn::CreateReferenceSpace, create_reference_space),
-            b"xrDestroySpace" => entry!(pfn::DestroySpace, destroy_space),
-            b"xrLocateSpace" => entry!(pfn::LocateSpace, locate_space),
-            b"xrConvertTimespecTimeToTimeKHR" => {
-                entry!(pfn::ConvertTimespecTimeToTimeKHR, convert_timespec_time_to_time)
-            }
-            b"xrConvertTimeToTimespecTimeKHR" => {
-                entry!(pfn::ConvertTimeToTimespecTimeKHR, convert_time_to_timespec_time)
-            }
-            _ => unsupported_core(name),
-        }
+        instance_function(name)
     };
     if std::env::var_os("LINGO_XR_TRACE").is_some() {
         eprintln!(
@@ -352,6 +331,58 @@ unsafe extern "system" fn get_instance_proc_addr(
     if found.is_some() { xr::Result::SUCCESS } else { xr::Result::ERROR_FUNCTION_UNSUPPORTED }
 }
 
+/// An instance-level function by name (core, then extensions, then the unsupported stubs).
+fn instance_function(name: &[u8]) -> Option<xr::pfn::VoidFunction> {
+    use crate::{frames, vulkan};
+    use xr::pfn;
+    match name {
+        b"xrDestroyInstance" => entry!(pfn::DestroyInstance, destroy_instance),
+        b"xrGetInstanceProperties" => {
+            entry!(pfn::GetInstanceProperties, get_instance_properties)
+        }
+        b"xrPollEvent" => entry!(pfn::PollEvent, poll_event),
+        b"xrResultToString" => entry!(pfn::ResultToString, result_to_string),
+        b"xrStructureTypeToString" => {
+            entry!(pfn::StructureTypeToString, structure_type_to_string)
+        }
+        b"xrGetSystem" => entry!(pfn::GetSystem, get_system),
+        b"xrGetSystemProperties" => entry!(pfn::GetSystemProperties, get_system_properties),
+        b"xrCreateSession" => entry!(pfn::CreateSession, create_session),
+        b"xrDestroySession" => entry!(pfn::DestroySession, destroy_session),
+        b"xrBeginSession" => entry!(pfn::BeginSession, begin_session),
+        b"xrEndSession" => entry!(pfn::EndSession, end_session),
+        b"xrRequestExitSession" => entry!(pfn::RequestExitSession, request_exit_session),
+        b"xrEnumerateReferenceSpaces" => {
+            entry!(pfn::EnumerateReferenceSpaces, enumerate_reference_spaces)
+        }
+        b"xrCreateReferenceSpace" => entry!(pfn::CreateReferenceSpace, create_reference_space),
+        b"xrDestroySpace" => entry!(pfn::DestroySpace, destroy_space),
+        b"xrLocateSpace" => entry!(pfn::LocateSpace, locate_space),
+        b"xrConvertTimespecTimeToTimeKHR" => {
+            entry!(pfn::ConvertTimespecTimeToTimeKHR, convert_timespec_time_to_time)
+        }
+        b"xrConvertTimeToTimespecTimeKHR" => {
+            entry!(pfn::ConvertTimeToTimespecTimeKHR, convert_time_to_timespec_time)
+        }
+        b"xrWaitFrame" => entry!(pfn::WaitFrame, frames::wait_frame),
+        b"xrBeginFrame" => entry!(pfn::BeginFrame, frames::begin_frame),
+        b"xrEndFrame" => entry!(pfn::EndFrame, frames::end_frame),
+        b"xrGetVulkanGraphicsRequirements2KHR" => {
+            entry!(pfn::GetVulkanGraphicsRequirements2KHR, vulkan::get_graphics_requirements2)
+        }
+        b"xrCreateVulkanInstanceKHR" => {
+            entry!(pfn::CreateVulkanInstanceKHR, vulkan::create_vulkan_instance)
+        }
+        b"xrGetVulkanGraphicsDevice2KHR" => {
+            entry!(pfn::GetVulkanGraphicsDevice2KHR, vulkan::get_graphics_device2)
+        }
+        b"xrCreateVulkanDeviceKHR" => {
+            entry!(pfn::CreateVulkanDeviceKHR, vulkan::create_vulkan_device)
+        }
+        _ => unsupported_core(name),
+    }
+}
+
 /// The extensions we offer, as (name with NUL, spec version).
 fn offered_extensions() -> Vec<(&'static [u8], u32)> {
     let mut exts = vec![(
@@ -360,6 +391,9 @@ fn offered_extensions() -> Vec<(&'static [u8], u32)> {
     )];
     if headless_offered() {
         exts.push((xr::MND_HEADLESS_EXTENSION_NAME, xr::MND_headless_SPEC_VERSION));
+    }
+    if crate::vulkan::offered() {
+        exts.push((xr::KHR_VULKAN_ENABLE2_EXTENSION_NAME, xr::KHR_vulkan_enable2_SPEC_VERSION));
     }
     exts
 }
@@ -414,7 +448,7 @@ unsafe extern "system" fn create_instance(
         return xr::Result::ERROR_API_VERSION_UNSUPPORTED;
     }
     let offered = offered_extensions();
-    let (mut headless, mut timespec) = (false, false);
+    let (mut headless, mut timespec, mut vulkan2) = (false, false, false);
     for i in 0..info.enabled_extension_count as usize {
         if info.enabled_extension_names.is_null() {
             return xr::Result::ERROR_VALIDATION_FAILURE;
@@ -427,6 +461,7 @@ unsafe extern "system" fn create_instance(
         }
         headless |= name == xr::MND_HEADLESS_EXTENSION_NAME;
         timespec |= name == xr::KHR_CONVERT_TIMESPEC_TIME_EXTENSION_NAME;
+        vulkan2 |= name == xr::KHR_VULKAN_ENABLE2_EXTENSION_NAME;
     }
     let script = match load_script() {
         Ok(s) => Arc::new(s),
@@ -444,6 +479,9 @@ unsafe extern "system" fn create_instance(
                 epoch_mono_ns: monotonic_ns(),
                 headless,
                 timespec,
+                vulkan2,
+                requirements_queried: false,
+                vk: None,
                 lost: false,
                 events: VecDeque::new(),
             },
@@ -660,17 +698,28 @@ unsafe extern "system" fn create_session(
         if info.system_id.into_raw() != SYSTEM_ID {
             return xr::Result::ERROR_SYSTEM_INVALID;
         }
-        if !inst.headless {
+        // SAFETY: the application's create info chain, valid for the call.
+        let graphics = match unsafe { crate::vulkan::check_binding(inst, info.next.cast()) } {
+            Ok(g) => g,
+            Err(e) => return e,
+        };
+        if !graphics && !inst.headless {
             eprintln!(
-                "lingo-xr-runtime: sessions need XR_MND_headless here (no graphics API is implemented)"
+                "lingo-xr-runtime: a session needs XR_MND_headless or an XrGraphicsBindingVulkanKHR"
             );
             return xr::Result::ERROR_GRAPHICS_DEVICE_INVALID;
         }
         let time = inst.xr_now();
         inst.events.push_back(Event::State { session: h, state: xr::SessionState::IDLE, time });
         inst.events.push_back(Event::State { session: h, state: xr::SessionState::READY, time });
-        rt.sessions
-            .insert(h, Sess { instance: ih, state: xr::SessionState::READY, running: false });
+        let sess = Sess {
+            instance: ih,
+            state: xr::SessionState::READY,
+            running: false,
+            graphics,
+            frame: FrameClock::default(),
+        };
+        rt.sessions.insert(h, sess);
         // SAFETY: checked non-null above.
         unsafe { *session_out = xr::Session::from_raw(h) };
         xr::Result::SUCCESS
@@ -689,7 +738,11 @@ unsafe extern "system" fn destroy_session(session: xr::Session) -> xr::Result {
 }
 
 /// Moves a session through `states`, queueing one state event each.
-fn transition(rt: &mut Runtime, session: u64, states: &[xr::SessionState]) -> xr::Result {
+pub(crate) fn transition(
+    rt: &mut Runtime,
+    session: u64,
+    states: &[xr::SessionState],
+) -> xr::Result {
     let Some(sess) = rt.sessions.get_mut(&session) else {
         return xr::Result::ERROR_HANDLE_INVALID;
     };
@@ -705,7 +758,7 @@ fn transition(rt: &mut Runtime, session: u64, states: &[xr::SessionState]) -> xr
 }
 
 /// The session and whether its instance is lost, or the error to return.
-fn session_of(rt: &mut Runtime, session: u64) -> Result<&mut Sess, xr::Result> {
+pub(crate) fn session_of(rt: &mut Runtime, session: u64) -> Result<&mut Sess, xr::Result> {
     let lost = match rt.sessions.get(&session) {
         None => return Err(xr::Result::ERROR_HANDLE_INVALID),
         Some(s) => match rt.instances.get_mut(&s.instance) {
@@ -742,6 +795,10 @@ unsafe extern "system" fn begin_session(
             return xr::Result::ERROR_SESSION_NOT_READY;
         }
         sess.running = true;
+        if sess.graphics {
+            // Focus comes with the first ended frame (see `frames`).
+            return xr::Result::SUCCESS;
+        }
         use xr::SessionState as S;
         transition(rt, h, &[S::SYNCHRONIZED, S::VISIBLE, S::FOCUSED])
     })

@@ -5,8 +5,11 @@
 //!
 //! It implements what `XR_MND_headless`, the STAGE/LOCAL/VIEW reference spaces,
 //! `xrLocateSpace`, `XR_KHR_convert_timespec_time`, the instance/system/session lifecycle and
-//! `xrPollEvent` need; every other function is `XR_ERROR_FUNCTION_UNSUPPORTED`. Set
-//! `LINGO_XR_NO_HEADLESS=1` to hide `XR_MND_headless` (to exercise an application's fallback).
+//! `xrPollEvent` need, and a Vulkan-bound session (`XR_KHR_vulkan_enable2`, see [`vulkan`])
+//! with its frame loop ([`frames`]); every other function is `XR_ERROR_FUNCTION_UNSUPPORTED`.
+//! Set `LINGO_XR_NO_HEADLESS=1` to hide `XR_MND_headless` (so an application must take the
+//! Vulkan path), `LINGO_XR_NO_VULKAN=1` to hide `XR_KHR_vulkan_enable2`, and
+//! `LINGO_XR_DISPLAY_HZ` for the display rate of the frame loop (90 by default).
 //! `LINGO_XR_TRACE=1` prints every `xrGetInstanceProcAddr` lookup and its answer to stderr.
 //!
 //! Build: `cargo build --release -p lingo-xr-runtime` gives
@@ -14,8 +17,10 @@
 //! names it, and `xr-runtime/lingo_xr_runtime.json` is one for the default target directory.
 
 pub mod ffi;
+pub mod frames;
 pub mod pose;
 pub mod script;
+pub mod vulkan;
 
 use std::path::Path;
 

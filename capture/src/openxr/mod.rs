@@ -1,25 +1,34 @@
-//! The OpenXR headset source (feature `openxr`): the VIEW pose located in STAGE space at the
-//! runtime's current time, at a fixed rate (90 Hz by default), through the Khronos loader
-//! loaded at run time (`libopenxr_loader.so.1`, Debian `libopenxr-loader1`).
+//! The OpenXR headset source (feature `openxr`): the VIEW pose located in STAGE space, through
+//! the Khronos loader loaded at run time (`libopenxr_loader.so.1`, Debian `libopenxr-loader1`).
+//! It takes one of two paths, and reports which (with the runtime and its extensions) on
+//! stderr and as events:
 //!
-//! - The instance enables `XR_MND_headless` (no graphics, no frame loop) and
-//!   `XR_KHR_convert_timespec_time`. A runtime without headless cannot give us a session
-//!   (a graphics binding would be needed, which the capture daemon does not create), so
-//!   connecting then fails with an error that says so and names runtimes that offer it.
-//! - Each tick reads `CLOCK_MONOTONIC`, converts it to `XrTime`
-//!   (`xrConvertTimespecTimeToTimeKHR`, not `xrWaitFrame`, which misbehaves headless) and
-//!   locates VIEW in STAGE (LOCAL is created too and its origin in STAGE is reported once).
-//!   The sample's capture time is that `XrTime` converted back to the monotonic clock and
-//!   shifted onto the daemon's [`HostClock`].
-//! - Tracking-flag changes and session states become events (`note`s naming the source).
-//!   `XrEventDataInstanceLossPending`, `XR_ERROR_INSTANCE_LOST` or a session that the runtime
-//!   stops give a [`SourceError::Disconnected`], so the runner records a source-down event and
-//!   reconnects with backoff.
+//! - **Headless** (`XR_MND_headless`, Monado and our test runtime): no graphics, no frame
+//!   loop. Each tick of the configured rate (90 Hz by default) reads `CLOCK_MONOTONIC`,
+//!   converts it to `XrTime` (`xrConvertTimespecTimeToTimeKHR`, not `xrWaitFrame`, which
+//!   misbehaves headless) and locates VIEW at that time.
+//! - **Vulkan** (`XR_KHR_vulkan_enable2`, every other runtime): a Vulkan instance and device
+//!   made through the runtime ([`vulkan`]), no window; the session is bound to them and a frame
+//!   loop on its own thread ([`frame_loop`]) waits, begins and ends frames with no layers, so
+//!   the runtime keeps the session running and focused. VIEW is located at each frame's
+//!   predicted display time, so samples come at the runtime's display rate.
 //!
-//! This is an FFI module: the time conversions are raw extension function pointers.
+//! Either way the sample's capture time is its `XrTime` converted to the monotonic clock
+//! (`XR_KHR_convert_timespec_time`) and shifted onto the daemon's [`HostClock`]. Tracking-flag
+//! changes and every session state become events (`note`s naming the source).
+//! `XrEventDataInstanceLossPending`, `XR_ERROR_INSTANCE_LOST` or a session that the runtime
+//! stops give a [`SourceError::Disconnected`], so the runner records a source-down event and
+//! reconnects with backoff. `LINGO_OPENXR_PATH=headless|vulkan` forces a path (the default
+//! prefers headless).
 
 #![allow(unsafe_code)]
 
+mod frame_loop;
+mod instance;
+mod timespec;
+mod vulkan;
+
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use lingo_schemas::{EventKind, HeadsetSample, LocationFlags, SourceInfo, SourceKind};
@@ -27,21 +36,53 @@ use openxr as xr;
 
 use crate::clock::HostClock;
 use crate::source::{HeadsetSource, SourceError};
+use frame_loop::{Frame, FrameLoop, Spaces};
+use timespec::{Timespec, monotonic_timespec, timespec_ns};
 
 /// The loader's file name (the Debian package `libopenxr-loader1` installs it).
 pub const LOADER_LIB: &str = "libopenxr_loader.so.1";
+
+const HEADLESS: &str = "XR_MND_headless";
+const VULKAN2: &str = "XR_KHR_vulkan_enable2";
+const TIMESPEC: &str = "XR_KHR_convert_timespec_time";
+
+/// Which kind of session the source asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum XrPath {
+    /// Headless when the runtime offers it, otherwise Vulkan.
+    Auto,
+    /// `XR_MND_headless` only.
+    Headless,
+    /// A Vulkan-bound session even where headless is offered (to test that path on Monado).
+    Vulkan,
+}
+
+impl XrPath {
+    /// The path `LINGO_OPENXR_PATH` names (`headless`, `vulkan`; anything else is `Auto`).
+    pub fn from_env() -> XrPath {
+        match std::env::var("LINGO_OPENXR_PATH").as_deref() {
+            Ok("headless") => XrPath::Headless,
+            Ok("vulkan") => XrPath::Vulkan,
+            _ => XrPath::Auto,
+        }
+    }
+}
 
 /// How the OpenXR source runs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OpenXrConfig {
     /// Source name in the manifest and events.
     pub name: String,
-    /// Sampling rate, Hz (90 by default).
+    /// Sampling rate of the headless path, Hz (90 by default); the Vulkan path samples once
+    /// per frame, at the runtime's rate.
     pub rate_hz: f64,
     /// The loader library to open; `None` opens [`LOADER_LIB`] from the library path.
     pub loader_path: Option<std::path::PathBuf>,
-    /// How long `connect` waits for the session to become READY.
+    /// How long `connect` waits for the session to become READY, and the Vulkan path for a
+    /// frame before it calls the runtime gone.
     pub ready_timeout: Duration,
+    /// Which session to ask for (default: [`XrPath::from_env`]).
+    pub path: XrPath,
 }
 
 impl Default for OpenXrConfig {
@@ -51,6 +92,7 @@ impl Default for OpenXrConfig {
             rate_hz: 90.0,
             loader_path: None,
             ready_timeout: Duration::from_secs(5),
+            path: XrPath::from_env(),
         }
     }
 }
@@ -63,14 +105,25 @@ xr-runtime/lingo_xr_runtime.json), or install and start one (e.g. Monado: \
 `XRT_COMPOSITOR_NULL=1 monado-service`) so that ~/.config/openxr/1/active_runtime.json or \
 /etc/xdg/openxr/1/active_runtime.json names it";
 
-/// The live objects of one connection, dropped spaces first, instance and loader last.
+/// How a connection's frames are driven.
+enum Frames {
+    /// Headless: frames are never waited; the objects are only kept with the session.
+    Headless(#[allow(dead_code)] (xr::FrameWaiter, xr::FrameStream<xr::Headless>)),
+    /// Vulkan before `xrBeginSession`: the objects the loop will take.
+    Ready(Box<(xr::FrameWaiter, xr::FrameStream<xr::Vulkan>)>),
+    /// Vulkan, session running: the loop's thread.
+    Running(FrameLoop),
+    /// Vulkan after the loop stopped.
+    Stopped,
+}
+
+/// The live objects of one connection, dropped frame loop first, instance last (the session
+/// drops the Vulkan device after itself, as its drop guard).
 struct Connection {
-    view: xr::Space,
-    stage: xr::Space,
-    _local: xr::Space,
-    session: xr::Session<xr::Headless>,
-    _frames: (xr::FrameWaiter, xr::FrameStream<xr::Headless>),
-    timespec: xr::raw::ConvertTimespecTimeKHR,
+    frames: Frames,
+    spaces: Arc<Spaces>,
+    session: xr::Session<xr::AnyGraphics>,
+    times: Timespec,
     instance: xr::Instance,
     running: bool,
 }
@@ -85,6 +138,10 @@ pub struct OpenXrHeadset {
     next_tick: Option<Instant>,
     /// `CLOCK_MONOTONIC` ns minus host-clock ns, measured at connect.
     mono_minus_host_ns: i64,
+    /// The last report printed, so a reconnect to the same runtime does not repeat it.
+    printed: Option<Vec<String>>,
+    /// Frames the Vulkan loop dropped that have been reported.
+    dropped_reported: u64,
 }
 
 impl std::fmt::Debug for OpenXrHeadset {
@@ -94,18 +151,6 @@ impl std::fmt::Debug for OpenXrHeadset {
             .field("connected", &self.conn.is_some())
             .finish()
     }
-}
-
-/// `CLOCK_MONOTONIC` now.
-fn monotonic_timespec() -> libc::timespec {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts
-}
-
-fn timespec_ns(ts: &libc::timespec) -> i64 {
-    ts.tv_sec.saturating_mul(1_000_000_000).saturating_add(ts.tv_nsec)
 }
 
 /// Names the set and cleared bits of a location-flags change, for events.
@@ -132,67 +177,26 @@ fn is_lost(r: xr::sys::Result) -> bool {
     )
 }
 
-/// Creates the instance (OpenXR 1.0, headless + timespec extensions) and loads its function
-/// tables. Unlike `Entry::create_instance`, a failure after the runtime created the instance
-/// destroys it again: the loader allows one instance per process, so a leaked one would make
-/// every reconnect fail with `XR_ERROR_LIMIT_REACHED`.
-fn create_instance(
-    entry: &xr::Entry,
-    exts: &xr::ExtensionSet,
-) -> Result<xr::Instance, xr::sys::Result> {
-    use xr::sys::Handle as _;
-    let names = [c"XR_MND_headless", c"XR_KHR_convert_timespec_time"];
-    let ptrs: Vec<*const std::ffi::c_char> = names.iter().map(|n| n.as_ptr()).collect();
-    let mut app = xr::sys::ApplicationInfo {
-        application_name: [0; xr::sys::MAX_APPLICATION_NAME_SIZE],
-        application_version: 1,
-        engine_name: [0; xr::sys::MAX_ENGINE_NAME_SIZE],
-        engine_version: 1,
-        api_version: xr::Version::new(1, 0, 0),
-    };
-    for (dst, src) in
-        [(&mut app.application_name[..], "lingo-capture"), (&mut app.engine_name[..], "lingo")]
-    {
-        for (d, b) in dst.iter_mut().zip(src.bytes()) {
-            *d = b as std::ffi::c_char;
-        }
-    }
-    let info = xr::sys::InstanceCreateInfo {
-        ty: xr::sys::InstanceCreateInfo::TYPE,
-        next: std::ptr::null(),
-        create_flags: xr::sys::InstanceCreateFlags::EMPTY,
-        application_info: app,
-        enabled_api_layer_count: 0,
-        enabled_api_layer_names: std::ptr::null(),
-        enabled_extension_count: ptrs.len() as u32,
-        enabled_extension_names: ptrs.as_ptr(),
-    };
-    let mut handle = xr::sys::Instance::NULL;
-    // SAFETY: `info` and the strings it points at live across the call; `handle` is writable.
-    let r = unsafe { (entry.fp().create_instance)(&info, &mut handle) };
-    if r.into_raw() < 0 {
-        return Err(r);
-    }
-    // SAFETY: `handle` is the valid instance just created with exactly `exts` enabled.
-    let loaded = unsafe {
-        xr::InstanceExtensions::load(entry, handle, exts)
-            .and_then(|e| xr::Instance::from_raw(entry.clone(), handle, e))
-    };
-    loaded.inspect_err(|_| {
-        let mut f: Option<xr::sys::pfn::VoidFunction> = None;
-        // SAFETY: the loader's xrGetInstanceProcAddr with a valid handle and a C string name.
-        let got = unsafe {
-            (entry.fp().get_instance_proc_addr)(handle, c"xrDestroyInstance".as_ptr(), &mut f)
-        };
-        if let (true, Some(f)) = (got.into_raw() >= 0, f) {
-            // SAFETY: the pointer was returned for xrDestroyInstance, so it has that signature;
-            // `handle` is valid and no object owns it (the wrapper was never built).
-            unsafe {
-                let destroy: xr::sys::pfn::DestroyInstance = std::mem::transmute(f);
-                destroy(handle);
-            }
-        }
-    })
+/// The lines the source prints when it connects: the runtime, its extensions, the path.
+pub fn report_lines(
+    runtime: &str,
+    version: &str,
+    extensions: &[(String, u32)],
+    path: &str,
+) -> Vec<String> {
+    let exts: Vec<String> = extensions.iter().map(|(n, v)| format!("{n} v{v}")).collect();
+    vec![
+        format!("openxr runtime: {runtime} {version}"),
+        format!("openxr extensions: {}", exts.join(", ")),
+        format!("openxr path: {path}"),
+    ]
+}
+
+/// What `open` settled on before it creates the session.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Chosen {
+    Headless,
+    Vulkan,
 }
 
 impl OpenXrHeadset {
@@ -206,6 +210,8 @@ impl OpenXrHeadset {
             last_flags: None,
             next_tick: None,
             mono_minus_host_ns: 0,
+            printed: None,
+            dropped_reported: 0,
         }
     }
 
@@ -240,9 +246,9 @@ impl OpenXrHeadset {
         Ok(entry)
     }
 
-    fn open(&mut self) -> Result<Connection, SourceError> {
-        let entry = self.entry()?;
-        let available = entry.enumerate_extensions().map_err(|e| {
+    /// The runtime's extensions, with the no-runtime error made helpful.
+    fn runtime_extensions(&self, entry: &xr::Entry) -> Result<Vec<(String, u32)>, SourceError> {
+        instance::extension_properties(entry).map_err(|e| {
             if e == xr::sys::Result::ERROR_RUNTIME_UNAVAILABLE
                 || e == xr::sys::Result::ERROR_RUNTIME_FAILURE
             {
@@ -250,45 +256,95 @@ impl OpenXrHeadset {
             } else {
                 self.down(format!("xrEnumerateInstanceExtensionProperties: {e}"))
             }
-        })?;
-        if !available.mnd_headless {
-            return Err(self.bad(
-                "the OpenXR runtime does not offer XR_MND_headless, so no session is possible \
-                 without a graphics binding, and the capture daemon renders nothing. Use a \
-                 runtime with headless support (Monado, or lingo-xr-runtime for tests), or \
-                 record the headset with `--headset sim|replay:TAKE` instead",
-            ));
+        })
+    }
+
+    /// The path to take given what the runtime offers and what the config asks for.
+    fn choose(&self, offered: &[(String, u32)]) -> Result<Chosen, SourceError> {
+        let has = |name: &str| offered.iter().any(|(n, _)| n == name);
+        if !has(TIMESPEC) {
+            return Err(self.bad(format!(
+                "the OpenXR runtime does not offer {TIMESPEC}, which the source needs to put \
+                 the runtime's times on the host clock"
+            )));
         }
-        if !available.khr_convert_timespec_time {
-            return Err(self.bad(
-                "the OpenXR runtime does not offer XR_KHR_convert_timespec_time, which the \
-                 source needs to locate the head at the runtime's current time (xrWaitFrame is \
-                 not usable in a headless session)",
-            ));
+        let (headless, vulkan) = (has(HEADLESS), has(VULKAN2));
+        match self.cfg.path {
+            XrPath::Auto | XrPath::Headless if headless => Ok(Chosen::Headless),
+            XrPath::Auto | XrPath::Vulkan if vulkan => Ok(Chosen::Vulkan),
+            XrPath::Headless => Err(self.bad(format!(
+                "LINGO_OPENXR_PATH=headless, but the OpenXR runtime does not offer {HEADLESS}"
+            ))),
+            XrPath::Vulkan => Err(self.bad(format!(
+                "LINGO_OPENXR_PATH=vulkan, but the OpenXR runtime does not offer {VULKAN2}"
+            ))),
+            XrPath::Auto => Err(self.bad(format!(
+                "the OpenXR runtime offers neither {HEADLESS} nor {VULKAN2}, so the source can \
+                 make no session (a headless one, or one bound to a Vulkan device it creates \
+                 without a window). Use a runtime with either, or record the headset with \
+                 `--headset sim|replay:TAKE` instead"
+            ))),
         }
+    }
+
+    fn create(&self, entry: &xr::Entry, chosen: Chosen) -> Result<xr::Instance, SourceError> {
         let mut exts = xr::ExtensionSet::default();
-        exts.mnd_headless = true;
         exts.khr_convert_timespec_time = true;
-        let instance = create_instance(&entry, &exts).map_err(|e| match e {
+        let names = match chosen {
+            Chosen::Headless => {
+                exts.mnd_headless = true;
+                [c"XR_MND_headless", c"XR_KHR_convert_timespec_time"]
+            }
+            Chosen::Vulkan => {
+                exts.khr_vulkan_enable2 = true;
+                [c"XR_KHR_vulkan_enable2", c"XR_KHR_convert_timespec_time"]
+            }
+        };
+        instance::create_instance(entry, &names, &exts).map_err(|e| match e {
             xr::sys::Result::ERROR_RUNTIME_UNAVAILABLE | xr::sys::Result::ERROR_RUNTIME_FAILURE => {
                 self.down(format!("xrCreateInstance: {e}: {NO_RUNTIME_HELP}"))
             }
             other => self.down(format!("xrCreateInstance: {other}")),
-        })?;
-        let timespec = instance.exts().khr_convert_timespec_time.ok_or_else(|| {
-            self.bad("the runtime listed XR_KHR_convert_timespec_time but gave no functions")
-        })?;
-        if let Ok(props) = instance.properties() {
-            self.note(format!("openxr runtime '{}' {}", props.runtime_name, props.runtime_version));
-        }
-        let system = instance
-            .system(xr::FormFactor::HEAD_MOUNTED_DISPLAY)
-            .map_err(|e| self.down(format!("xrGetSystem(head-mounted display): {e}")))?;
+        })
+    }
+
+    /// A headless session.
+    fn headless_session(
+        &self,
+        instance: &xr::Instance,
+        system: xr::SystemId,
+    ) -> Result<(xr::Session<xr::AnyGraphics>, Frames), SourceError> {
         // SAFETY: a headless session takes no graphics objects; `system` came from `instance`.
-        let (session, waiter, stream) = unsafe {
+        let made = unsafe {
             instance.create_session::<xr::Headless>(system, &xr::headless::SessionCreateInfo {})
-        }
-        .map_err(|e| self.down(format!("xrCreateSession (headless): {e}")))?;
+        };
+        let (session, waiter, stream) =
+            made.map_err(|e| self.down(format!("xrCreateSession (headless): {e}")))?;
+        Ok((session.into_any_graphics(), Frames::Headless((waiter, stream))))
+    }
+
+    /// A session bound to a Vulkan device made through the runtime; also the device's name.
+    fn vulkan_session(
+        &self,
+        instance: &xr::Instance,
+        system: xr::SystemId,
+    ) -> Result<(xr::Session<xr::AnyGraphics>, Frames, String), SourceError> {
+        let device = vulkan::VulkanDevice::create(instance, system).map_err(|e| self.bad(e))?;
+        let binding = device.binding();
+        let description = device.description.clone();
+        // SAFETY: the binding names the instance, physical device and device the runtime made
+        // for `system`; the device is the session's drop guard, so it outlives the session.
+        let made = unsafe {
+            instance.create_session_with_guard::<xr::Vulkan>(system, &binding, Box::new(device))
+        };
+        let (session, waiter, stream) =
+            made.map_err(|e| self.down(format!("xrCreateSession (Vulkan binding): {e}")))?;
+        let frames = Frames::Ready(Box::new((waiter, stream)));
+        Ok((session.into_any_graphics(), frames, description))
+    }
+
+    /// The STAGE, LOCAL and VIEW reference spaces.
+    fn spaces(&self, session: &xr::Session<xr::AnyGraphics>) -> Result<Spaces, SourceError> {
         let spaces = session
             .enumerate_reference_spaces()
             .map_err(|e| self.down(format!("xrEnumerateReferenceSpaces: {e}")))?;
@@ -305,19 +361,113 @@ impl OpenXrHeadset {
                 .create_reference_space(ty, xr::Posef::IDENTITY)
                 .map_err(|e| self.down(format!("xrCreateReferenceSpace({ty:?}): {e}")))
         };
-        let stage = make(xr::ReferenceSpaceType::STAGE)?;
-        let local = make(xr::ReferenceSpaceType::LOCAL)?;
-        let view = make(xr::ReferenceSpaceType::VIEW)?;
+        Ok(Spaces {
+            stage: make(xr::ReferenceSpaceType::STAGE)?,
+            local: make(xr::ReferenceSpaceType::LOCAL)?,
+            view: make(xr::ReferenceSpaceType::VIEW)?,
+        })
+    }
+
+    fn open(&mut self) -> Result<Connection, SourceError> {
+        let entry = self.entry()?;
+        let offered = self.runtime_extensions(&entry)?;
+        let chosen = self.choose(&offered)?;
+        let instance = self.create(&entry, chosen)?;
+        let times = Timespec::of(&instance).ok_or_else(|| {
+            self.bad(format!("the runtime listed {TIMESPEC} but gave no functions"))
+        })?;
+        let (name, version) = match instance.properties() {
+            Ok(p) => (p.runtime_name, p.runtime_version.to_string()),
+            Err(e) => (format!("(xrGetInstanceProperties: {e})"), "?".into()),
+        };
+        let system = instance
+            .system(xr::FormFactor::HEAD_MOUNTED_DISPLAY)
+            .map_err(|e| self.down(format!("xrGetSystem(head-mounted display): {e}")))?;
+        let (session, frames, path) = match chosen {
+            Chosen::Headless => {
+                let (s, f) = self.headless_session(&instance, system)?;
+                (s, f, format!("headless ({HEADLESS}; no graphics, no frame loop)"))
+            }
+            Chosen::Vulkan => {
+                let (s, f, device) = self.vulkan_session(&instance, system)?;
+                let why = if offered.iter().any(|(n, _)| n == HEADLESS) {
+                    "asked for by LINGO_OPENXR_PATH=vulkan"
+                } else {
+                    "the runtime has no XR_MND_headless"
+                };
+                (s, f, format!("vulkan ({VULKAN2} on {device}, no window; {why})"))
+            }
+        };
+        let spaces = self.spaces(&session)?;
+        self.report(report_lines(&name, &version, &offered, &path));
         Ok(Connection {
-            view,
-            stage,
-            _local: local,
+            frames,
+            spaces: Arc::new(spaces),
             session,
-            _frames: (waiter, stream),
-            timespec,
+            times,
             instance,
             running: false,
         })
+    }
+
+    /// Prints the connection report on stderr (once per distinct report) and records it.
+    fn report(&mut self, lines: Vec<String>) {
+        if self.printed.as_ref() != Some(&lines) {
+            for line in &lines {
+                eprintln!("{}: {line}", self.cfg.name);
+            }
+        }
+        for line in &lines {
+            self.note(line.clone());
+        }
+        self.printed = Some(lines);
+    }
+
+    /// Ends the connection with a source-down error.
+    fn drop_conn(&mut self, reason: impl Into<String>) -> SourceError {
+        self.conn = None;
+        self.down(reason)
+    }
+
+    /// Begins a READY session and, on the Vulkan path, starts its frame loop.
+    fn begin(&mut self) -> Result<(), SourceError> {
+        let name = self.cfg.name.clone();
+        let Some(conn) = &mut self.conn else { return Ok(()) };
+        // The view configuration is ignored by headless sessions.
+        if let Err(e) = conn.session.begin(xr::ViewConfigurationType::PRIMARY_STEREO) {
+            return Err(self.drop_conn(format!("xrBeginSession: {e}")));
+        }
+        conn.running = true;
+        if let Frames::Ready(_) = conn.frames {
+            let Frames::Ready(frames) = std::mem::replace(&mut conn.frames, Frames::Stopped) else {
+                unreachable!("matched just above")
+            };
+            match FrameLoop::spawn(&name, *frames, conn.spaces.clone(), conn.times.clone()) {
+                Ok(l) => conn.frames = Frames::Running(l),
+                Err(e) => return Err(self.drop_conn(format!("cannot start the frame loop: {e}"))),
+            }
+        }
+        Ok(())
+    }
+
+    /// Handles one session state change; an error means the connection is over.
+    fn on_state(&mut self, state: xr::SessionState) -> Result<(), SourceError> {
+        self.note(format!("openxr session {state:?}"));
+        let Some(conn) = &mut self.conn else { return Ok(()) };
+        match state {
+            xr::SessionState::READY if !conn.running => self.begin(),
+            xr::SessionState::STOPPING => {
+                // The loop must be out of its frame calls before the session ends.
+                conn.frames = Frames::Stopped;
+                // Ending can only fail when the session is already gone.
+                let _ = conn.session.end();
+                Err(self.drop_conn("the runtime stopped the session"))
+            }
+            xr::SessionState::EXITING | xr::SessionState::LOSS_PENDING => {
+                Err(self.drop_conn(format!("the runtime ended the session ({state:?})")))
+            }
+            _ => Ok(()),
+        }
     }
 
     /// Handles queued runtime events; an error means the connection is over.
@@ -328,46 +478,14 @@ impl OpenXrHeadset {
             let event = match conn.instance.poll_event(&mut buf) {
                 Ok(Some(e)) => e,
                 Ok(None) => return Ok(()),
-                Err(e) => {
-                    self.conn = None;
-                    return Err(self.down(format!("xrPollEvent: {e}")));
-                }
+                Err(e) => return Err(self.drop_conn(format!("xrPollEvent: {e}"))),
             };
             match event {
-                xr::Event::SessionStateChanged(s) => {
-                    let state = s.state();
-                    self.note(format!("openxr session {state:?}"));
-                    let Some(conn) = &mut self.conn else { return Ok(()) };
-                    match state {
-                        xr::SessionState::READY if !conn.running => {
-                            // The view configuration is ignored by headless sessions.
-                            let begun =
-                                conn.session.begin(xr::ViewConfigurationType::PRIMARY_STEREO);
-                            conn.running = begun.is_ok();
-                            if let Err(e) = begun {
-                                self.conn = None;
-                                return Err(self.down(format!("xrBeginSession: {e}")));
-                            }
-                        }
-                        xr::SessionState::STOPPING => {
-                            // Ending can only fail when the session is already gone.
-                            let _ = conn.session.end();
-                            self.conn = None;
-                            return Err(self.down("the runtime stopped the session"));
-                        }
-                        xr::SessionState::EXITING | xr::SessionState::LOSS_PENDING => {
-                            self.conn = None;
-                            return Err(
-                                self.down(format!("the runtime ended the session ({state:?})"))
-                            );
-                        }
-                        _ => {}
-                    }
-                }
+                xr::Event::SessionStateChanged(s) => self.on_state(s.state())?,
                 xr::Event::InstanceLossPending(_) => {
-                    self.conn = None;
+                    self.note("openxr instance loss pending".into());
                     return Err(
-                        self.down("the OpenXR runtime is going away (instance loss pending)")
+                        self.drop_conn("the OpenXR runtime is going away (instance loss pending)")
                     );
                 }
                 _ => {}
@@ -375,32 +493,7 @@ impl OpenXrHeadset {
         }
     }
 
-    /// `CLOCK_MONOTONIC` → `XrTime` through the extension.
-    fn xr_time_of(
-        &self,
-        conn: &Connection,
-        ts: &libc::timespec,
-    ) -> Result<xr::Time, xr::sys::Result> {
-        let mut t = xr::Time::from_nanos(0);
-        // SAFETY: the function pointer belongs to `conn.instance`, which is alive; both
-        // pointers are to valid locals.
-        let r = unsafe {
-            (conn.timespec.convert_timespec_time_to_time)(conn.instance.as_raw(), ts, &mut t)
-        };
-        if r.into_raw() < 0 { Err(r) } else { Ok(t) }
-    }
-
-    /// `XrTime` → `CLOCK_MONOTONIC` ns through the extension.
-    fn mono_of(&self, conn: &Connection, t: xr::Time) -> Result<i64, xr::sys::Result> {
-        let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-        // SAFETY: as in `xr_time_of`.
-        let r = unsafe {
-            (conn.timespec.convert_time_to_timespec_time)(conn.instance.as_raw(), t, &mut ts)
-        };
-        if r.into_raw() < 0 { Err(r) } else { Ok(timespec_ns(&ts)) }
-    }
-
-    /// Waits for the next tick of the configured rate.
+    /// Waits for the next tick of the configured rate (headless path).
     fn pace(&mut self) {
         let period = Duration::from_secs_f64(1.0 / self.cfg.rate_hz.clamp(1.0, 10_000.0));
         let now = Instant::now();
@@ -413,6 +506,142 @@ impl OpenXrHeadset {
             std::thread::sleep(tick - now);
         }
         self.next_tick = Some(tick + period);
+    }
+
+    /// Records a change of the location flags as an event.
+    fn note_flags(&mut self, bits: u64) {
+        if self.last_flags == Some(bits) {
+            return;
+        }
+        let text = match self.last_flags {
+            None => format!("tracking flags {}", describe_flags(bits)),
+            Some(old) => {
+                let tracked = xr::SpaceLocationFlags::POSITION_TRACKED.into_raw()
+                    | xr::SpaceLocationFlags::ORIENTATION_TRACKED.into_raw();
+                let what = if bits & tracked != tracked && old & tracked == tracked {
+                    "tracking lost"
+                } else if bits & tracked == tracked && old & tracked != tracked {
+                    "tracking regained"
+                } else {
+                    "tracking changed"
+                };
+                format!("{what}: flags {} -> {}", describe_flags(old), describe_flags(bits))
+            }
+        };
+        self.note(text);
+        self.last_flags = Some(bits);
+    }
+
+    /// The sample of a located VIEW (capture and receive times on the host clock).
+    fn sample(
+        &mut self,
+        t: xr::Time,
+        loc: &xr::SpaceLocation,
+        capture_mono_ns: i64,
+        host_receive_ns: i64,
+    ) -> HeadsetSample {
+        let bits = loc.location_flags.into_raw();
+        self.note_flags(bits);
+        let (p, q) = (loc.pose.position, loc.pose.orientation);
+        HeadsetSample {
+            xr_time_ns: t.as_nanos(),
+            host_receive_ns,
+            est_capture_ns: capture_mono_ns - self.mono_minus_host_ns,
+            position: [p.x, p.y, p.z],
+            orientation_xyzw: [q.x, q.y, q.z, q.w],
+            flags: LocationFlags::from_bits(bits),
+            space: "view".into(),
+        }
+    }
+
+    /// Headless: VIEW located at the runtime's "now", at the configured rate.
+    fn headless_sample(&mut self, clock: &HostClock) -> Result<HeadsetSample, SourceError> {
+        self.pace();
+        self.pump_events()?;
+        let Some(conn) = &self.conn else {
+            return Err(self.down("the OpenXR connection closed"));
+        };
+        let ts = monotonic_timespec();
+        let host_receive_ns = clock.now_ns();
+        let located = conn.times.xr_time_of(&ts).and_then(|t| {
+            let loc = conn.spaces.view.locate(&conn.spaces.stage, t)?;
+            let back = conn.times.mono_of(t)?;
+            Ok((t, loc, back))
+        });
+        match located {
+            Ok((t, loc, back)) => Ok(self.sample(t, &loc, back, host_receive_ns)),
+            Err(e) if is_lost(e) => {
+                Err(self.drop_conn(format!("the OpenXR runtime was lost: {e}")))
+            }
+            Err(e) => Err(self.down(format!("xrLocateSpace(VIEW in STAGE): {e}"))),
+        }
+    }
+
+    /// Vulkan: the next frame's VIEW, located by the frame loop at its predicted display time.
+    fn frame_sample(&mut self) -> Result<HeadsetSample, SourceError> {
+        let deadline = Instant::now() + self.cfg.ready_timeout;
+        loop {
+            self.pump_events()?;
+            let Some(Connection { frames: Frames::Running(frames), .. }) = &self.conn else {
+                return Err(self.drop_conn("the OpenXR frame loop is not running"));
+            };
+            let dropped = frames.dropped();
+            match frames.recv(Duration::from_millis(50)) {
+                Ok(Frame::Located(f)) => {
+                    if dropped > self.dropped_reported {
+                        self.note(format!(
+                            "openxr: {dropped} frames dropped so far (the recorder fell behind)"
+                        ));
+                        self.dropped_reported = dropped;
+                    }
+                    let receive = f.located_mono_ns - self.mono_minus_host_ns;
+                    return Ok(self.sample(f.xr_time, &f.location, f.display_mono_ns, receive));
+                }
+                Ok(Frame::Failed { call, result }) if is_lost(result) => {
+                    return Err(
+                        self.drop_conn(format!("the OpenXR runtime was lost: {call}: {result}"))
+                    );
+                }
+                Ok(Frame::Failed { call, result }) => {
+                    return Err(self.drop_conn(format!("the frame loop stopped: {call}: {result}")));
+                }
+                Err(_) if Instant::now() < deadline => {}
+                Err(_) => {
+                    return Err(self.drop_conn(format!(
+                        "no OpenXR frame within {:?}",
+                        self.cfg.ready_timeout
+                    )));
+                }
+            }
+        }
+    }
+
+    /// Measures `CLOCK_MONOTONIC` minus the host clock: the tightest of a few paired reads.
+    fn measure_offset(&mut self, clock: &HostClock) {
+        let mut best: Option<(i64, i64)> = None;
+        for _ in 0..5 {
+            let h0 = clock.now_ns();
+            let m = timespec_ns(&monotonic_timespec());
+            let h1 = clock.now_ns();
+            if best.is_none_or(|(w, _)| h1 - h0 < w) {
+                best = Some((h1 - h0, m - (h0 + h1) / 2));
+            }
+        }
+        self.mono_minus_host_ns = best.map_or(0, |(_, off)| off);
+    }
+
+    /// Notes where LOCAL's origin lies in STAGE (once per connection).
+    fn note_local_origin(&mut self) {
+        let Some(conn) = &self.conn else { return };
+        let ts = monotonic_timespec();
+        let Ok(t) = conn.times.xr_time_of(&ts) else { return };
+        let Ok(l) = conn.spaces.local.locate(&conn.spaces.stage, t) else { return };
+        let (p, q) = (l.pose.position, l.pose.orientation);
+        self.note(format!(
+            "openxr LOCAL origin in STAGE: position [{}, {}, {}] m, orientation xyzw \
+             [{}, {}, {}, {}]",
+            p.x, p.y, p.z, q.x, q.y, q.z, q.w
+        ));
     }
 }
 
@@ -431,19 +660,10 @@ impl HeadsetSource for OpenXrHeadset {
         self.conn = None;
         self.last_flags = None;
         self.next_tick = None;
+        self.dropped_reported = 0;
         let conn = self.open()?;
         self.conn = Some(conn);
-        // The offset between CLOCK_MONOTONIC and the host clock: the tightest of a few reads.
-        let mut best: Option<(i64, i64)> = None;
-        for _ in 0..5 {
-            let h0 = clock.now_ns();
-            let m = timespec_ns(&monotonic_timespec());
-            let h1 = clock.now_ns();
-            if best.is_none_or(|(w, _)| h1 - h0 < w) {
-                best = Some((h1 - h0, m - (h0 + h1) / 2));
-            }
-        }
-        self.mono_minus_host_ns = best.map_or(0, |(_, off)| off);
+        self.measure_offset(clock);
         let deadline = Instant::now() + self.cfg.ready_timeout;
         loop {
             self.pump_events()?;
@@ -451,85 +671,25 @@ impl HeadsetSource for OpenXrHeadset {
                 break;
             }
             if Instant::now() >= deadline {
-                self.conn = None;
-                return Err(self.down(format!(
+                return Err(self.drop_conn(format!(
                     "the OpenXR session did not become READY within {:?}",
                     self.cfg.ready_timeout
                 )));
             }
             std::thread::sleep(Duration::from_millis(5));
         }
-        if let Some(conn) = &self.conn {
-            let ts = monotonic_timespec();
-            if let Ok(t) = self.xr_time_of(conn, &ts)
-                && let Ok(l) = conn._local.locate(&conn.stage, t)
-            {
-                let (p, q) = (l.pose.position, l.pose.orientation);
-                let text = format!(
-                    "openxr LOCAL origin in STAGE: position [{}, {}, {}] m, orientation xyzw \
-                     [{}, {}, {}, {}]",
-                    p.x, p.y, p.z, q.x, q.y, q.z, q.w
-                );
-                self.note(text);
-            }
-        }
+        self.note_local_origin();
         Ok(())
     }
 
     fn next_sample(&mut self, clock: &HostClock) -> Result<Option<HeadsetSample>, SourceError> {
-        if self.conn.is_none() {
-            return Err(self.down("not connected"));
-        }
-        self.pace();
-        self.pump_events()?;
-        let Some(conn) = &self.conn else {
-            return Err(self.down("the OpenXR connection closed"));
-        };
-        let ts = monotonic_timespec();
-        let host_receive_ns = clock.now_ns();
-        let located = self.xr_time_of(conn, &ts).and_then(|t| {
-            let loc = conn.view.locate(&conn.stage, t)?;
-            let back = self.mono_of(conn, t)?;
-            Ok((t, loc, back))
-        });
-        let (t, loc, back_mono) = match located {
-            Ok(v) => v,
-            Err(e) if is_lost(e) => {
-                self.conn = None;
-                return Err(self.down(format!("the OpenXR runtime was lost: {e}")));
+        match &self.conn {
+            None => Err(self.down("not connected")),
+            Some(Connection { frames: Frames::Headless(_), .. }) => {
+                self.headless_sample(clock).map(Some)
             }
-            Err(e) => return Err(self.down(format!("xrLocateSpace(VIEW in STAGE): {e}"))),
-        };
-        let bits = loc.location_flags.into_raw();
-        if self.last_flags != Some(bits) {
-            let text = match self.last_flags {
-                None => format!("tracking flags {}", describe_flags(bits)),
-                Some(old) => {
-                    let tracked = xr::SpaceLocationFlags::POSITION_TRACKED.into_raw()
-                        | xr::SpaceLocationFlags::ORIENTATION_TRACKED.into_raw();
-                    let what = if bits & tracked != tracked && old & tracked == tracked {
-                        "tracking lost"
-                    } else if bits & tracked == tracked && old & tracked != tracked {
-                        "tracking regained"
-                    } else {
-                        "tracking changed"
-                    };
-                    format!("{what}: flags {} -> {}", describe_flags(old), describe_flags(bits))
-                }
-            };
-            self.note(text);
-            self.last_flags = Some(bits);
+            Some(_) => self.frame_sample().map(Some),
         }
-        let (p, q) = (loc.pose.position, loc.pose.orientation);
-        Ok(Some(HeadsetSample {
-            xr_time_ns: t.as_nanos(),
-            host_receive_ns,
-            est_capture_ns: back_mono - self.mono_minus_host_ns,
-            position: [p.x, p.y, p.z],
-            orientation_xyzw: [q.x, q.y, q.z, q.w],
-            flags: LocationFlags::from_bits(bits),
-            space: "view".into(),
-        }))
     }
 
     fn take_events(&mut self) -> Vec<EventKind> {

@@ -77,3 +77,26 @@ pub fn remove_env(key: &str) {
     // SAFETY: as in `set_env`.
     unsafe { std::env::remove_var(key) };
 }
+
+/// Mesa's lavapipe ICD manifest (Debian `mesa-vulkan-drivers`).
+pub const LAVAPIPE_ICD: &str = "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json";
+
+/// Points the Vulkan loader at lavapipe alone, or returns `false` after the missing-data note
+/// (a failure under CI) when lavapipe or the Vulkan loader is absent.
+pub fn use_lavapipe(test: &str) -> bool {
+    let how = "apt-get install mesa-vulkan-drivers libvulkan1";
+    let loader = ["/usr/lib/x86_64-linux-gnu", "/usr/lib64", "/usr/lib"]
+        .iter()
+        .any(|d| Path::new(d).join("libvulkan.so.1").is_file());
+    if !loader {
+        lingo_testdata::missing(&format!("libvulkan.so.1 (for {test})"), how);
+        return false;
+    }
+    if lingo_testdata::existing(LAVAPIPE_ICD, how).is_none() {
+        return false;
+    }
+    // Both names: VK_DRIVER_FILES for newer loaders, VK_ICD_FILENAMES for bookworm's 1.3.239.
+    set_env("VK_DRIVER_FILES", LAVAPIPE_ICD);
+    set_env("VK_ICD_FILENAMES", LAVAPIPE_ICD);
+    true
+}
