@@ -56,13 +56,13 @@ fn monado_rate_latency_and_dropped_frames() {
         (samples[samples.len() - 1].host_receive_ns - samples[0].host_receive_ns) as f64 / 1e9;
     let rate = (samples.len() - 1) as f64 / span_s;
     // Frames dropped: steps of the XrTime more than 1.5 times the median step.
-    let mut steps: Vec<f64> =
+    let steps: Vec<f64> =
         samples.windows(2).map(|w| (w[1].xr_time_ns - w[0].xr_time_ns) as f64).collect();
     let median_step = quantile(&mut steps.clone(), 0.5);
-    let dropped: f64 = steps
+    let dropped: u64 = steps
         .iter()
         .filter(|d| **d > 1.5 * median_step)
-        .map(|d| (d / median_step).round() - 1.0)
+        .map(|d| ((d / median_step).round() - 1.0) as u64)
         .sum();
     // Latency: receipt (as Unix time) minus the send time the pose carries, modulo the wrap.
     let mut latency_ms: Vec<f64> = samples

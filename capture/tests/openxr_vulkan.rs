@@ -94,8 +94,7 @@ fn run_source() -> Vec<SourceOutput> {
     }
     stop.store(true, Ordering::Relaxed);
     handle.join().expect("source thread");
-    let items = out.lock().expect("lock").clone();
-    items
+    out.lock().expect("lock").clone()
 }
 
 fn positions(items: &[SourceOutput], pred: impl Fn(&SourceOutput) -> bool) -> Vec<usize> {

@@ -301,9 +301,14 @@ impl OpenXrHeadset {
             }
         };
         instance::create_instance(entry, &names, &exts).map_err(|e| match e {
-            xr::sys::Result::ERROR_RUNTIME_UNAVAILABLE | xr::sys::Result::ERROR_RUNTIME_FAILURE => {
+            xr::sys::Result::ERROR_RUNTIME_UNAVAILABLE => {
                 self.down(format!("xrCreateInstance: {e}: {NO_RUNTIME_HELP}"))
             }
+            // The runtime was found (it listed its extensions) but could not start.
+            xr::sys::Result::ERROR_RUNTIME_FAILURE => self.down(format!(
+                "xrCreateInstance: {e}: the runtime was found but failed; if it runs as a \
+                 service (monado-service, SteamVR, WiVRn), check that the service is running"
+            )),
             other => self.down(format!("xrCreateInstance: {other}")),
         })
     }
