@@ -114,7 +114,8 @@ fn notes(items: &[SourceOutput]) -> Vec<(usize, String)> {
 }
 
 /// Checks one connection's samples: the poses of the script at their display times, on the
-/// 72 Hz grid, at about 72 per second, with capture times just ahead of receipt.
+/// 72 Hz grid, at about 72 per second, with capture times at the display times, just ahead
+/// of receipt.
 fn check_connection(samples: &[&HeadsetSample]) {
     let period_ns = (1e9 / DISPLAY_HZ).round() as i64;
     assert!(samples.len() >= 30, "only {} samples in a connection", samples.len());
@@ -126,10 +127,20 @@ fn check_connection(samples: &[&HeadsetSample]) {
             "pose at XrTime {}",
             s.xr_time_ns
         );
-        // The display time is predicted one to a few frames after the pose was located.
-        let ahead = s.est_capture_ns - s.host_receive_ns;
-        assert!(ahead > 0 && ahead < 4 * period_ns, "capture {ahead} ns after receipt: {s:?}");
+        // The capture time is the display time on the host clock: it moves with the XrTime.
+        assert_eq!(
+            s.est_capture_ns - samples[0].est_capture_ns,
+            s.xr_time_ns - samples[0].xr_time_ns,
+            "capture time off the display time: {s:?}"
+        );
     }
+    // The display time is predicted about a frame after the pose is located (a thread that is
+    // descheduled past it can be late on a loaded machine, so the median is checked).
+    let mut ahead: Vec<i64> =
+        samples.iter().map(|s| s.est_capture_ns - s.host_receive_ns).collect();
+    ahead.sort_unstable();
+    let median = ahead[ahead.len() / 2];
+    assert!(median > 0 && median < 3 * period_ns, "capture {median} ns after receipt (median)");
     let steps: Vec<i64> = samples.windows(2).map(|w| w[1].xr_time_ns - w[0].xr_time_ns).collect();
     assert!(
         steps.iter().all(|d| *d > 0 && d % period_ns == 0),
