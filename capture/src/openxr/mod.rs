@@ -8,8 +8,8 @@
 //!   converts it to `XrTime` (`xrConvertTimespecTimeToTimeKHR`, not `xrWaitFrame`, which
 //!   misbehaves headless) and locates VIEW at that time.
 //! - **Vulkan** (`XR_KHR_vulkan_enable2`, every other runtime): a Vulkan instance and device
-//!   made through the runtime ([`vulkan`]), no window; the session is bound to them and a frame
-//!   loop on its own thread ([`frame_loop`]) waits, begins and ends frames with no layers, so
+//!   made through the runtime (`vulkan.rs`), no window; the session is bound to them and a frame
+//!   loop on its own thread (`frame_loop.rs`) waits, begins and ends frames with no layers, so
 //!   the runtime keeps the session running and focused. VIEW is located at each frame's
 //!   predicted display time, so samples come at the runtime's display rate.
 //!
@@ -20,6 +20,9 @@
 //! stops give a [`SourceError::Disconnected`], so the runner records a source-down event and
 //! reconnects with backoff. `LINGO_OPENXR_PATH=headless|vulkan` forces a path (the default
 //! prefers headless).
+//!
+//! This is an FFI module: loading the loader and creating sessions are `unsafe` calls of the
+//! `openxr` crate; the raw calls live in `instance.rs`, `timespec.rs` and `vulkan.rs`.
 
 #![allow(unsafe_code)]
 
