@@ -202,6 +202,8 @@ fn vulkan_path_on_lavapipe_reaches_focus_and_samples_each_frame() {
             && states.windows(5).filter(|w| *w == cycle).count() >= 2,
         "{states:?}"
     );
+    let period_note = "hmd: openxr display period 13.889 ms (72.0 Hz): one sample per frame";
+    assert!(notes.iter().filter(|(_, t)| t == period_note).count() >= 2, "{notes:?}");
     assert!(notes.iter().any(|(_, t)| t.contains("tracking lost")), "{notes:?}");
     assert!(notes.iter().any(|(_, t)| t.contains("tracking regained")), "{notes:?}");
 

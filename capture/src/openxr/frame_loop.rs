@@ -35,6 +35,8 @@ pub(super) struct Located {
     /// When the pose was located, `CLOCK_MONOTONIC` ns.
     pub(super) located_mono_ns: i64,
     pub(super) location: xr::SpaceLocation,
+    /// The runtime's predicted display period, ns.
+    pub(super) period_ns: i64,
 }
 
 /// What the loop hands the source.
@@ -131,7 +133,14 @@ impl Worker {
         let display = self.times.mono_of(t).map_err(|e| ("xrConvertTimeToTimespecTimeKHR", e));
         // End the frame even when locating failed, so the frame calls stay paired.
         stream.end(t, xr::EnvironmentBlendMode::OPAQUE, &[]).map_err(|e| ("xrEndFrame", e))?;
-        Ok(Located { xr_time: t, display_mono_ns: display?, located_mono_ns, location: location? })
+        let period_ns = state.predicted_display_period.as_nanos();
+        Ok(Located {
+            xr_time: t,
+            display_mono_ns: display?,
+            located_mono_ns,
+            location: location?,
+            period_ns,
+        })
     }
 
     fn send(&self, frame: Frame) {

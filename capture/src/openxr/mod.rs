@@ -596,6 +596,13 @@ impl OpenXrHeadset {
             let dropped = frames.dropped();
             match frames.recv(Duration::from_millis(50)) {
                 Ok(Frame::Located(f)) => {
+                    if self.last_flags.is_none() {
+                        self.note(format!(
+                            "openxr display period {:.3} ms ({:.1} Hz): one sample per frame",
+                            f.period_ns as f64 / 1e6,
+                            1e9 / f.period_ns.max(1) as f64
+                        ));
+                    }
                     if dropped > self.dropped_reported {
                         self.note(format!(
                             "openxr: {dropped} frames dropped so far (the recorder fell behind)"
