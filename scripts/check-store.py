@@ -33,6 +33,7 @@ FRAME_COLUMNS = {
     "mirrored": pa.bool_(),
     "marker_rms_m": pa.float32(),
     "marker_flags": pa.list_(pa.field("item", pa.uint8(), nullable=False)),
+    "marker_residual_m": pa.list_(pa.field("item", pa.float32(), nullable=False)),
 }
 CLIP_COLUMNS = {
     "clip_id": pa.string(),

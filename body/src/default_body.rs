@@ -570,15 +570,12 @@ pub fn generate_builtin_layout() -> crate::markers::MarkerLayout {
     let markers = CSM_MARKER_ORDER
         .iter()
         .filter_map(|&n| placed.iter().find(|(pn, _)| pn == n))
-        .map(|(n, i)| crate::markers::MarkerSpec {
-            name: n.clone(),
-            vertex: *i,
-            offset: BUILTIN_MARKER_OFFSET,
-        })
+        .map(|(n, i)| crate::markers::MarkerSpec::on_vertex(n.clone(), *i, BUILTIN_MARKER_OFFSET))
         .collect();
     crate::markers::MarkerLayout {
         name: "plug-in-gait-43 (ThomasFechten.csm)".into(),
         model: "builtin".into(),
+        description: String::new(),
         markers,
     }
 }

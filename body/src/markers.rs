@@ -1,5 +1,10 @@
 //! Marker layouts: each optical marker sits on a body vertex, pushed out along the vertex
 //! normal by an offset (marker radius plus base). Positions follow the posed mesh.
+//!
+//! A layout names its markers' places either as vertices of one model (`"vertex": 9989`) or
+//! as body landmarks (a joint plus a point in its rest frame, or a named landmark of
+//! `assets/landmarks.json`); [`MarkerLayout::for_model`] projects landmarks onto whatever body
+//! is fitted and refuses vertex layouts made for another model. See the crate README.
 
 use std::path::Path;
 
@@ -9,15 +14,56 @@ use crate::error::{BodyError, Result};
 use crate::mesh::{face_cross, normalize, vertex_faces};
 use crate::model::BodyModel;
 
+/// Where on the body a marker sits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Placement {
+    /// A vertex of the layout's model (`"vertex": 9989`): only valid on that model.
+    Vertex {
+        /// Vertex index.
+        vertex: u32,
+    },
+    /// A point `at` (metres) from a joint's rest position, in the joint's rest frame (the
+    /// SMPL-X rest frames are the body's axes: +X left, +Y up, +Z forward), projected onto
+    /// the surface of the body being fitted.
+    Joint {
+        /// SMPL-X joint name (`left_knee`).
+        joint: String,
+        /// Offset from the joint, metres.
+        at: [f64; 3],
+    },
+    /// A named landmark of the body crate's table (`"landmark": "left_asis"`).
+    Landmark {
+        /// Landmark name (see `assets/landmarks.json`; `right_*` mirror `left_*`).
+        landmark: String,
+    },
+}
+
 /// One marker of a layout.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MarkerSpec {
     /// Marker name as the capture system labels it (e.g. `LFHD`).
     pub name: String,
-    /// Index of the body vertex the marker sits on.
-    pub vertex: u32,
+    /// Where it sits.
+    #[serde(flatten)]
+    pub placement: Placement,
     /// Distance from the skin to the marker centre along the vertex normal, metres.
     pub offset: f64,
+}
+
+impl MarkerSpec {
+    /// A marker on a vertex.
+    pub fn on_vertex(name: impl Into<String>, vertex: u32, offset: f64) -> MarkerSpec {
+        MarkerSpec { name: name.into(), placement: Placement::Vertex { vertex }, offset }
+    }
+
+    /// The vertex, for a vertex marker.
+    pub fn vertex(&self) -> Option<u32> {
+        match self.placement {
+            Placement::Vertex { vertex } => Some(vertex),
+            _ => None,
+        }
+    }
 }
 
 /// A named set of markers on a body model (the JSON file format).
@@ -25,9 +71,13 @@ pub struct MarkerSpec {
 pub struct MarkerLayout {
     /// Layout name.
     pub name: String,
-    /// Which model the vertex indices refer to (informative, e.g. `builtin`).
+    /// Which model the vertex indices refer to: `builtin` (also when empty) or the model
+    /// file's name (`SMPLX_NEUTRAL.npz`). Landmark markers fit any model.
     #[serde(default)]
     pub model: String,
+    /// What the layout is (free text).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub description: String,
     /// Markers in capture order.
     pub markers: Vec<MarkerSpec>,
 }
@@ -46,6 +96,7 @@ impl MarkerLayout {
             Err(_) => MarkerLayout {
                 name: "invalid built-in".into(),
                 model: String::new(),
+                description: String::new(),
                 markers: vec![],
             },
         })
@@ -70,6 +121,9 @@ impl MarkerLayout {
                     source_name: source_name.into(),
                     reason: format!("marker `{}` has a non-finite offset", m.name),
                 });
+            }
+            if let Some(reason) = placement_problem(m) {
+                return Err(BodyError::Layout { source_name: source_name.into(), reason });
             }
         }
         Ok(layout)
@@ -98,41 +152,53 @@ impl MarkerLayout {
 
     /// Checks the layout against a model and precomputes each marker vertex's faces, so
     /// that positions on posed meshes are cheap.
+    /// Landmark markers are projected onto `model` first ([`MarkerLayout::for_model`]).
     pub fn bind(&self, model: &BodyModel) -> Result<BoundMarkers> {
+        let resolved = self.for_model(model)?;
         let nv = model.num_vertices();
-        if let Some(m) = self.markers.iter().find(|m| m.vertex as usize >= nv) {
-            return Err(BodyError::Layout {
-                source_name: self.name.clone(),
-                reason: format!(
-                    "marker `{}` refers to vertex {}, but the model has {nv} vertices",
-                    m.name, m.vertex
-                ),
-            });
-        }
+        let vertices: Vec<u32> = resolved.markers.iter().filter_map(MarkerSpec::vertex).collect();
         let adj = vertex_faces(nv, model.faces());
-        let faces: Vec<Vec<[u32; 3]>> = self
-            .markers
+        let faces: Vec<Vec<[u32; 3]>> = vertices
             .iter()
-            .map(|m| adj[m.vertex as usize].iter().map(|&f| model.faces()[f as usize]).collect())
+            .map(|&v| adj[v as usize].iter().map(|&f| model.faces()[f as usize]).collect())
             .collect();
         let mut support: Vec<u32> = faces.iter().flatten().flatten().copied().collect();
-        support.extend(self.markers.iter().map(|m| m.vertex));
+        support.extend(vertices.iter().copied());
         support.sort_unstable();
         support.dedup();
         // every index below is in `support` by construction, so the search always succeeds
         let local = |v: u32| support.binary_search(&v).unwrap_or(0) as u32;
         let local_faces =
             faces.iter().map(|fs| fs.iter().map(|f| f.map(local)).collect()).collect();
-        let local_vertices = self.markers.iter().map(|m| local(m.vertex)).collect();
+        let local_vertices = vertices.iter().map(|&v| local(v)).collect();
         Ok(BoundMarkers {
             num_vertices: nv,
-            vertices: self.markers.iter().map(|m| m.vertex).collect(),
+            vertices,
             offsets: self.markers.iter().map(|m| m.offset).collect(),
             faces,
             support,
             local_vertices,
             local_faces,
         })
+    }
+}
+
+/// What is wrong with a landmark marker's joint or landmark name, if anything.
+fn placement_problem(m: &MarkerSpec) -> Option<String> {
+    match &m.placement {
+        Placement::Vertex { .. } => None,
+        Placement::Joint { joint, at } => {
+            if crate::landmarks::joint_index(joint).is_none() {
+                Some(format!("marker `{}`: no joint called `{joint}`", m.name))
+            } else if !at.iter().all(|v| v.is_finite()) {
+                Some(format!("marker `{}`: `at` has a non-finite value", m.name))
+            } else {
+                None
+            }
+        }
+        Placement::Landmark { landmark } => crate::landmarks::landmark(landmark)
+            .is_none()
+            .then(|| format!("marker `{}`: no landmark called `{landmark}`", m.name)),
     }
 }
 

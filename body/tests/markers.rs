@@ -136,7 +136,9 @@ fn builtin_markers_are_on_the_expected_body_regions() {
     let v = model.v_template();
     let j = model.rest_joints();
     let layout = MarkerLayout::builtin();
-    let pos = |n: &str| v[layout.markers.iter().find(|m| m.name == n).unwrap().vertex as usize];
+    let pos = |n: &str| {
+        v[layout.markers.iter().find(|m| m.name == n).unwrap().vertex().unwrap() as usize]
+    };
     // heads markers above the neck joint, front ones in front of the head joint
     for n in ["LFHD", "RFHD"] {
         assert!(pos(n)[1] > j[15][1] && pos(n)[2] > j[15][2] + 0.05, "{n}");
@@ -149,7 +151,7 @@ fn builtin_markers_are_on_the_expected_body_regions() {
     }
     // left markers on the left (+x), right ones on the right
     for m in &layout.markers {
-        let x = v[m.vertex as usize][0];
+        let x = v[m.vertex().unwrap() as usize][0];
         if m.name.starts_with('L') {
             assert!(x > 0.02, "{} at x={x}", m.name);
         } else if m.name.starts_with('R') {
@@ -172,9 +174,10 @@ fn user_layout_round_trips_through_json_and_is_checked_against_the_model() {
     let layout = MarkerLayout {
         name: "two".into(),
         model: "builtin".into(),
+        description: String::new(),
         markers: vec![
-            lingo_body::MarkerSpec { name: "A".into(), vertex: 3, offset: 0.01 },
-            lingo_body::MarkerSpec { name: "B".into(), vertex: 7, offset: 0.0 },
+            lingo_body::MarkerSpec::on_vertex("A", 3, 0.01),
+            lingo_body::MarkerSpec::on_vertex("B", 7, 0.0),
         ],
     };
     std::fs::write(&path, layout.to_json()).unwrap();
@@ -187,11 +190,7 @@ fn user_layout_round_trips_through_json_and_is_checked_against_the_model() {
     assert_eq!(p[1], model.v_template()[7]);
     // an out-of-range vertex is an error naming the marker
     let bad = MarkerLayout {
-        markers: vec![lingo_body::MarkerSpec {
-            name: "FAR".into(),
-            vertex: 1_000_000,
-            offset: 0.0,
-        }],
+        markers: vec![lingo_body::MarkerSpec::on_vertex("FAR", 1_000_000, 0.0)],
         ..layout.clone()
     };
     let err = bad.bind(model).unwrap_err().to_string();

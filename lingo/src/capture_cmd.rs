@@ -97,8 +97,8 @@ pub struct ImportArgs {
     /// Scene id the take is of.
     #[arg(long, value_name = "ID", default_value = "none")]
     pub scene: String,
-    /// Marker layout: `builtin`, the name of the built-in layout, or a layout JSON file
-    /// (its `name` is recorded).
+    /// Marker layout: a shipped layout (`builtin`, `plug-in-gait`, `mosh-53`,
+    /// `qualisys-animation`) or a layout JSON file (its `name` is recorded).
     #[arg(long, value_name = "NAME|FILE", default_value = "builtin")]
     pub layout: String,
     /// The file's vertical axis (y or z, optionally signed: -y), overriding POINT:Y_SCREEN.
@@ -219,19 +219,11 @@ pub fn run(cmd: CaptureCommand) -> anyhow::Result<()> {
     }
 }
 
-/// The layout name a take records for `--layout` (a built-in name or a layout JSON file).
+/// The layout name a take records for `--layout` (a shipped name or a layout JSON file).
 fn layout_name(arg: &str) -> anyhow::Result<String> {
-    let builtin = lingo_body::markers::MarkerLayout::builtin();
-    let path = Path::new(arg);
-    if path.is_file() {
-        let layout = lingo_body::markers::MarkerLayout::load(path)
-            .with_context(|| format!("--layout {arg}"))?;
-        return Ok(layout.name);
-    }
-    if arg == "builtin" || arg == builtin.name {
-        return Ok(builtin.name.clone());
-    }
-    anyhow::bail!("--layout {arg}: no such file, and not a built-in layout (`builtin`)")
+    let layout = lingo_body::markers::MarkerLayout::from_arg(arg)
+        .with_context(|| format!("--layout {arg}"))?;
+    Ok(layout.name)
 }
 
 fn import(args: &ImportArgs) -> anyhow::Result<()> {

@@ -291,6 +291,8 @@ fn postprocess(args: &CorpusArgs, takes: &Path, store: &Path, progress: bool) ->
         variants: 4,
         chat: false,
         no_mirror: false,
+        layout: None,
+        sheets: false,
     };
     let report = crate::postprocess_cmd::process(&pp, progress)?;
     for take in report.takes.iter().filter(|t| t.error.is_some()) {

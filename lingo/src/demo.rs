@@ -327,6 +327,8 @@ fn postprocess_demo(takes: &Path, store: &Path) -> Result<()> {
         variants: 4,
         chat: false,
         no_mirror: false,
+        layout: None,
+        sheets: false,
     };
     let t = Instant::now();
     let report = crate::postprocess_cmd::process(&args, false)?;

@@ -4,7 +4,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use lingo_body::MarkerLayout;
-use lingo_postprocess::pipeline::{MarkerFitter, Pipeline, RunReport, Settings, Shard};
+use lingo_postprocess::pipeline::{
+    LayoutChoice, MarkerFitter, Pipeline, RunReport, Settings, Shard,
+};
 use lingo_postprocess::text::TextConfig;
 
 /// Arguments of `lingo postprocess`.
@@ -46,6 +48,14 @@ pub struct PostprocessArgs {
     /// Do not write mirrored copies.
     #[arg(long)]
     pub no_mirror: bool,
+    /// Marker layout for every take: a shipped layout (builtin, plug-in-gait, mosh-53,
+    /// qualisys-animation) or a layout JSON file [default: the layout each take's manifest
+    /// names, the built-in one when that is not a shipped layout].
+    #[arg(long, value_name = "NAME|FILE")]
+    pub layout: Option<String>,
+    /// Also write each processed take's fit sheet, STORE/_reports/sheets/TAKE.png.
+    #[arg(long)]
+    pub sheets: bool,
 }
 
 /// Runs `lingo postprocess`.
@@ -79,11 +89,22 @@ pub fn process(args: &PostprocessArgs, progress: bool) -> Result<RunReport> {
         },
         ..Settings::default()
     };
-    let layout = MarkerLayout::builtin().clone();
+    let layouts = match &args.layout {
+        Some(arg) => LayoutChoice::Given(
+            MarkerLayout::from_arg(arg).with_context(|| format!("--layout {arg}"))?,
+        ),
+        None => LayoutChoice::TakeOwn(MarkerLayout::builtin().clone()),
+    };
+    let (LayoutChoice::Given(layout) | LayoutChoice::TakeOwn(layout)) = &layouts;
     let fitter = MarkerFitter::new(args.body_model.as_deref(), layout.clone(), Default::default())
         .map_err(anyhow::Error::msg)
         .context("loading the body model")?;
-    let pipeline = Pipeline::new(&args.out, settings, &fitter, layout);
+    if let LayoutChoice::Given(l) = &layouts {
+        // a vertex layout made for another model is refused before any take is read
+        l.for_model(fitter.body()).with_context(|| format!("--layout {}", l.name))?;
+    }
+    let pipeline =
+        Pipeline::with_layouts(&args.out, settings, &fitter, layouts).with_sheets(args.sheets);
     let report = pipeline
         .run(&args.takes, shard, args.jobs, progress)
         .map_err(anyhow::Error::msg)

@@ -397,8 +397,9 @@ mod tests {
         let layout = MarkerLayout {
             name: "two".into(),
             model: String::new(),
+            description: String::new(),
             markers: ["LASI", "RASI"]
-                .map(|n| lingo_body::MarkerSpec { name: n.into(), vertex: 0, offset: 0.0 })
+                .map(|n| lingo_body::MarkerSpec::on_vertex(n, 0, 0.0))
                 .to_vec(),
         };
         let marker = |name: &str, x: f64| lingo_schemas::LabeledMarker {

@@ -100,11 +100,31 @@ pub fn marker_mirror_map(names: &[String]) -> Vec<usize> {
                 Some('R') => format!("L{}", &n[1..]),
                 Some('l') => format!("r{}", &n[1..]),
                 Some('r') => format!("l{}", &n[1..]),
-                _ => return i,
+                _ => String::new(),
             };
-            names.iter().position(|m| *m == other).unwrap_or(i)
+            names
+                .iter()
+                .position(|m| *m == other)
+                .or_else(|| inner_side_swap(n).and_then(|o| names.iter().position(|m| *m == o)))
+                .unwrap_or(i)
         })
         .collect()
+}
+
+/// A name with its side letter inside (Qualisys `HeadL`, `WaistLFront`) with the side
+/// swapped: the first upper-case `L`/`R` after the first character that ends the name or
+/// starts a capitalised word.
+fn inner_side_swap(name: &str) -> Option<String> {
+    let b = name.as_bytes();
+    (1..b.len()).find_map(|k| {
+        let swap = match b[k] {
+            b'L' => 'R',
+            b'R' => 'L',
+            _ => return None,
+        };
+        let ends_word = k + 1 == b.len() || b[k + 1].is_ascii_uppercase();
+        ends_word.then(|| format!("{}{swap}{}", &name[..k], &name[k + 1..]))
+    })
 }
 
 /// Mirrors an object pose.
@@ -144,6 +164,12 @@ pub fn mirror_frame(f: &FrameRow, marker_map: &[usize], rest_pelvis: [f64; 3]) -
             flags[m] = f.marker_flags[i];
         }
     }
+    let mut residuals = f.marker_residual_m.clone();
+    if marker_map.len() == residuals.len() {
+        for (i, &m) in marker_map.iter().enumerate() {
+            residuals[m] = f.marker_residual_m[i];
+        }
+    }
     FrameRow {
         scene_id: f.scene_id.clone(),
         take_id: f.take_id.clone(),
@@ -159,6 +185,7 @@ pub fn mirror_frame(f: &FrameRow, marker_map: &[usize], rest_pelvis: [f64; 3]) -
         mirrored: !f.mirrored,
         marker_rms_m: f.marker_rms_m,
         marker_flags: flags,
+        marker_residual_m: residuals,
     }
 }
 
@@ -195,6 +222,15 @@ pub fn mirror_clip(c: &ClipRow) -> ClipRow {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn marker_map_pairs_prefix_and_inner_side_letters() {
+        let names: Vec<String> =
+            ["LASI", "RASI", "HeadL", "HeadR", "WaistLFront", "WaistRFront", "HeadTop", "C7"]
+                .map(String::from)
+                .to_vec();
+        assert_eq!(marker_mirror_map(&names), vec![1, 0, 3, 2, 5, 4, 6, 7]);
+    }
 
     #[test]
     fn text_swaps_words_and_is_an_involution() {
@@ -240,6 +276,7 @@ mod tests {
             mirrored: false,
             marker_rms_m: 0.0,
             marker_flags: vec![],
+            marker_residual_m: vec![],
         };
         let m = mirror_frame(&f, &[], j0);
         assert_eq!(m.joints[0], [-joints[0][0], joints[0][1], joints[0][2]]);

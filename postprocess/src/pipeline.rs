@@ -19,7 +19,7 @@ use sha2::{Digest, Sha256};
 use crate::cleanup::{CleanupConfig, CleanupStats, clean};
 use crate::clips::{Advance, Contact, cut_clips};
 use crate::events::take_events;
-use crate::fit::{FitConfig, Fitter, MarkerObs};
+use crate::fit::{FitConfig, Fitter, FrameFit, MarkerObs};
 use crate::frames::{
     MarkerTrack, PosedJoints, STORE_FPS, WorldTransform, pose_joints, resample_markers,
     store_frame_of,
@@ -34,7 +34,7 @@ use crate::takes::{RawTake, effective_input_hash, list_takes};
 use crate::text::{Paraphraser, TextConfig};
 
 /// Bumped when the pipeline's output for the same input and settings changes.
-pub const PIPELINE_VERSION: u32 = 1;
+pub const PIPELINE_VERSION: u32 = 2;
 
 /// One fitted store frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -45,15 +45,34 @@ pub struct FittedFrame {
     pub trans: [f64; 3],
     /// Marker RMS residual, metres.
     pub marker_rms_m: f64,
+    /// Per layout marker, its distance from the fitted body's marker (metres); `None` where
+    /// it was not seen (empty when the solver does not report it).
+    pub marker_residual_m: Vec<Option<f64>>,
 }
 
 /// A take's fitted body: shape and one frame per store frame.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct BodyTrack {
     /// Shape coefficients.
     pub betas: Vec<f64>,
     /// Frames, same count as the markers given.
     pub frames: Vec<FittedFrame>,
+    /// A few full fits (frame index, fit) spread over the take, for the fit sheet; may be
+    /// empty.
+    pub sheet: Vec<(usize, FrameFit)>,
+}
+
+/// Frames shown on a take's fit sheet.
+pub const SHEET_FRAMES: usize = 6;
+
+/// Which marker layout each take is fitted with.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub enum LayoutChoice {
+    /// This layout for every take (`lingo postprocess --layout`).
+    Given(MarkerLayout),
+    /// The shipped layout the take's manifest names (`lingo capture import --layout`); this
+    /// one, with a warning, when the manifest names no shipped layout.
+    TakeOwn(MarkerLayout),
 }
 
 /// Turns a take's cleaned markers (store rate, canonical world) into body parameters. The
@@ -63,22 +82,28 @@ pub trait BodySolver: Send + Sync {
     fn id(&self) -> String;
     /// The body model the parameters are for (joints are derived with it).
     fn model(&self) -> &BodyModel;
-    /// Fits one take.
-    fn solve(&self, take_id: &str, markers: &[MarkerObs]) -> Result<BodyTrack, String>;
+    /// Fits one take whose markers are in `layout`'s order.
+    fn solve(
+        &self,
+        take_id: &str,
+        layout: &MarkerLayout,
+        markers: &[MarkerObs],
+    ) -> Result<BodyTrack, String>;
 }
 
 /// The real solver: per-actor calibration, then per-frame fitting ([`crate::fit`]).
 #[derive(Debug)]
 pub struct MarkerFitter {
     model: Cow<'static, BodyModel>,
-    layout: MarkerLayout,
     config: FitConfig,
     calibration_frames: usize,
     id: String,
 }
 
 impl MarkerFitter {
-    /// A fitter for the built-in body or the model file at `body_model`.
+    /// A fitter for the built-in body or the model file at `body_model`; `layout` names the
+    /// fitter in the settings hash (each take is fitted with the layout the pipeline picks
+    /// for it, and a vertex layout made for another model fails that take).
     pub fn new(
         body_model: Option<&Path>,
         layout: MarkerLayout,
@@ -93,7 +118,14 @@ impl MarkerFitter {
             None => "builtin".into(),
         };
         let id = format!("marker-fitter model={model_id} layout={} config={config:?}", layout.name);
-        Ok(MarkerFitter { model, layout, config, calibration_frames: 24, id })
+        Ok(MarkerFitter { model, config, calibration_frames: 24, id })
+    }
+}
+
+impl MarkerFitter {
+    /// The body model fitted.
+    pub fn body(&self) -> &BodyModel {
+        &self.model
     }
 }
 
@@ -104,9 +136,14 @@ impl BodySolver for MarkerFitter {
     fn model(&self) -> &BodyModel {
         &self.model
     }
-    fn solve(&self, _take_id: &str, markers: &[MarkerObs]) -> Result<BodyTrack, String> {
-        let mut fitter = Fitter::new(&self.model, &self.layout, self.config.clone())
-            .map_err(|e| e.to_string())?;
+    fn solve(
+        &self,
+        _take_id: &str,
+        layout: &MarkerLayout,
+        markers: &[MarkerObs],
+    ) -> Result<BodyTrack, String> {
+        let mut fitter =
+            Fitter::new(&self.model, layout, self.config.clone()).map_err(|e| e.to_string())?;
         // calibration frames: evenly spread over the frames that see most markers
         let visible = |f: &MarkerObs| f.iter().filter(|m| m.is_some()).count();
         let best = markers.iter().map(visible).max().unwrap_or(0);
@@ -117,12 +154,20 @@ impl BodySolver for MarkerFitter {
             good.iter().step_by(step).take(self.calibration_frames).map(|f| (*f).clone()).collect();
         let actor = fitter.calibrate(&calib).map_err(|e| format!("calibration: {e}"))?;
         let fits = fitter.fit_sequence(markers).map_err(|e| format!("fitting: {e}"))?;
+        let step = fits.len().div_ceil(SHEET_FRAMES).max(1);
+        let sheet = (step / 2..fits.len()).step_by(step).map(|k| (k, fits[k].clone())).collect();
         Ok(BodyTrack {
             betas: actor.betas,
             frames: fits
                 .into_iter()
-                .map(|f| FittedFrame { pose: f.pose, trans: f.trans, marker_rms_m: f.marker_rms_m })
+                .map(|f| FittedFrame {
+                    pose: f.pose,
+                    trans: f.trans,
+                    marker_rms_m: f.marker_rms_m,
+                    marker_residual_m: f.marker_residual_m,
+                })
                 .collect(),
+            sheet,
         })
     }
 }
@@ -250,6 +295,15 @@ impl TakeReport {
     }
 }
 
+/// A frame's per-marker residuals as stored: one per layout marker, NaN where not seen;
+/// empty when the solver reported none (or not one per marker).
+fn residual_row(residuals: &[Option<f64>], markers: usize) -> Vec<f32> {
+    if residuals.len() != markers {
+        return Vec::new();
+    }
+    residuals.iter().map(|r| r.map_or(f32::NAN, |v| v as f32)).collect()
+}
+
 /// `sim` for a take whose markers came from the simulated actor, else `capture`.
 fn take_source(m: &lingo_schemas::TakeManifest) -> TakeSource {
     if m.sources.iter().any(|s| s.kind == lingo_schemas::SourceKind::Simulated) {
@@ -363,7 +417,8 @@ pub struct Pipeline<'a> {
     settings: Settings,
     settings_hash: String,
     solver: &'a dyn BodySolver,
-    layout: MarkerLayout,
+    layouts: LayoutChoice,
+    sheets: bool,
     paraphraser: Paraphraser,
     /// Serialises this process's rewrites of `manifest.json` (one per finished take).
     manifest_lock: Mutex<()>,
@@ -379,19 +434,29 @@ impl std::fmt::Debug for Pipeline<'_> {
 }
 
 impl<'a> Pipeline<'a> {
-    /// A pipeline writing into `store` with `solver` and the marker `layout`.
+    /// A pipeline writing into `store` with `solver` and the marker `layout` for every take.
     pub fn new(
         store: &Path,
         settings: Settings,
         solver: &'a dyn BodySolver,
         layout: MarkerLayout,
     ) -> Pipeline<'a> {
+        Self::with_layouts(store, settings, solver, LayoutChoice::Given(layout))
+    }
+
+    /// A pipeline whose takes are fitted with the layouts `layouts` picks.
+    pub fn with_layouts(
+        store: &Path,
+        settings: Settings,
+        solver: &'a dyn BodySolver,
+        layouts: LayoutChoice,
+    ) -> Pipeline<'a> {
         let hash_input = serde_json::json!({
             "pipeline": PIPELINE_VERSION,
             "schema": lingo_schemas::SCHEMA_VERSION,
             "settings": settings,
             "solver": solver.id(),
-            "layout": layout,
+            "layouts": layouts,
             "fps": STORE_FPS,
         });
         let settings_hash = hex::encode(Sha256::digest(hash_input.to_string()));
@@ -405,9 +470,50 @@ impl<'a> Pipeline<'a> {
             settings,
             settings_hash,
             solver,
-            layout,
+            layouts,
+            sheets: false,
             paraphraser,
             manifest_lock: Mutex::new(()),
+        }
+    }
+
+    /// Also writes each processed take's fit sheet, `STORE/_reports/sheets/TAKE.png`
+    /// ([`crate::fit::sheet`]); a take without one is processed again even when unchanged.
+    pub fn with_sheets(mut self, on: bool) -> Pipeline<'a> {
+        self.sheets = on;
+        self
+    }
+
+    /// Where a take's fit sheet goes.
+    pub fn sheet_path(&self, take_id: &str) -> PathBuf {
+        self.paths.root.join("_reports").join("sheets").join(format!("{take_id}.png"))
+    }
+
+    /// The layout a take is fitted with, and a note when it is not the one it names.
+    fn take_layout(&self, named: &str) -> (Cow<'_, MarkerLayout>, Option<String>) {
+        match &self.layouts {
+            LayoutChoice::Given(l) => {
+                let note = (named != l.name).then(|| {
+                    format!(
+                        "manifest names marker layout '{named}'; markers matched by name \
+                         against '{}'",
+                        l.name
+                    )
+                });
+                (Cow::Borrowed(l), note)
+            }
+            LayoutChoice::TakeOwn(fallback) => match MarkerLayout::named(named) {
+                Some(l) => (Cow::Owned(l), None),
+                None => (
+                    Cow::Borrowed(fallback),
+                    Some(format!(
+                        "manifest names marker layout '{named}', which is not a shipped layout \
+                         ({}); markers matched by name against '{}' (give --layout FILE)",
+                        MarkerLayout::shipped_names().join(", "),
+                        fallback.name
+                    )),
+                ),
+            },
         }
     }
 
@@ -486,6 +592,31 @@ impl<'a> Pipeline<'a> {
         })
     }
 
+    /// Draws the fit sheet of a processed take from the solver's sample fits.
+    fn write_sheet(
+        &self,
+        take_id: &str,
+        markers: &[MarkerObs],
+        body: &BodyTrack,
+        warnings: &mut Vec<String>,
+    ) -> Result<(), String> {
+        if body.sheet.is_empty() {
+            warnings.push("the solver gave no frames for a fit sheet; none written".into());
+            return Ok(());
+        }
+        let frames: Vec<(&MarkerObs, &FrameFit)> = body
+            .sheet
+            .iter()
+            .filter_map(|(k, fit)| markers.get(*k).map(|obs| (obs, fit)))
+            .collect();
+        let img = crate::fit::sheet::draw(&frames, self.solver.model().parents());
+        let path = self.sheet_path(take_id);
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        }
+        crate::fit::sheet::write_png(&path, &img).map_err(|e| e.to_string())
+    }
+
     /// Rewrites `manifest.json` from the state files (only when it changes).
     fn rewrite_manifest(&self) -> Result<crate::store::StoreManifest, String> {
         let _guard = self.manifest_lock.lock().unwrap_or_else(|p| p.into_inner());
@@ -517,29 +648,29 @@ impl<'a> Pipeline<'a> {
         // The markers on their source grid and the events: what the hash of the inputs is
         // taken over (the events at their times on the take's timeline, not the host clock).
         let world = WorldTransform::new(m.calibration.as_ref());
-        let mut track = MarkerTrack::from_frames(&take.frames, &self.layout, &world)
-            .map_err(|e| e.to_string())?;
+        let (layout, layout_note) = self.take_layout(&m.marker_layout);
+        let mut track =
+            MarkerTrack::from_frames(&take.frames, &layout, &world).map_err(|e| e.to_string())?;
         let ev = take_events(&take.events);
         let input_hash = effective_input_hash(&take, &ev, |t| track.time_of_host_ns(t))
             .map_err(|e| format!("hashing the take's inputs: {e}"))?;
         let state_path = self.paths.state_file(&m.take_id);
+        // the take's layout is part of its settings (it may differ from take to take)
+        let settings_hash =
+            hex::encode(Sha256::digest(format!("{}{}", self.settings_hash, layout.to_json())));
         if let Some(s) = TakeState::load(&state_path)
             && s.input_hash == input_hash
-            && s.settings_hash == self.settings_hash
+            && s.settings_hash == settings_hash
             && self.paths.frames_dir(&s.scene_id, &s.take_id).join("original.parquet").is_file()
             && self.paths.clips_file(&s.scene_id, &s.take_id).is_file()
+            && (!self.sheets || self.sheet_path(&s.take_id).is_file())
         {
             report.frames = s.frames;
             report.clips = s.clips;
             return Ok(TakeStatus::Skipped);
         }
         let warn = &mut report.warnings;
-        if m.marker_layout != self.layout.name {
-            warn.push(format!(
-                "manifest names marker layout '{}'; markers matched by name against '{}'",
-                m.marker_layout, self.layout.name
-            ));
-        }
+        warn.extend(layout_note);
         // Markers: clean-up, store rate.
         warn.append(&mut track.warnings);
         report.source_frames = track.frames.len();
@@ -551,7 +682,7 @@ impl<'a> Pipeline<'a> {
         report.frames = n;
 
         // Body.
-        let body = self.solver.solve(&m.take_id, &markers)?;
+        let body = self.solver.solve(&m.take_id, &layout, &markers)?;
         if body.frames.len() != n {
             return Err(format!("the fitter returned {} frames for {n}", body.frames.len()));
         }
@@ -667,6 +798,7 @@ impl<'a> Pipeline<'a> {
                 mirrored: false,
                 marker_rms_m: f.marker_rms_m as f32,
                 marker_flags: frame_flags[k].clone(),
+                marker_residual_m: residual_row(&f.marker_residual_m, track.names.len()),
             });
         }
         let contacts: Vec<Contact> = bindings
@@ -701,18 +833,23 @@ impl<'a> Pipeline<'a> {
                 take_id: m.take_id.clone(),
                 scene_id: m.scene_id.clone(),
                 input_hash,
-                settings_hash: self.settings_hash.clone(),
+                settings_hash,
                 frames: n,
                 clips: clips.len(),
                 mirrored: self.settings.mirror,
                 source: take_source(m),
                 source_mirrored: false,
+                marker_layout: layout.name.clone(),
+                marker_names: track.names.clone(),
             },
             frames,
             mirrored_frames,
             clips: all_clips,
         };
         write_take(&self.paths, &out).map_err(|e| e.to_string())?;
+        if self.sheets {
+            self.write_sheet(&m.take_id, &markers, &body, &mut report.warnings)?;
+        }
         // The manifest names every finished take as soon as it is written, so a run killed
         // later leaves a store whose manifest matches its Parquet files.
         self.rewrite_manifest()?;

@@ -226,6 +226,12 @@ pub struct TakeState {
     /// release), so none was written here (`mirrored` is then false).
     #[serde(default)]
     pub source_mirrored: bool,
+    /// The marker layout the take was fitted with (empty for imported motion).
+    #[serde(default)]
+    pub marker_layout: String,
+    /// Its marker names: the order of the frames' `marker_flags` and `marker_residual_m`.
+    #[serde(default)]
+    pub marker_names: Vec<String>,
 }
 
 /// Where a take's motion came from; training can filter by it (`lingo train --source`).

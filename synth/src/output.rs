@@ -56,6 +56,7 @@ pub fn frame_rows(
                 mirrored: false,
                 marker_rms_m: f32::NAN,
                 marker_flags: Vec::new(),
+                marker_residual_m: Vec::new(),
             })
         })
         .collect()

@@ -137,8 +137,8 @@ impl MarkerModel {
         layout: &MarkerLayout,
         num_betas: usize,
     ) -> Result<Self, FitError> {
-        // bind checks vertex indices against the model
-        layout.bind(body).map_err(FitError::Body)?;
+        // landmarks projected onto this body; vertex markers checked against it
+        let layout = &layout.for_model(body).map_err(FitError::Body)?;
         if layout.markers.is_empty() {
             return Err(FitError::Layout {
                 reason: format!("layout `{}` has no markers", layout.name),
@@ -155,7 +155,7 @@ impl MarkerModel {
         let mut weight_sum = Vec::new();
         let mut chains = Vec::new();
         for m in &layout.markers {
-            let v = m.vertex as usize;
+            let v = m.vertex().unwrap_or(0) as usize;
             vertex_rest.push(Vector3::from(body.v_template()[v]));
             let dirs = (0..nb)
                 .map(|b| {

@@ -461,6 +461,7 @@ fn take_frames(
                 mirrored: false,
                 marker_rms_m: f32::NAN,
                 marker_flags: Vec::new(),
+                marker_residual_m: Vec::new(),
             }
         })
         .collect()

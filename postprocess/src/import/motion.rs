@@ -79,6 +79,7 @@ pub fn frames_of(
             mirrored: false,
             marker_rms_m: f32::NAN,
             marker_flags: Vec::new(),
+            marker_residual_m: Vec::new(),
         });
     }
     Ok(rows)

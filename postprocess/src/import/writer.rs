@@ -157,6 +157,8 @@ impl ImportWriter {
             mirrored: mirror.is_some(),
             source: take.source,
             source_mirrored: take.mirroring == Mirroring::InSource,
+            marker_layout: String::new(),
+            marker_names: Vec::new(),
         };
         let out = TakeOutput { state: state.clone(), frames: take.frames, mirrored_frames, clips };
         write_take(&self.paths, &out)?;

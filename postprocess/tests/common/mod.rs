@@ -277,7 +277,12 @@ impl BodySolver for Oracle {
     fn model(&self) -> &BodyModel {
         BodyModel::builtin()
     }
-    fn solve(&self, take_id: &str, markers: &[MarkerObs]) -> Result<BodyTrack, String> {
+    fn solve(
+        &self,
+        take_id: &str,
+        _layout: &MarkerLayout,
+        markers: &[MarkerObs],
+    ) -> Result<BodyTrack, String> {
         let phase = self.phases.iter().find(|p| p.0 == take_id).ok_or("unknown take")?.1;
         let mut errs = Vec::new();
         let frames = markers
@@ -294,11 +299,11 @@ impl BodySolver for Oracle {
                     }
                 }
                 let (pose, trans) = truth(t, phase);
-                FittedFrame { pose, trans, marker_rms_m: 0.001 }
+                FittedFrame { pose, trans, marker_rms_m: 0.001, marker_residual_m: vec![] }
             })
             .collect();
         self.errors.lock().unwrap().push((take_id.to_string(), errs));
-        Ok(BodyTrack { betas: vec![0.0; 10], frames })
+        Ok(BodyTrack { betas: vec![0.0; 10], frames, sheet: vec![] })
     }
 }
 

@@ -53,6 +53,9 @@ pub struct FrameRow {
     /// 2 rigid fill, 4 spike removed, 8 label swap corrected, 16 still missing), OR-ed over
     /// the source frames this store frame was resampled from.
     pub marker_flags: Vec<u8>,
+    /// Per marker of the take's layout (layout order), its distance from the fitted body's
+    /// marker in this frame, metres; NaN where it was not seen. Empty for imported motion.
+    pub marker_residual_m: Vec<f32>,
 }
 
 /// One object's pose in a frame.
@@ -98,6 +101,7 @@ pub fn schema() -> SchemaRef {
             Field::new("mirrored", DataType::Boolean, false),
             Field::new("marker_rms_m", DataType::Float32, false),
             Field::new("marker_flags", list_type(DataType::UInt8), false),
+            Field::new("marker_residual_m", list_type(DataType::Float32), false),
         ],
     )
 }
@@ -128,6 +132,9 @@ pub fn to_record_batch(rows: &[FrameRow]) -> Result<RecordBatch, SchemaError> {
             prim::<Float32Type>(rows.iter().flat_map(|r| r.betas.iter().copied()).collect());
         let flags =
             prim::<UInt8Type>(rows.iter().flat_map(|r| r.marker_flags.iter().copied()).collect());
+        let residuals = prim::<Float32Type>(
+            rows.iter().flat_map(|r| r.marker_residual_m.iter().copied()).collect(),
+        );
         let flag = |f: fn(&FrameRow) -> bool| -> ArrayRef {
             Arc::new(BooleanArray::from(rows.iter().map(f).collect::<Vec<_>>()))
         };
@@ -154,6 +161,7 @@ pub fn to_record_batch(rows: &[FrameRow]) -> Result<RecordBatch, SchemaError> {
             flag(|r| r.mirrored),
             prim::<Float32Type>(rows.iter().map(|r| r.marker_rms_m).collect()),
             list_array(rows.iter().map(|r| r.marker_flags.len()).collect(), flags)?,
+            list_array(rows.iter().map(|r| r.marker_residual_m.len()).collect(), residuals)?,
         ];
         RecordBatch::try_new(schema(), columns)
     };
@@ -183,6 +191,16 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<FrameRow>, SchemaErr
     let rms = r.column::<PrimitiveArray<Float32Type>>("marker_rms_m")?;
     let flags = r.column::<ListArray>("marker_flags")?;
     let flag_values = list_values::<PrimitiveArray<UInt8Type>>(TABLE, flags, "marker_flags")?;
+    // written since schema 1.1 stores gained it; older files read with empty residuals
+    let residuals = match batch.column_by_name("marker_residual_m") {
+        Some(_) => {
+            let list = r.column::<ListArray>("marker_residual_m")?;
+            let values =
+                list_values::<PrimitiveArray<Float32Type>>(TABLE, list, "marker_residual_m")?;
+            Some((list, values))
+        }
+        None => None,
+    };
 
     let mut out = Vec::with_capacity(r.rows());
     for row in 0..r.rows() {
@@ -194,6 +212,12 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<FrameRow>, SchemaErr
         let mut flags_out = Vec::new();
         for (k, b) in at.range(flags, row, &|| "marker_flags".into())?.enumerate() {
             flags_out.push(at.req(flag_values, b, &|| format!("marker_flags[{k}]"))?);
+        }
+        let mut residuals_out = Vec::new();
+        if let Some((list, values)) = residuals {
+            for (k, b) in at.range(list, row, &|| "marker_residual_m".into())?.enumerate() {
+                residuals_out.push(at.req(values, b, &|| format!("marker_residual_m[{k}]"))?);
+            }
         }
         let mut objects_out = Vec::new();
         for (k, o) in at.range(objects, row, &|| "objects".into())?.enumerate() {
@@ -225,6 +249,7 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<FrameRow>, SchemaErr
             mirrored: at.boolean(mirrored, row, &|| "mirrored".into())?,
             marker_rms_m: at.req(rms, row, &|| "marker_rms_m".into())?,
             marker_flags: flags_out,
+            marker_residual_m: residuals_out,
         });
     }
     Ok(out)
