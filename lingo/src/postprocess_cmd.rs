@@ -97,7 +97,6 @@ pub fn process(args: &PostprocessArgs, progress: bool) -> Result<RunReport> {
     };
     let (LayoutChoice::Given(layout) | LayoutChoice::TakeOwn(layout)) = &layouts;
     let fitter = MarkerFitter::new(args.body_model.as_deref(), layout.clone(), Default::default())
-        .map_err(anyhow::Error::msg)
         .context("loading the body model")?;
     if let LayoutChoice::Given(l) = &layouts {
         // a vertex layout made for another model is refused before any take is read
@@ -107,7 +106,6 @@ pub fn process(args: &PostprocessArgs, progress: bool) -> Result<RunReport> {
         Pipeline::with_layouts(&args.out, settings, &fitter, layouts).with_sheets(args.sheets);
     let report = pipeline
         .run(&args.takes, shard, args.jobs, progress)
-        .map_err(anyhow::Error::msg)
         .with_context(|| format!("post-processing {}", args.takes.display()))?;
     let path =
         args.report.clone().unwrap_or_else(|| args.out.join("_reports").join("last-run.json"));

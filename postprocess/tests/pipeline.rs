@@ -439,7 +439,8 @@ fn a_body_model_file_is_loaded_and_part_of_the_settings() {
     let bad = dir.path().join("bad.npz");
     std::fs::write(&bad, b"not a zip").unwrap();
     let e = MarkerFitter::new(Some(&bad), layout, Default::default()).unwrap_err();
-    assert!(e.contains("bad.npz"), "{e}");
+    assert!(matches!(e, lingo_postprocess::pipeline::PipelineError::Body(_)), "{e:?}");
+    assert!(e.to_string().contains("bad.npz"), "{e}");
 }
 
 #[test]

@@ -203,3 +203,31 @@ fn every_decoder_refuses_every_other_table_without_panicking() {
         }
     }
 }
+
+#[test]
+fn marker_residuals_keep_nan_and_files_without_the_column_read_as_empty() {
+    use std::sync::Arc;
+    let mut rows = frame_rows();
+    rows[0].marker_residual_m = vec![0.002, f32::NAN, 0.01];
+    let batch = FrameRow::to_record_batch(&rows).unwrap();
+    let back = FrameRow::from_record_batch(&batch).unwrap();
+    let r = &back[0].marker_residual_m;
+    assert_eq!(r.len(), 3);
+    assert!(r[0] == 0.002 && r[1].is_nan() && r[2] == 0.01, "{r:?}");
+    // a store written before the column (schema 1.1 without it) still reads
+    let schema = batch.schema();
+    let idx = schema.index_of("marker_residual_m").unwrap();
+    let mut fields: Vec<arrow_schema::Field> =
+        schema.fields().iter().map(|f| f.as_ref().clone()).collect();
+    let mut columns = batch.columns().to_vec();
+    fields.remove(idx);
+    columns.remove(idx);
+    let old = arrow_array::RecordBatch::try_new(
+        Arc::new(arrow_schema::Schema::new_with_metadata(fields, schema.metadata().clone())),
+        columns,
+    )
+    .unwrap();
+    let back = FrameRow::from_record_batch(&old).unwrap();
+    assert!(back.iter().all(|f| f.marker_residual_m.is_empty()));
+    assert_eq!(back[1].marker_flags, rows[1].marker_flags);
+}

@@ -159,7 +159,7 @@ pub enum FitError {
         expected: usize,
     },
     /// No frame sees enough markers to calibrate on.
-    #[error("calibration: none of {frames} frames sees at least {min_visible} markers")]
+    #[error("none of {frames} frames sees at least {min_visible} markers to calibrate on")]
     NoCalibrationFrames {
         /// Frames given.
         frames: usize,

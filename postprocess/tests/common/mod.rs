@@ -9,7 +9,7 @@ use std::sync::Mutex;
 use arrow_ipc::writer::StreamWriter;
 use lingo_body::{BodyModel, BodyParams, MarkerLayout};
 use lingo_postprocess::fit::MarkerObs;
-use lingo_postprocess::pipeline::{BodySolver, BodyTrack, FittedFrame};
+use lingo_postprocess::pipeline::{BodySolver, BodyTrack, FittedFrame, PipelineError};
 use lingo_schemas::{
     ActorInfo, EventKind, Hand, Instruction, LabeledMarker, Record, SegmentFile, SessionEvent,
     SourceInfo, SourceKind, StreamSegments, SubjectFrame, TakeManifest, ViconFrame,
@@ -282,8 +282,13 @@ impl BodySolver for Oracle {
         take_id: &str,
         _layout: &MarkerLayout,
         markers: &[MarkerObs],
-    ) -> Result<BodyTrack, String> {
-        let phase = self.phases.iter().find(|p| p.0 == take_id).ok_or("unknown take")?.1;
+    ) -> Result<BodyTrack, PipelineError> {
+        let phase = self
+            .phases
+            .iter()
+            .find(|p| p.0 == take_id)
+            .ok_or_else(|| PipelineError::Solver(format!("unknown take {take_id}")))?
+            .1;
         let mut errs = Vec::new();
         let frames = markers
             .iter()

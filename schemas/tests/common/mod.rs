@@ -284,7 +284,7 @@ pub fn frame_row(take: &str, index: u32, mirrored: bool, objects: Vec<ObjectPose
         mirrored,
         marker_rms_m: 0.004,
         marker_flags: vec![0, 1, 2, 4, 8, 16],
-        marker_residual_m: vec![0.001, f32::NAN, 0.0, 0.02, 0.003, 0.0],
+        marker_residual_m: vec![0.001, 0.25, 0.0, 0.02, 0.003, 0.0],
     }
 }
 
