@@ -1,6 +1,7 @@
 //! Landmark-based layouts: the shipped layouts parse and land on the expected body parts, a
 //! landmark layout follows the body to another model (a re-ordered, rescaled copy of the
 //! built-in body written as an SMPL-X npz), and a vertex layout is refused there.
+#![allow(clippy::unwrap_used)] // tests may unwrap
 
 use std::path::Path;
 

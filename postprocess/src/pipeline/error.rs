@@ -23,12 +23,12 @@ pub enum PipelineError {
         /// The cause.
         source: std::io::Error,
     },
-    /// The raw take could not be read.
+    /// The raw take could not be read (boxed: the errors of the steps vary in size).
     #[error(transparent)]
-    Take(#[from] TakeReadError),
+    Take(Box<TakeReadError>),
     /// The store could not be read or written.
     #[error(transparent)]
-    Store(#[from] StoreError),
+    Store(Box<StoreError>),
     /// The take's markers could not be put on a grid.
     #[error(transparent)]
     Frames(#[from] FramesError),
@@ -89,9 +89,21 @@ pub enum PipelineError {
         /// `frames` or `clips`.
         table: &'static str,
         /// The check that failed.
-        source: SchemaError,
+        source: Box<SchemaError>,
     },
     /// The fit sheet could not be written.
     #[error("fit sheet: {0}")]
     Sheet(#[from] SheetError),
+}
+
+impl From<TakeReadError> for PipelineError {
+    fn from(e: TakeReadError) -> Self {
+        PipelineError::Take(Box::new(e))
+    }
+}
+
+impl From<StoreError> for PipelineError {
+    fn from(e: StoreError) -> Self {
+        PipelineError::Store(Box::new(e))
+    }
 }

@@ -217,9 +217,9 @@ impl Pipeline<'_> {
         let clips = self.clips(m, &grid, &tracks, &posed, report);
         let (mirrored_frames, all_clips) = self.mirror(&p.track.names, &frames, &clips, &body)?;
         FrameRow::validate(&frames)
-            .map_err(|source| PipelineError::Rows { table: "frames", source })?;
+            .map_err(|e| PipelineError::Rows { table: "frames", source: Box::new(e) })?;
         ClipRow::validate(&all_clips)
-            .map_err(|source| PipelineError::Rows { table: "clips", source })?;
+            .map_err(|e| PipelineError::Rows { table: "clips", source: Box::new(e) })?;
         let out = TakeOutput {
             state: TakeState {
                 take_id: m.take_id.clone(),
