@@ -63,6 +63,11 @@ LANDMARKS = {
     "chest": ("spine3", [0.0, 0.05, 0.15]),
     "sacrum": ("pelvis", [0.0, -0.33, -0.17]),
     "front_waist": ("pelvis", [0.0, -0.33, 0.14]),
+    "t2": ("spine3", [0.0, 0.11, -0.14]),
+    "t12": ("spine1", [0.0, -0.18, -0.15]),
+    "left_hand_index": ("left_wrist", [0.76, 0.065, -0.005]),
+    "left_thigh_front_low": ("left_knee", [0.10, -0.72, 0.08]),
+    "left_shin_front_high": ("left_knee", [0.10, -0.92, 0.06]),
 }
 
 OFFSET = 0.0095  # skin to marker centre: a 14 mm marker on a 2.5 mm base
@@ -77,16 +82,6 @@ def side(names_left, mid, right_only=()):
         if marker.startswith("L") and lm.startswith("left_"):
             out.append(("R" + marker[1:], "right_" + lm[5:]))
     return out + list(mid) + list(right_only)
-
-
-def qualisys_side(pairs):
-    out = []
-    for prefix, other in (("L", "R"),):
-        for marker, lm in pairs:
-            out.append((marker, lm))
-        for marker, lm in pairs:
-            out.append((marker.replace(prefix, other, 1), "right_" + lm[5:]))
-    return out
 
 
 PIG_LEFT = [
@@ -114,20 +109,26 @@ MOSH_LEFT = [
 MOSH_MID = [("ARIEL", "head_top"), ("C7", "c7"), ("CLAV", "clavicle"), ("MBWT", "sacrum"),
             ("MFWT", "front_waist"), ("STRN", "sternum"), ("T10", "t10")]
 
+# The Qualisys Sports marker set (41), with the spelling of QTM's marker names.
+QTM_MID = [("HeadFront", "head_front"), ("HeadL", "left_head_side"), ("HeadR", "right_head_side"),
+           ("Chest", "chest"), ("SpineThoracic2", "t2"), ("SpineThoracic12", "t12"),
+           ("WaistBack", "sacrum")]
 QTM_LEFT = [
-    ("LShoulderTop", "left_acromion"), ("LShoulderBack", "left_shoulder_back"),
-    ("LArm", "left_upper_arm"), ("LElbowOut", "left_lateral_elbow"),
-    ("LWristOut", "left_wrist_ulnar"), ("LWristIn", "left_wrist_radial"),
-    ("LHandOut", "left_hand_out"), ("LThigh", "left_thigh"), ("LKneeOut", "left_lateral_knee"),
-    ("LShin", "left_shin"), ("LAnkleOut", "left_lateral_ankle"), ("LHeelBack", "left_heel"),
-    ("LForefoot2", "left_toe"), ("LForefoot5", "left_mt5"),
+    ("LShoulderTop", "left_acromion"), ("WaistLFront", "left_asis"),
+    ("WaistL", "left_iliac_crest"), ("LArm", "left_upper_arm"),
+    ("LElbowOut", "left_lateral_elbow"), ("LElbowIn", "left_medial_elbow"),
+    ("LWristIn", "left_wrist_radial"), ("LWristOut", "left_wrist_ulnar"),
+    ("LHand2", "left_hand_index"), ("LThighFrontLow", "left_thigh_front_low"),
+    ("LKneeOut", "left_lateral_knee"), ("LKneeIn", "left_medial_knee"),
+    ("LShinFrontHigh", "left_shin_front_high"), ("LHeelBack", "left_heel"),
+    ("LAnkleOut", "left_lateral_ankle"), ("LForefoot5", "left_mt5"), ("LForefoot2", "left_toe"),
 ]
-QTM_MID = [("HeadTop", "head_top"), ("HeadFront", "head_front"), ("HeadL", "left_head_side"),
-           ("HeadR", "right_head_side"), ("SpineTop", "c7"), ("Chest", "sternum"),
-           ("BackL", "left_back_lower"), ("BackR", "right_back_lower"),
-           ("WaistLFront", "left_asis"), ("WaistRFront", "right_asis"),
-           ("WaistLBack", "left_psis"), ("WaistRBack", "right_psis")]
-QTM_EXTRA = [("LToeTip", "left_toe_tip"), ("RToeTip", "right_toe_tip")]
+
+
+def qualisys_right(marker):
+    """The right-side name of a left Qualisys marker: the first side letter swapped."""
+    k = 0 if marker.startswith("L") else marker.index("L")
+    return marker[:k] + "R" + marker[k + 1:]
 
 
 def layout(name, description, pairs):
@@ -150,8 +151,8 @@ def main():
     out = root / "layouts"
     out.mkdir(exist_ok=True)
     pig = side(PIG_LEFT, PIG_MID) + PIG_EXTRA
-    qtm = [(m, lm) for m, lm in QTM_MID[:6]] + qualisys_side(QTM_LEFT[:7]) + QTM_MID[6:] + \
-        qualisys_side(QTM_LEFT[7:]) + QTM_EXTRA
+    qtm = QTM_MID + [p for m, lm in QTM_LEFT
+                     for p in ((m, lm), (qualisys_right(m), "right_" + lm[5:]))]
     sets = {
         "plug-in-gait": layout(
             "plug-in-gait",
@@ -162,9 +163,9 @@ def main():
             "mosh-53",
             "the 53-marker set of MoSh++/SOMA SMPL-X captures (CMU-style names)",
             side(MOSH_LEFT, MOSH_MID)),
-        "qualisys-animation": layout(
-            "qualisys-animation",
-            "Qualisys Animation full-body marker set, then LToeTip/RToeTip as extras",
+        "qualisys-sports": layout(
+            "qualisys-sports",
+            "the Qualisys Sports full-body marker set (41 markers, QTM's names)",
             qtm),
     }
     for name, l in sets.items():

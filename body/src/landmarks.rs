@@ -35,7 +35,7 @@ pub const LANDMARKS_JSON: &str = include_str!("../assets/landmarks.json");
 pub const SHIPPED_LAYOUTS: [(&str, &str); 3] = [
     ("plug-in-gait", include_str!("../assets/layouts/plug-in-gait.json")),
     ("mosh-53", include_str!("../assets/layouts/mosh-53.json")),
-    ("qualisys-animation", include_str!("../assets/layouts/qualisys-animation.json")),
+    ("qualisys-sports", include_str!("../assets/layouts/qualisys-sports.json")),
 ];
 
 static LANDMARKS: OnceLock<Vec<Landmark>> = OnceLock::new();
@@ -133,7 +133,7 @@ fn project(model: &BodyModel, dominant: &[usize], joint: usize, at: [f64; 3]) ->
 
 impl MarkerLayout {
     /// The shipped layout called `name` (`builtin` or its full name, `plug-in-gait`,
-    /// `mosh-53`, `qualisys-animation`), case-insensitive.
+    /// `mosh-53`, `qualisys-sports`), case-insensitive.
     pub fn named(name: &str) -> Option<MarkerLayout> {
         let builtin = Self::builtin();
         if name.eq_ignore_ascii_case("builtin") || name == builtin.name {

@@ -70,9 +70,10 @@ fn shipped_layouts_parse_with_their_standard_names() {
         assert!(pig.names().contains(&m), "plug-in-gait lacks {m}");
     }
     assert_eq!(MarkerLayout::named("mosh-53").unwrap().markers.len(), 53);
-    let q = names("qualisys-animation");
-    for m in ["HeadTop", "WaistLFront", "WaistRBack", "LElbowOut", "RHeelBack", "LForefoot5"] {
-        assert!(q.split(' ').any(|n| n == m), "qualisys-animation lacks {m}");
+    let q = names("qualisys-sports");
+    assert_eq!(MarkerLayout::named("qualisys-sports").unwrap().markers.len(), 41);
+    for m in ["HeadL", "WaistLFront", "WaistR", "RElbowOut", "SpineThoracic12", "RForefoot2"] {
+        assert!(q.split(' ').any(|n| n == m), "qualisys-sports lacks {m}");
     }
     // every shipped layout resolves on the built-in body, each marker on its own vertex
     for n in MarkerLayout::shipped_names() {
@@ -127,7 +128,7 @@ fn landmark_layouts_follow_the_body_to_another_model_and_vertex_layouts_are_refu
     assert_eq!(model_key(&other), "SMPLX_OTHER.npz");
     // the same mesh, vertices re-ordered: each landmark finds the same surface point
     let builtin = BodyModel::builtin();
-    for name in ["plug-in-gait", "mosh-53", "qualisys-animation"] {
+    for name in ["plug-in-gait", "mosh-53", "qualisys-sports"] {
         let layout = MarkerLayout::named(name).unwrap();
         let here = layout.for_model(builtin).unwrap();
         let there = layout.for_model(&other).unwrap();

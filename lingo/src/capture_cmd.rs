@@ -98,7 +98,7 @@ pub struct ImportArgs {
     #[arg(long, value_name = "ID", default_value = "none")]
     pub scene: String,
     /// Marker layout: a shipped layout (`builtin`, `plug-in-gait`, `mosh-53`,
-    /// `qualisys-animation`) or a layout JSON file (its `name` is recorded).
+    /// `qualisys-sports`) or a layout JSON file (its `name` is recorded).
     #[arg(long, value_name = "NAME|FILE", default_value = "builtin")]
     pub layout: String,
     /// The file's vertical axis (y or z, optionally signed: -y), overriding POINT:Y_SCREEN.

@@ -49,7 +49,7 @@ pub struct PostprocessArgs {
     #[arg(long)]
     pub no_mirror: bool,
     /// Marker layout for every take: a shipped layout (builtin, plug-in-gait, mosh-53,
-    /// qualisys-animation) or a layout JSON file [default: the layout each take's manifest
+    /// qualisys-sports) or a layout JSON file [default: the layout each take's manifest
     /// names, the built-in one when that is not a shipped layout].
     #[arg(long, value_name = "NAME|FILE")]
     pub layout: Option<String>,

@@ -1,4 +1,4 @@
-//! Issue 18's "done when" for layouts: a take labelled with the Qualisys Animation names and a
+//! Issue 18's "done when" for layouts: a take labelled with the Qualisys Sports names and a
 //! Vicon Nexus take with `Subject:`-prefixed Plug-in Gait names, each made from the built-in
 //! body (full-mesh skinning at the layout's landmark placements) and written as C3D by
 //! `scripts/c3d-fixtures.py`'s writer, are imported with `lingo capture import` and fitted
@@ -148,9 +148,14 @@ fn check_fit(report: &serde_json::Value, store: &Path, take_id: &str, layout: &M
 #[test]
 fn qualisys_and_nexus_prefixed_takes_import_and_fit_by_layout() {
     let dir = tempfile::tempdir().unwrap();
-    let qualisys = MarkerLayout::named("qualisys-animation").unwrap();
+    let qualisys = MarkerLayout::named("qualisys-sports").unwrap();
     let pig = MarkerLayout::named("plug-in-gait").unwrap();
-    let q_labels: Vec<String> = qualisys.names().iter().map(|n| n.to_string()).collect();
+    // QTM's own files spell one of them `RelbowOut`: matched without case
+    let q_labels: Vec<String> = qualisys
+        .names()
+        .iter()
+        .map(|n| if *n == "RElbowOut" { "RelbowOut".to_string() } else { n.to_string() })
+        .collect();
     let n_labels: Vec<String> = pig.names().iter().map(|n| format!("Ann:{n}")).collect();
     let Some(q_c3d) = write_c3d(dir.path(), "qualisys", &q_labels, &synthesize(&qualisys)) else {
         return;
@@ -159,10 +164,10 @@ fn qualisys_and_nexus_prefixed_takes_import_and_fit_by_layout() {
 
     // each take fitted with the layout given on the command line
     let (q_takes, n_takes) = (dir.path().join("q_takes"), dir.path().join("n_takes"));
-    let q_id = import(&q_c3d, &q_takes, "qualisys-animation");
+    let q_id = import(&q_c3d, &q_takes, "qualisys-sports");
     let n_id = import(&n_c3d, &n_takes, "plug-in-gait");
     let q_store = dir.path().join("q_store");
-    let r = postprocess(&q_takes, &q_store, &["--layout", "qualisys-animation", "--sheets"]);
+    let r = postprocess(&q_takes, &q_store, &["--layout", "qualisys-sports", "--sheets"]);
     check_fit(&r, &q_store, &q_id, &qualisys);
     let sheet = q_store.join("_reports").join("sheets").join(format!("{q_id}.png"));
     let png = std::fs::read(&sheet).unwrap();
@@ -173,7 +178,7 @@ fn qualisys_and_nexus_prefixed_takes_import_and_fit_by_layout() {
 
     // both takes in one folder, each fitted with the layout its manifest names
     let both = dir.path().join("both");
-    let q2 = import(&q_c3d, &both, "qualisys-animation");
+    let q2 = import(&q_c3d, &both, "qualisys-sports");
     let n2 = import(&n_c3d, &both, "plug-in-gait");
     let store = dir.path().join("store");
     let r = postprocess(&both, &store, &[]);
