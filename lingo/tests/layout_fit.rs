@@ -221,6 +221,27 @@ fn a_vertex_layout_is_refused_for_another_body_model() {
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", text(&out));
+
+    // a take whose manifest names the built-in vertex layout fails on that body, naming both
+    let layout = MarkerLayout::builtin();
+    let labels: Vec<String> = layout.names().iter().map(|n| n.to_string()).collect();
+    let Some(c3d) = write_c3d(dir.path(), "csm_names", &labels, &synthesize(layout)) else {
+        return;
+    };
+    import(&c3d, &takes, "builtin");
+    let out = lingo()
+        .arg("postprocess")
+        .arg("--takes")
+        .arg(&takes)
+        .arg("--out")
+        .arg(dir.path().join("store"))
+        .arg("--body-model")
+        .arg(&model)
+        .output()
+        .unwrap();
+    assert!(!out.status.success(), "{}", text(&out));
+    let t = text(&out);
+    assert!(t.contains("'builtin'") && t.contains("OTHER_BODY.npz") && t.contains("FAILED"), "{t}");
 }
 
 /// The built-in body with its vertex order reversed, as an SMPL-X npz.
