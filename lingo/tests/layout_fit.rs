@@ -172,8 +172,11 @@ fn qualisys_and_nexus_prefixed_takes_import_and_fit_by_layout() {
     let sheet = q_store.join("_reports").join("sheets").join(format!("{q_id}.png"));
     let png = std::fs::read(&sheet).unwrap();
     assert_eq!(&png[1..4], b"PNG", "{}", sheet.display());
+    // a layout file works as well as a shipped name
+    let pig_file = dir.path().join("pig.json");
+    std::fs::write(&pig_file, pig.to_json()).unwrap();
     let n_store = dir.path().join("n_store");
-    let r = postprocess(&n_takes, &n_store, &["--layout", "plug-in-gait"]);
+    let r = postprocess(&n_takes, &n_store, &["--layout", pig_file.to_str().unwrap()]);
     check_fit(&r, &n_store, &n_id, &pig);
 
     // both takes in one folder, each fitted with the layout its manifest names
