@@ -9,7 +9,7 @@ use std::sync::Mutex;
 use arrow_ipc::writer::StreamWriter;
 use lingo_body::{BodyModel, BodyParams, MarkerLayout};
 use lingo_postprocess::fit::MarkerObs;
-use lingo_postprocess::pipeline::{BodySolver, BodyTrack, FittedFrame};
+use lingo_postprocess::pipeline::{BodySolver, BodyTrack, FittedFrame, PipelineError};
 use lingo_schemas::{
     ActorInfo, EventKind, Hand, Instruction, LabeledMarker, Record, SegmentFile, SessionEvent,
     SourceInfo, SourceKind, StreamSegments, SubjectFrame, TakeManifest, ViconFrame,
@@ -277,8 +277,18 @@ impl BodySolver for Oracle {
     fn model(&self) -> &BodyModel {
         BodyModel::builtin()
     }
-    fn solve(&self, take_id: &str, markers: &[MarkerObs]) -> Result<BodyTrack, String> {
-        let phase = self.phases.iter().find(|p| p.0 == take_id).ok_or("unknown take")?.1;
+    fn solve(
+        &self,
+        take_id: &str,
+        _layout: &MarkerLayout,
+        markers: &[MarkerObs],
+    ) -> Result<BodyTrack, PipelineError> {
+        let phase = self
+            .phases
+            .iter()
+            .find(|p| p.0 == take_id)
+            .ok_or_else(|| PipelineError::Solver(format!("unknown take {take_id}")))?
+            .1;
         let mut errs = Vec::new();
         let frames = markers
             .iter()
@@ -294,11 +304,11 @@ impl BodySolver for Oracle {
                     }
                 }
                 let (pose, trans) = truth(t, phase);
-                FittedFrame { pose, trans, marker_rms_m: 0.001 }
+                FittedFrame { pose, trans, marker_rms_m: 0.001, marker_residual_m: vec![] }
             })
             .collect();
         self.errors.lock().unwrap().push((take_id.to_string(), errs));
-        Ok(BodyTrack { betas: vec![0.0; 10], frames })
+        Ok(BodyTrack { betas: vec![0.0; 10], frames, sheet: vec![] })
     }
 }
 
