@@ -404,3 +404,65 @@ fn headset_runner_emits_samples() {
     assert_eq!(t.first().map(String::as_str), Some("up"));
     assert!(!t.iter().any(|s| s.starts_with("gap")));
 }
+
+/// A source that learns its rate only once it runs (as the OpenXR source learns the runtime's
+/// display period): 100 Hz asked for, 20 Hz delivered.
+struct LearnsItsRate {
+    frames: u32,
+    started: bool,
+}
+
+impl MarkerSource for LearnsItsRate {
+    fn info(&self) -> SourceInfo {
+        SourceInfo {
+            name: "learns".into(),
+            kind: SourceKind::Vicon,
+            frame: "vicon_z_up_mm".into(),
+            units: "mm".into(),
+            nominal_rate_hz: Some(if self.started { 20.0 } else { 100.0 }),
+        }
+    }
+    fn connect(&mut self, _clock: &HostClock) -> Result<(), SourceError> {
+        Ok(())
+    }
+    fn next_frame(&mut self, _clock: &HostClock) -> Result<Option<ViconFrame>, SourceError> {
+        if self.frames == 0 {
+            return Ok(None);
+        }
+        self.frames -= 1;
+        self.started = true;
+        let n = 10 - self.frames;
+        let host = i64::from(n) * 50_000_000;
+        Ok(Some(ViconFrame {
+            frame_number: n,
+            hardware_frame_number: None,
+            frame_rate_hz: 20.0,
+            timecode: None,
+            host_receive_ns: host,
+            est_capture_ns: host,
+            latency_s: 0.0,
+            subjects: vec![],
+            unlabeled_markers: vec![],
+        }))
+    }
+}
+
+/// The period lateness is judged by is the one the source reports once it runs: frames 50 ms
+/// apart from a source that asked for 100 Hz but runs at 20 Hz are not late (before, each one
+/// was reported late against 3 x 10 ms).
+#[test]
+fn lateness_follows_the_rate_a_source_learns_once_connected() {
+    let out = Arc::new(Mutex::new(Vec::new()));
+    let sink_out = out.clone();
+    let handle = spawn_marker_source(
+        Box::new(LearnsItsRate { frames: 10, started: false }),
+        HostClock::new(),
+        move |o| sink_out.lock().unwrap().push(o),
+        fast_cfg(),
+        Arc::new(AtomicBool::new(false)),
+    );
+    handle.join().unwrap();
+    let t = trace(&out.lock().unwrap());
+    assert!(!t.iter().any(|s| s.starts_with("late")), "{t:?}");
+    assert_eq!(t.len(), 12, "{t:?}");
+}

@@ -145,6 +145,9 @@ pub struct OpenXrHeadset {
     printed: Option<Vec<String>>,
     /// Frames the Vulkan loop dropped that have been reported.
     dropped_reported: u64,
+    /// The runtime's display rate, once the Vulkan frame loop reported its period: samples
+    /// come at that rate, which `info` then reports instead of the configured one.
+    display_hz: Option<f64>,
 }
 
 impl std::fmt::Debug for OpenXrHeadset {
@@ -215,6 +218,7 @@ impl OpenXrHeadset {
             mono_minus_host_ns: 0,
             printed: None,
             dropped_reported: 0,
+            display_hz: None,
         }
     }
 
@@ -597,11 +601,12 @@ impl OpenXrHeadset {
             match frames.recv(Duration::from_millis(50)) {
                 Ok(Frame::Located(f)) => {
                     if self.last_flags.is_none() {
+                        let hz = 1e9 / f.period_ns.max(1) as f64;
                         self.note(format!(
-                            "openxr display period {:.3} ms ({:.1} Hz): one sample per frame",
+                            "openxr display period {:.3} ms ({hz:.1} Hz): one sample per frame",
                             f.period_ns as f64 / 1e6,
-                            1e9 / f.period_ns.max(1) as f64
                         ));
+                        self.display_hz = Some(hz).filter(|h| h.is_finite() && *h > 0.0);
                     }
                     if dropped > self.dropped_reported {
                         self.note(format!(
@@ -667,7 +672,7 @@ impl HeadsetSource for OpenXrHeadset {
             kind: SourceKind::Headset,
             frame: "openxr_stage_y_up_m".into(),
             units: "m".into(),
-            nominal_rate_hz: Some(self.cfg.rate_hz),
+            nominal_rate_hz: Some(self.display_hz.unwrap_or(self.cfg.rate_hz)),
         }
     }
 

@@ -264,6 +264,9 @@ impl Runner {
                 self.forward_events(sink);
                 match pulled {
                     Ok(Some(item)) => {
+                        if self.last_receive_ns.is_none() {
+                            self.refresh_period();
+                        }
                         self.check(&item, sink);
                         sink(item);
                     }
@@ -289,6 +292,18 @@ impl Runner {
                     }
                 }
             }
+        }
+    }
+
+    /// Re-reads the source's nominal rate at the first item of a connection (unless a period
+    /// is configured): a source may learn its rate only once connected, e.g. an OpenXR
+    /// runtime's display period, which need not be the rate asked for.
+    fn refresh_period(&mut self) {
+        if self.cfg.expected_period.is_some_and(|p| !p.is_zero()) {
+            return;
+        }
+        if let Some(r) = self.source.info().nominal_rate_hz.filter(|r| r.is_finite() && *r > 0.0) {
+            self.period_ns = Some(1e9 / r);
         }
     }
 
