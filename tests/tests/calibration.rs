@@ -6,6 +6,8 @@
 //! with the fixed axis turn and comes out leaning by the tilt; `lingo capture calibrate
 //! --write` puts an offline estimate back and makes it upright again.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
+
 mod common;
 
 use std::path::{Path, PathBuf};
