@@ -111,7 +111,8 @@ def write_c3d(path, proc, points, rate, first_frame, scale, extra_groups=(), uni
     default(Param("USED", 2, [], [n]))
     default(Param("SCALE", 4, [], [scale]))
     default(Param("RATE", 4, [], [rate]))
-    default(Param("FRAMES", 2, [], [nf]))
+    # past 65,535 frames the count is a float, as c3d.org's note on the frame count advises
+    default(Param("FRAMES", 4, [], [float(nf)]) if nf > 0xFFFF else Param("FRAMES", 2, [], [nf]))
     default(chars("UNITS", [units]))
     default(chars("X_SCREEN", [x_screen]))
     default(chars("Y_SCREEN", [y_screen]))
@@ -132,7 +133,8 @@ def write_c3d(path, proc, points, rate, first_frame, scale, extra_groups=(), uni
 
     header = bytearray(512)
     header[0], header[1] = 2, 0x50
-    words = [(2, n), (3, analog), (4, first_frame), (5, first_frame + nf - 1), (6, 10),
+    # the header's 16-bit range is written as first to 65,535 for a longer file
+    words = [(2, n), (3, analog), (4, first_frame), (5, min(first_frame + nf - 1, 0xFFFF)), (6, 10),
              (9, data_start), (10, 1 if analog else 0)]
     for w, v in words:
         header[2 * (w - 1):2 * w] = struct.pack(">H" if proc == MIPS else "<H", v)
@@ -185,6 +187,25 @@ def nexus_empty_params():
 # Cases ezc3d refuses to read (MIPS files; parameters of a type it insists on, such as an integer
 # POINT:RATE) are checked against its reading of a twin: the same content written the way it
 # reads (Intel byte order; standard types).
+def long_trial_group(first, nf):
+    """TRIAL:ACTUAL_START_FIELD / ACTUAL_END_FIELD: two 16-bit words each, low word first."""
+    def words(v):
+        lo, hi = v & 0xFFFF, v >> 16
+        return [lo - 0x10000 if lo > 0x7FFF else lo, hi]
+    return ("TRIAL", 7, [Param("ACTUAL_START_FIELD", 2, [2], words(first)),
+                         Param("ACTUAL_END_FIELD", 2, [2], words(first + nf - 1))])
+
+
+def as_stored(points):
+    """The points as a float-storage Intel file holds them (rounded to float32)."""
+    f = lambda v: struct.unpack("<f", struct.pack("<f", v))[0]
+    return [[None if xyz is None else [f(v) for v in xyz] for xyz in row] for row in points]
+
+
+# Cases whose reference is what our writer stored, because ezc3d 1.7.2 cannot read them: it
+# reads only the header's 65,535 frames of a longer file.
+ANALYTIC = {}
+
 TWINS = {"mips_float": "intel_float", "mips_int": "intel_int", "odd_types": "odd_types_twin"}
 
 
@@ -228,6 +249,14 @@ def own_cases(out):
          first_frame=21,
          extra_groups=[event_group(["Left", "Right"], ["Foot Strike", "Foot Off"],
                                    [0.25, 0.31])])
+    long = motion(70000, 2, {(66000, 1), (69999, 0)})
+    case("frames_70000", proc=INTEL, points=long, scale=-0.1, first_frame=3,
+         extra_groups=[long_trial_group(3, len(long))])
+    ANALYTIC["frames_70000"] = {
+        "labels": ["M000", "M001"], "rate": 100.0, "first_frame": 3, "units": "mm",
+        "x_screen": "+X", "y_screen": "+Z", "event_contexts": [], "event_labels": [],
+        "event_times": [], "points": as_stored(long),
+    }
     case("analog_events_dec", proc=DEC, points=motion(8, 2, {(5, 1)}), scale=2.0 / 3, analog=2,
          first_frame=21,
          extra_groups=[event_group(["General"], ["Event"], [0.24])])
@@ -308,7 +337,7 @@ def main():
     for i, real in enumerate(args[1:]):
         cases["real_%d" % i] = real
     for name, path in cases.items():
-        ref = dump(cases.get(TWINS.get(name), path))
+        ref = ANALYTIC.get(name) or dump(cases.get(TWINS.get(name), path))
         ref["file"] = path
         with open(os.path.join(out, name + ".json"), "w") as f:
             json.dump(ref, f)

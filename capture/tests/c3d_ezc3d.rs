@@ -3,6 +3,9 @@
 //! empty and odd-typed parameters; residual bytes >= 128; 300 points through LABELS2; mm, cm
 //! and m; Y-up and negative axes; events and analog data) and the real Vicon Nexus file read
 //! the same: labels, rate, first frame and occlusion identical, positions within 0.001 mm.
+//! One case is checked against what the script wrote rather than ezc3d's reading: 70,000
+//! frames (the header full, the count in POINT:FRAMES and TRIAL), of which ezc3d 1.7.2 reads
+//! only the header's 65,535.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
@@ -76,6 +79,7 @@ fn every_fixture_reads_as_ezc3d_reads_it() {
         "cm_negative_z",
         "analog_events",
         "analog_events_dec",
+        "frames_70000",
         "ezc3d_basic",
         "ezc3d_points_300",
     ] {

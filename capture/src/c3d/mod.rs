@@ -95,7 +95,8 @@ pub struct C3dFile {
     pub parameters: Parameters,
     /// Point rate, Hz (POINT:RATE, else the header's).
     pub rate_hz: f64,
-    /// Number of the first frame (the header's, 1-based).
+    /// Number of the first frame (1-based: the header's, or TRIAL:ACTUAL_START_FIELD in a file
+    /// longer than the header can count).
     pub first_frame: u32,
     /// Point labels (POINT:LABELS, LABELS2, ...), trimmed; `point N` (1-based) where missing.
     pub labels: Vec<String>,
@@ -139,7 +140,7 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<C3dFile, C3dError> {
     Ok(C3dFile {
         processor: header.processor,
         rate_hz: layout.rate_hz,
-        first_frame: u32::from(header.first_frame),
+        first_frame: layout.first_frame,
         labels,
         units,
         positions,

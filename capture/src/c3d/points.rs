@@ -12,6 +12,8 @@ use super::{BLOCK, C3dError, Fail};
 #[derive(Debug, Clone)]
 pub(super) struct Layout {
     pub points: usize,
+    /// Number of the first frame (1-based).
+    pub first_frame: u32,
     pub frames: usize,
     pub float: bool,
     pub scale: f64,
@@ -52,9 +54,11 @@ impl Layout {
         let float = scale < 0.0;
         let value_bytes = if float { 4 } else { 2 };
         let frame_bytes = (points * 4 + usize::from(h.analog_per_frame)) * value_bytes;
+        let (first_frame, frames) = frame_range(h, p);
         let layout = Layout {
             points,
-            frames: usize::from(h.last_frame - h.first_frame) + 1,
+            first_frame,
+            frames,
             float,
             scale,
             data_offset: (usize::from(h.data_start) - 1) * BLOCK,
@@ -73,12 +77,46 @@ impl Layout {
             return Ok(());
         }
         let message = format!(
-            "truncated: the header declares {} frames ({} to {}, {} bytes each from byte {}), \
+            "truncated: the file declares {} frames (header {} to {}, {} bytes each from byte {}), \
              the file holds {held} whole frames in {len} bytes",
             self.frames, h.first_frame, h.last_frame, self.frame_bytes, self.data_offset
         );
         Err(fail.at("POINT:DATA", self.data_offset, message))
     }
+}
+
+/// The header's 16-bit frame range cannot count past 65,535 frames: a longer file writes the
+/// header as 1 to 65,535 and the real count in POINT:FRAMES (a float), POINT:LONG_FRAMES, or
+/// TRIAL:ACTUAL_START_FIELD and ACTUAL_END_FIELD (two 16-bit words each, low word first), as
+/// c3d.org's note on the frame count describes. Those are read only when the header's last
+/// frame is 65,535, so a stale parameter in an ordinary file cannot change its length.
+fn frame_range(h: &Header, p: &Parameters) -> (u32, usize) {
+    let header = (u32::from(h.first_frame), usize::from(h.last_frame - h.first_frame) + 1);
+    if h.last_frame < u16::MAX {
+        return header;
+    }
+    let word = |x: f64| (x as i64 & 0xFFFF) as u32;
+    let field = |name: &str| -> Option<u32> {
+        match p.get("TRIAL", name)?.numbers().as_slice() {
+            [lo, hi, ..] => Some(word(*lo) + (word(*hi) << 16)),
+            [lo] => Some(word(*lo)),
+            [] => None,
+        }
+    };
+    let trial = match (field("ACTUAL_START_FIELD"), field("ACTUAL_END_FIELD")) {
+        (Some(s), Some(e)) if e >= s => Some((s, (e - s) as usize + 1)),
+        _ => None,
+    };
+    let count = |group: &str, name: &str| {
+        p.get(group, name).and_then(Parameter::count).map(|n| n as usize).filter(|&n| n > 0)
+    };
+    let frames = [count("POINT", "FRAMES"), count("POINT", "LONG_FRAMES"), trial.map(|t| t.1)]
+        .into_iter()
+        .flatten()
+        .max()
+        .unwrap_or(header.1)
+        .max(header.1);
+    (trial.map_or(header.0, |t| t.0), frames)
 }
 
 /// Reads every point: positions (`None` where invalid) and residuals (-1 where invalid).
