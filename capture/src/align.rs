@@ -5,9 +5,13 @@
 //! `delay >= 0` (transport and scheduling). It keeps a sliding window of pairs and fits the
 //! *lower envelope*: a least-squares line, then points more than `k * MAD` from it are dropped
 //! (outliers either side), and the line is refitted on the lowest quarter of residuals (the
-//! least delayed samples), repeated a few times. The intercept is then set on the lowest
-//! inlier, so [`ClockFit::estimate`] gives the host time of the source stamp with the minimum
-//! delay removed, which is the best estimate of capture time the data allows.
+//! least delayed samples), repeated a few times. That line is then replaced by the edge of
+//! the inliers' lower convex hull under the window's centre, the line below every inlier that
+//! is closest to them on average (the linear-programming skew estimate of Moon, Skelly and
+//! Towsley, 1999), which a quarter fit's slope can be far from with few samples and wide
+//! jitter. The intercept sits on the lowest inlier, so [`ClockFit::estimate`] gives the host
+//! time of the source stamp with the minimum delay removed, which is the best estimate of
+//! capture time the data allows.
 
 use std::collections::VecDeque;
 
@@ -22,10 +26,14 @@ pub struct ClockFitConfig {
     pub min_samples: usize,
     /// Outlier threshold in robust standard deviations (1.4826 MAD).
     pub mad_k: f64,
-    /// Refit after this many new samples (the fit is O(n log n) in the window).
+    /// Refit after this many new samples (the fit is O(n) in the window); sooner while the
+    /// window holds fewer than four times as many.
     pub refit_every: usize,
     /// Fraction of the lowest residuals that defines the lower envelope.
     pub envelope_fraction: f64,
+    /// The largest drift the fit may report, ppm (a prior: two crystal clocks differ by tens
+    /// of ppm, while a line through few samples can tilt far more); infinite for none.
+    pub max_drift_ppm: f64,
 }
 
 impl Default for ClockFitConfig {
@@ -36,6 +44,7 @@ impl Default for ClockFitConfig {
             mad_k: 4.0,
             refit_every: 32,
             envelope_fraction: 0.25,
+            max_drift_ppm: f64::INFINITY,
         }
     }
 }
@@ -102,8 +111,11 @@ impl ClockFit {
             self.samples.pop_front();
         }
         self.since_fit += 1;
+        // While the window fills, refit every quarter of it at least: early fits on few
+        // samples are the least accurate and are replaced soonest.
+        let every = self.cfg.refit_every.min(self.samples.len() / 4).max(1);
         if self.samples.len() >= self.cfg.min_samples.max(2)
-            && (self.fit.is_none() || self.since_fit >= self.cfg.refit_every.max(1))
+            && (self.fit.is_none() || self.since_fit >= every)
         {
             self.refit();
         }
@@ -228,7 +240,16 @@ fn fit_lower_envelope(
             None => break,
         }
     }
-    // 3. Put the intercept on the lowest inlier, and measure the spread above it.
+    // 3. The lower hull's edge under the centre of the inliers.
+    if let Some(l) = lower_hull_line(&pts) {
+        (a, b) = l;
+    }
+    // Within the drift prior; the intercept is set below for the clamped slope.
+    let max_drift = cfg.max_drift_ppm.abs() * 1e-6;
+    if max_drift.is_finite() {
+        b = b.clamp(1.0 - max_drift, 1.0 + max_drift);
+    }
+    // 4. Put the intercept on the lowest inlier, and measure the spread above it.
     let mut res: Vec<f64> = pts.iter().map(|&(x, y)| y - a - b * x).collect();
     let min = res.iter().copied().fold(f64::INFINITY, f64::min);
     if !min.is_finite() || !b.is_finite() {
@@ -247,6 +268,35 @@ fn fit_lower_envelope(
         samples: total,
         inliers: pts.len(),
     })
+}
+
+/// The line through the edge of the lower convex hull of `points` (sorted by x) that spans
+/// their mean x: of the lines below every point, the one with the least mean distance to
+/// them. `None` when x does not vary.
+fn lower_hull_line(points: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let cross = |o: (f64, f64), p: (f64, f64), q: (f64, f64)| {
+        (p.0 - o.0) * (q.1 - o.1) - (p.1 - o.1) * (q.0 - o.0)
+    };
+    let mut hull: Vec<(f64, f64)> = Vec::new();
+    for &p in points {
+        if hull.last().is_some_and(|h| p.0 <= h.0) {
+            // Same (or, after a reset, earlier) x: keep the lower point only.
+            if hull.last().is_some_and(|h| p.0 == h.0 && p.1 < h.1) {
+                hull.pop();
+            } else {
+                continue;
+            }
+        }
+        while hull.len() >= 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
+            hull.pop();
+        }
+        hull.push(p);
+    }
+    let mean_x = points.iter().map(|p| p.0).sum::<f64>() / points.len().max(1) as f64;
+    let edge = hull.windows(2).find(|w| w[1].0 >= mean_x).or_else(|| hull.windows(2).last())?;
+    let (p, q) = (edge[0], edge[1]);
+    let b = (q.1 - p.1) / (q.0 - p.0);
+    (b.is_finite()).then_some((p.1 - b * p.0, b))
 }
 
 /// Hamilton product `a * b` of quaternions stored x y z w.

@@ -11,6 +11,7 @@ pub mod clock;
 pub mod control;
 pub mod daemon;
 pub mod emulator;
+pub mod frame_clock;
 pub mod hub;
 pub mod import;
 pub mod live;

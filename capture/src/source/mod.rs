@@ -59,6 +59,12 @@ pub trait MarkerSource: Send {
     /// source knows its latency, `est_capture_ns`) stamped on `clock`; `Ok(None)` at the end
     /// of a finite stream (file, replay).
     fn next_frame(&mut self, clock: &HostClock) -> Result<Option<ViconFrame>, SourceError>;
+    /// Status events the source noticed since the last call (a VICON frame-number reset);
+    /// the runner records them after each connect and each frame. Sources with nothing to say
+    /// keep the default, which returns none.
+    fn take_events(&mut self) -> Vec<EventKind> {
+        Vec::new()
+    }
 }
 
 /// A headset pose source (OpenXR VIEW in stage space, or a replay/synthetic stand-in).

@@ -82,7 +82,7 @@ trait Pull: Send {
     fn info(&self) -> SourceInfo;
     fn connect(&mut self, clock: &HostClock) -> Result<(), SourceError>;
     fn pull(&mut self, clock: &HostClock) -> Result<Option<SourceOutput>, SourceError>;
-    /// Status events the source noticed itself (none for marker sources).
+    /// Status events the source noticed itself.
     fn events(&mut self) -> Vec<EventKind> {
         Vec::new()
     }
@@ -100,6 +100,9 @@ impl Pull for MarkerPull {
     }
     fn pull(&mut self, clock: &HostClock) -> Result<Option<SourceOutput>, SourceError> {
         Ok(self.0.next_frame(clock)?.map(SourceOutput::Vicon))
+    }
+    fn events(&mut self) -> Vec<EventKind> {
+        self.0.take_events()
     }
 }
 

@@ -1,9 +1,12 @@
 //! The VICON marker source: a dedicated thread owns the SDK client, blocks in `GetFrame` and
 //! hands frames to [`MarkerSource::next_frame`] through a bounded queue. Names are cached and
 //! refreshed when the subjects, markers or segments change; occlusion flags and the total
-//! latency travel with each frame (capture time = receive time − latency). A lost connection
-//! surfaces as [`SourceError::Disconnected`], so the runner reconnects with backoff and emits
-//! source down and up; gaps in frame numbers become gap events in the runner.
+//! latency travel with each frame. Capture times come from the frame number and frame rate
+//! fitted to the receive times ([`FrameClock`], the SDK latency as the prior), one fit kept
+//! across reconnects; a frame-number reset restarts it and is recorded as a note event. A
+//! lost connection surfaces as [`SourceError::Disconnected`], so the runner reconnects with
+//! backoff and emits source down and up; gaps in frame numbers become gap events in the
+//! runner.
 
 use std::ffi::CString;
 use std::sync::Arc;
@@ -13,11 +16,12 @@ use std::time::Duration;
 
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, bounded};
 use lingo_schemas::{
-    LabeledMarker, SegmentPose, SourceInfo, SourceKind, SubjectFrame, TimecodeStandard, ViconFrame,
-    ViconTimecode,
+    EventKind, LabeledMarker, SegmentPose, SourceInfo, SourceKind, SubjectFrame, TimecodeStandard,
+    ViconFrame, ViconTimecode,
 };
 
 use crate::clock::HostClock;
+use crate::frame_clock::FrameClock;
 use crate::source::{MarkerSource, SourceError};
 use crate::vicon::client::{Client, Direction, ResultCode, StreamMode, ViconError};
 
@@ -251,6 +255,7 @@ impl Reader {
             frame_rate_hz: cl.frame_rate()?,
             timecode,
             host_receive_ns,
+            // The prior; `next_frame` replaces it with the clock fit's stamp.
             est_capture_ns: ViconFrame::estimate_capture_ns(host_receive_ns, latency_s),
             latency_s,
             subjects,
@@ -310,6 +315,8 @@ pub struct ViconMarkerSource {
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
     rate_hz: Option<f64>,
+    timing: FrameClock,
+    events: Vec<EventKind>,
 }
 
 impl std::fmt::Debug for ViconMarkerSource {
@@ -327,6 +334,8 @@ impl ViconMarkerSource {
             stop: Arc::new(AtomicBool::new(false)),
             thread: None,
             rate_hz: None,
+            timing: FrameClock::default(),
+            events: Vec::new(),
         }
     }
 
@@ -350,6 +359,13 @@ impl ViconMarkerSource {
 impl Drop for ViconMarkerSource {
     fn drop(&mut self) {
         self.close();
+    }
+}
+
+impl ViconMarkerSource {
+    /// The current capture-time fit (offset, drift, spread), once enough frames arrived.
+    pub fn clock_fit(&self) -> Option<&crate::align::ClockFitResult> {
+        self.timing.fit()
     }
 }
 
@@ -393,10 +409,23 @@ impl MarkerSource for ViconMarkerSource {
             return Err(self.lost("not connected".into()));
         };
         match rx.recv_timeout(self.cfg.silence_timeout) {
-            Ok(Msg::Frame(f)) => {
+            Ok(Msg::Frame(mut f)) => {
                 if f.frame_rate_hz > 0.0 {
                     self.rate_hz = Some(f.frame_rate_hz);
                 }
+                f.est_capture_ns = self.timing.stamp(
+                    f.frame_number,
+                    f.frame_rate_hz,
+                    f.host_receive_ns,
+                    f.latency_s,
+                );
+                let name = self.name();
+                self.events.extend(
+                    self.timing
+                        .take_events()
+                        .into_iter()
+                        .map(|e| EventKind::Note { text: e.describe(&name) }),
+                );
                 Ok(Some(*f))
             }
             Ok(Msg::Lost(reason)) => {
@@ -413,5 +442,9 @@ impl MarkerSource for ViconMarkerSource {
                 Err(self.lost("SDK thread ended".into()))
             }
         }
+    }
+
+    fn take_events(&mut self) -> Vec<EventKind> {
+        std::mem::take(&mut self.events)
     }
 }
