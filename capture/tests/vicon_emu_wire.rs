@@ -12,8 +12,10 @@ use std::time::Duration;
 
 use lingo_capture::clock::HostClock;
 use lingo_capture::emulator::wire::{self, ClientMessage, WireError, Writer, ids};
-use lingo_capture::emulator::{Emulator, EmulatorConfig, Faults};
+use lingo_capture::emulator::{Emulator, EmulatorConfig, Faults, TimecodeConfig};
 use lingo_capture::source::csm::{CsmFile, CsmMarkerSource};
+use lingo_capture::source::synthetic::{SyntheticConfig, SyntheticMarkerSource};
+use lingo_schemas::TimecodeStandard;
 
 const CSM: &str = "/usr/share/assimp/models/CSM/ThomasFechten.csm";
 
@@ -167,22 +169,28 @@ fn hand_rolled_client_pulls_and_streams_the_file() {
         subject_info(&statics.iter().find(|(t, _)| *t == ids::SUBJECT_INFO).unwrap().1);
     assert_eq!(name, file.table.subject);
     assert_eq!(markers, file.table.marker_names);
-    // 3. ClientPull: one RequestFrame(false) gives frame id 0, the next gives 1.
-    for expect_id in 0..2u32 {
+    // 3. ClientPull: the first RequestFrame(false) gives frame id 0 (the stream starts with
+    // it); after a 20 ms pause the next gives the newest frame, about 20 ids on.
+    let mut pulled = Vec::new();
+    for _ in 0..2 {
         send(&mut s, &[(ids::REQUEST_FRAME, vec![0])]);
         let frame = read_objects(&mut s);
         let id = frame.iter().find(|(t, _)| *t == ids::FRAME_INFO).unwrap();
-        assert_eq!(u32_at(&id.1, 0), expect_id);
+        pulled.push(u32_at(&id.1, 0));
         assert!(
             frame.iter().all(|(t, _)| *t != ids::LATENCY_INFO),
             "latency not asked for, not sent"
         );
+        std::thread::sleep(Duration::from_millis(20));
     }
-    // 4. ServerPush: frames 2.. arrive on their own; compare positions with the file.
+    assert_eq!(pulled[0], 0, "the first pull gets the first frame");
+    assert!(pulled[1] >= 10, "the second pull gets the newest frame, not the next: {pulled:?}");
+    // 4. ServerPush: frames after the last pulled one arrive on their own, none skipped;
+    // compare positions with the file.
     send(&mut s, &[(ids::REQUEST_FRAME, vec![1]), (ids::PING, 77u64.to_le_bytes().to_vec())]);
     let mut saw_ping = false;
-    let mut id = 2u32;
-    while id < 30 {
+    let mut id = pulled[1] + 1;
+    while id < pulled[1] + 30 {
         let blocks = read_blocks(&mut s);
         if let Some((_, p)) = blocks.iter().find(|(t, _)| *t == ids::PING) {
             assert_eq!(u64::from_le_bytes(p[..8].try_into().unwrap()), 77, "ping echoed");
@@ -318,5 +326,64 @@ fn fault_specs_parse_and_reject() {
     assert_eq!("5".parse::<FrameRange>().unwrap(), FrameRange { first: 5, last: 5 });
     for bad in ["", "x", "9-3", "-4", "LFHD", ":1-2"] {
         assert!(bad.parse::<Occlusion>().is_err(), "{bad:?} accepted");
+    }
+}
+
+#[test]
+fn timecode_object_has_the_sdk_layout() {
+    // 120 Hz against film (24 fps): 5 subframes per timecode frame, from 01:02:03:04.
+    let clock = HostClock::new();
+    let synth =
+        SyntheticMarkerSource::new(SyntheticConfig { pace: false, ..SyntheticConfig::default() });
+    let mut timecode: TimecodeConfig = "film@01:02:03:04".parse().unwrap();
+    timecode.user_bits = 0x0102_0304;
+    let cfg = EmulatorConfig {
+        rate_hz: Some(120.0),
+        timecode: Some(timecode),
+        ..EmulatorConfig::default()
+    };
+    let emu = Emulator::start("127.0.0.1:0", Box::new(synth), cfg, clock).unwrap();
+    let mut s = TcpStream::connect(emu.local_addr()).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let offered = read_blocks(&mut s);
+    let n = u32_at(&offered[0].1, 0) as usize;
+    assert!((0..n).any(|i| u32_at(&offered[0].1, 4 + 4 * i) == ids::TIMECODE), "offers timecode");
+    send(&mut s, &[(ids::OBJECT_ENUMS, enums(&[ids::FRAME_INFO, ids::TIMECODE, ids::CONTENTS]))]);
+    // No static object is asked for, so the answer to the enums is an empty packet.
+    send(&mut s, &[(ids::REQUEST_FRAME, vec![1])]);
+    let mut seen = 0;
+    while seen < 20 {
+        let blocks = read_blocks(&mut s);
+        let Some((_, f)) = blocks.iter().find(|(t, _)| *t == ids::FRAME_INFO) else { continue };
+        let k = u32_at(f, 0);
+        let (_, tc) = blocks.iter().find(|(t, _)| *t == ids::TIMECODE).expect("a timecode object");
+        // Timecode.h's VTimecode::Write: u8 h, m, s, f; u16 subframe, subframes per frame;
+        // u32 standard (ETimecodeFilm = 3), user bits; u8 field flag.
+        assert_eq!(tc.len(), 4 + 2 + 2 + 4 + 4 + 1, "frame id {k}");
+        let frames = 4 + k / 5; // 24 fps timecode frames since 01:02:03:04
+        assert_eq!(&tc[..4], &[1, 2, 3 + (frames / 24) as u8, (frames % 24) as u8], "id {k}");
+        assert_eq!(u16::from_le_bytes([tc[4], tc[5]]), (k % 5) as u16, "subframe, id {k}");
+        assert_eq!(u16::from_le_bytes([tc[6], tc[7]]), 5, "subframes per frame");
+        assert_eq!(u32_at(tc, 8), 3, "ETimecodeFilm");
+        assert_eq!(u32_at(tc, 12), 0x0102_0304, "user bits");
+        assert_eq!(tc[16], 0, "field flag");
+        let contents = &blocks.iter().find(|(t, _)| *t == ids::CONTENTS).unwrap().1;
+        let listed: Vec<u32> =
+            (0..u32_at(contents, 0) as usize).map(|i| u32_at(contents, 4 + 8 * i)).collect();
+        assert!(listed.contains(&ids::TIMECODE), "contents lists the timecode: {listed:?}");
+        seen += 1;
+    }
+    drop(s);
+    emu.stop();
+}
+
+#[test]
+fn timecode_specs_parse_and_reject() {
+    let t: TimecodeConfig = "pal@10:00:00:00".parse().unwrap();
+    assert_eq!((t.standard, t.start), (TimecodeStandard::Pal, [10, 0, 0, 0]));
+    let t: TimecodeConfig = "ntsc".parse().unwrap();
+    assert_eq!((t.standard, t.start), (TimecodeStandard::Ntsc, [0, 0, 0, 0]));
+    for bad in ["", "none", "ntsc_drop", "pal@24:00:00:00", "pal@00:00:00:25", "film@1:2:3", "x"] {
+        assert!(bad.parse::<TimecodeConfig>().is_err(), "{bad:?} accepted");
     }
 }

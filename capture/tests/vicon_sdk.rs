@@ -1,8 +1,10 @@
 //! The real Vicon DataStream SDK (built by scripts/build-vicon-sdk, feature `vicon`) against
 //! our emulator: the 43 markers of assimp's ThomasFechten.csm arrive equal to the file,
 //! injected occlusions are occluded, a disconnect gives source down then up with frame
-//! numbers continuing, ServerPush and ClientPull both work, and a closed port is a clear
-//! connection error. Without the feature every test here prints why it is skipped.
+//! numbers continuing, ServerPush and ClientPull both work (a pull gets the newest frame, so a
+//! slow puller skips frames), capture times fitted to jittered receive times are within
+//! 0.5 ms of the emulator's capture instants, timecode arrives as sent, and a closed port is
+//! a clear connection error. Without the feature every test here prints why it is skipped.
 
 #![allow(clippy::needless_range_loop, clippy::unwrap_used, clippy::expect_used)]
 
@@ -23,13 +25,13 @@ mod real_sdk {
     use std::time::Duration;
 
     use lingo_capture::clock::HostClock;
-    use lingo_capture::emulator::{Emulator, EmulatorConfig, Faults, Occlusion};
+    use lingo_capture::emulator::{Emulator, EmulatorConfig, Faults, Occlusion, TimecodeConfig};
     use lingo_capture::source::csm::{CsmFile, CsmMarkerSource};
     use lingo_capture::source::runner::{RunnerConfig, SourceOutput, spawn_marker_source};
     use lingo_capture::source::synthetic::{SyntheticConfig, SyntheticMarkerSource};
     use lingo_capture::source::{MarkerSource, SourceError};
-    use lingo_capture::vicon::{StreamMode, ViconConfig, ViconMarkerSource};
-    use lingo_schemas::{EventKind, ViconFrame};
+    use lingo_capture::vicon::{Client, StreamMode, ViconConfig, ViconMarkerSource};
+    use lingo_schemas::{EventKind, TimecodeStandard, ViconFrame};
 
     const CSM: &str = "/usr/share/assimp/models/CSM/ThomasFechten.csm";
 
@@ -76,11 +78,11 @@ mod real_sdk {
                 }
             }
         }
-        assert!(f.est_capture_ns <= f.host_receive_ns);
-        assert_eq!(
-            f.est_capture_ns,
-            ViconFrame::estimate_capture_ns(f.host_receive_ns, f.latency_s)
+        // The fitted capture time is never later than the prior, receive minus latency.
+        assert!(
+            f.est_capture_ns <= ViconFrame::estimate_capture_ns(f.host_receive_ns, f.latency_s)
         );
+        assert!(f.timecode.is_none(), "no timecode unless the emulator is given one");
     }
 
     fn thousand_frames(mode: StreamMode) {
@@ -103,11 +105,13 @@ mod real_sdk {
             frames.push(f);
         }
         let numbers: Vec<u32> = frames.iter().map(|f| f.frame_number).collect();
-        assert_eq!(
-            numbers,
-            (1..=1000).collect::<Vec<u32>>(),
-            "{mode:?}: frames 1..=1000, none lost"
-        );
+        if mode == StreamMode::ServerPush {
+            assert_eq!(numbers, (1..=1000).collect::<Vec<u32>>(), "frames 1..=1000, none lost");
+        } else {
+            // A pull gets the newest frame: numbers only go up, by more than one whenever the
+            // SDK thread was slower than the 1 ms period.
+            assert!(numbers.windows(2).all(|w| w[1] > w[0]), "{mode:?}: numbers increase");
+        }
         for f in &frames {
             check_frame(&file, f, &faults);
             assert!(
@@ -119,7 +123,12 @@ mod real_sdk {
         }
         let occluded =
             frames.iter().filter(|f| f.subjects[0].markers.iter().any(|m| m.occluded)).count();
-        assert_eq!(occluded, 20 + 3, "injected occlusions are the only occluded frames");
+        let injected =
+            numbers.iter().filter(|n| (100..=119).contains(*n) || (500..=502).contains(*n)).count();
+        assert_eq!(occluded, injected, "injected occlusions are the only occluded frames");
+        if mode == StreamMode::ServerPush {
+            assert_eq!(injected, 20 + 3);
+        }
         emu.stop();
     }
 
@@ -358,6 +367,144 @@ mod real_sdk {
         let want: Vec<u32> = (1..=49).chain(60..=110).collect();
         assert_eq!(numbers, want);
         let _ = Occlusion { marker: "*".into(), frames: "1".parse().unwrap() };
+        emu.stop();
+    }
+
+    fn synthetic_emulator(clock: &HostClock, cfg: EmulatorConfig) -> Emulator {
+        let synth = SyntheticMarkerSource::new(SyntheticConfig {
+            pace: false,
+            markers: 12,
+            ..SyntheticConfig::default()
+        });
+        Emulator::start("127.0.0.1:0", Box::new(synth), cfg, clock.clone()).unwrap()
+    }
+
+    /// Receive jitter of up to 6 ms (seeded, not reported as latency) on a 200 Hz stream with
+    /// 2 ms of reported latency: after the first second, the fitted capture times are within
+    /// 0.5 ms of the emulator's capture instants, while receive minus latency is not.
+    #[test]
+    fn capture_times_fitted_to_jittered_receive_times_are_within_half_a_millisecond() {
+        const FRAMES: usize = 1400;
+        const WARMUP: usize = 200;
+        const BOUND_NS: i64 = 500_000;
+        let clock = HostClock::new();
+        let faults =
+            Faults { latency_s: 0.002, jitter_s: 0.006, jitter_seed: 7, ..Faults::default() };
+        let emu = synthetic_emulator(
+            &clock,
+            EmulatorConfig { rate_hz: Some(200.0), faults, ..EmulatorConfig::default() },
+        );
+        let mut src = ViconMarkerSource::new(ViconConfig::new(&emu.local_addr().to_string()));
+        src.connect(&clock).unwrap();
+        let mut rows = Vec::with_capacity(FRAMES);
+        while rows.len() < FRAMES {
+            let f = src.next_frame(&clock).unwrap().unwrap();
+            let truth = emu.capture_ns(f.frame_number).expect("the emulator logged the frame");
+            rows.push((f, truth));
+        }
+        assert!(src.take_events().is_empty(), "no reset on a steady stream");
+        let settled = &rows[WARMUP..];
+        let off = |pick: &dyn Fn(&ViconFrame) -> i64| -> Vec<i64> {
+            settled.iter().map(|(f, truth)| pick(f) - truth).collect()
+        };
+        let fitted = off(&|f| f.est_capture_ns);
+        let old = off(&|f| ViconFrame::estimate_capture_ns(f.host_receive_ns, f.latency_s));
+        let raw = off(&|f| f.host_receive_ns);
+        let worst = |v: &[i64]| v.iter().map(|e| e.abs()).max().unwrap();
+        let old_over = old.iter().filter(|e| e.abs() > BOUND_NS).count();
+        let raw_spread = raw.iter().max().unwrap() - raw.iter().min().unwrap();
+        let fit = src.clock_fit().expect("a clock fit");
+        println!(
+            "fitted: worst {:.3} ms; receive - latency: worst {:.3} ms, {old_over} of {} past \
+             0.5 ms; receive - capture spread {:.3} ms; fit drift {:.1} ppm, spread {:.3} ms",
+            worst(&fitted) as f64 / 1e6,
+            worst(&old) as f64 / 1e6,
+            settled.len(),
+            raw_spread as f64 / 1e6,
+            fit.drift_ppm(),
+            fit.residual_ns / 1e6
+        );
+        assert!(worst(&fitted) <= BOUND_NS, "fitted capture times off by {} ns", worst(&fitted));
+        assert!(raw_spread > 4_000_000, "the receive times carry the injected jitter");
+        assert!(worst(&old) > 3_000_000, "receive - latency carries the jitter");
+        assert!(old_over > settled.len() / 2, "receive - latency fails the bound on most frames");
+        emu.stop();
+    }
+
+    /// ClientPull at a third of the stream rate: each pull gets the newest frame (the one after
+    /// it was published after the request), so frame numbers advance by about three.
+    #[test]
+    fn client_pull_at_a_third_of_the_rate_gets_the_newest_frame() {
+        const RATE: f64 = 300.0;
+        let clock = HostClock::new();
+        let emu = synthetic_emulator(
+            &clock,
+            EmulatorConfig { rate_hz: Some(RATE), ..EmulatorConfig::default() },
+        );
+        let mut c = Client::new().unwrap();
+        c.connect(&emu.local_addr().to_string()).unwrap();
+        c.enable_marker_data().unwrap();
+        c.set_stream_mode(StreamMode::ClientPull).unwrap();
+        let deadline = std::time::Instant::now() + Duration::from_secs(10);
+        while c.get_frame().is_err() {
+            assert!(std::time::Instant::now() < deadline, "no first frame");
+        }
+        let mut numbers = vec![c.frame_number().unwrap()];
+        let mut stale = Vec::new();
+        for _ in 0..60 {
+            std::thread::sleep(Duration::from_secs_f64(3.0 / RATE));
+            let asked = clock.now_ns();
+            c.get_frame().unwrap();
+            let n = c.frame_number().unwrap();
+            // A frame published more than 1 ms before the request was newer than the answer.
+            if emu.publish_ns(n + 1).is_some_and(|t| t < asked - 1_000_000) {
+                stale.push(n);
+            }
+            numbers.push(n);
+        }
+        let steps: Vec<u32> = numbers.windows(2).map(|w| w[1] - w[0]).collect();
+        let mean = f64::from(steps.iter().sum::<u32>()) / steps.len() as f64;
+        println!("pull steps: {steps:?} (mean {mean:.2})");
+        assert!(stale.is_empty(), "answered with older frames than the newest: {stale:?}");
+        assert!(steps.iter().all(|s| *s >= 1), "no frame twice: {steps:?}");
+        assert!((2.5..=4.5).contains(&mean), "frame numbers advance by about 3: mean {mean}");
+        let near_three = steps.iter().filter(|s| (2..=4).contains(*s)).count();
+        assert!(near_three * 5 >= steps.len() * 4, "most steps are 2 to 4: {steps:?}");
+        c.disconnect();
+        emu.stop();
+    }
+
+    /// The emulator's timecode (PAL from 10:59:59:20 at 100 Hz: four subframes per frame,
+    /// crossing the hour) arrives through `GetTimecode` as sent, frame by frame.
+    #[test]
+    fn timecode_reaches_the_sdk_as_the_emulator_sent_it() {
+        let clock = HostClock::new();
+        let mut timecode: TimecodeConfig = "pal@10:59:59:20".parse().unwrap();
+        timecode.user_bits = 0xCAFE;
+        let emu = synthetic_emulator(
+            &clock,
+            EmulatorConfig {
+                rate_hz: Some(100.0),
+                timecode: Some(timecode),
+                ..EmulatorConfig::default()
+            },
+        );
+        let mut src = ViconMarkerSource::new(ViconConfig::new(&emu.local_addr().to_string()));
+        src.connect(&clock).unwrap();
+        for _ in 0..300 {
+            let f = src.next_frame(&clock).unwrap().unwrap();
+            let tc = f.timecode.as_ref().expect("GetTimecode succeeds");
+            let k = f.frame_number - 1;
+            // 25 fps timecode frames since midnight: 10:59:59:20 plus one per 4 camera frames.
+            let total = ((10 * 60 + 59) * 60 + 59) * 25 + 20 + k / 4;
+            let want = [(total / 25 / 3600) % 24, (total / 25 / 60) % 60, (total / 25) % 60];
+            assert_eq!([tc.hours, tc.minutes, tc.seconds], want, "frame {}", f.frame_number);
+            assert_eq!(tc.frames, total % 25, "frame {}", f.frame_number);
+            assert_eq!(tc.sub_frame, k % 4, "frame {}", f.frame_number);
+            assert_eq!(tc.sub_frames_per_frame, 4);
+            assert_eq!(tc.standard, TimecodeStandard::Pal);
+            assert_eq!((tc.user_bits, tc.field_flag), (0xCAFE, false));
+        }
         emu.stop();
     }
 }

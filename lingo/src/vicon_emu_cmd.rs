@@ -1,13 +1,15 @@
 //! `lingo vicon-emu`: a VICON DataStream server emulator (ours, in Rust) that the real SDK
 //! connects to, serving a take, a CSM or C3D file or the synthetic stream, with injected
-//! occlusions, drops, latency and a disconnect.
+//! occlusions, drops, latency, receive jitter and a disconnect, and optionally timecode.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use lingo_capture::clock::HostClock;
-use lingo_capture::emulator::{Emulator, EmulatorConfig, Faults, FrameRange, Occlusion};
+use lingo_capture::emulator::{
+    Emulator, EmulatorConfig, Faults, FrameRange, Occlusion, TimecodeConfig,
+};
 use lingo_capture::source::MarkerSource;
 use lingo_capture::source::c3d::C3dMarkerSource;
 use lingo_capture::source::csm::CsmMarkerSource;
@@ -19,6 +21,7 @@ use lingo_capture::source::synthetic::{SyntheticConfig, SyntheticMarkerSource};
 #[command(after_help = "Examples:\n  \
     lingo vicon-emu --from csm:/usr/share/assimp/models/CSM/ThomasFechten.csm --port 8010\n  \
     lingo vicon-emu --from synthetic:53 --rate 2000 --occlude LFHD:100-200 --latency-ms 5\n  \
+    lingo vicon-emu --rate 100 --jitter-ms 6 --jitter-seed 7 --timecode pal@10:00:00:00\n  \
     lingo capture serve --markers vicon:localhost:8010   (a build with --features vicon)")]
 pub struct ViconEmuArgs {
     /// Frames to serve: take:DIR (a recorded take's markers) | csm:FILE | c3d:FILE |
@@ -44,6 +47,17 @@ pub struct ViconEmuArgs {
     /// Send every frame this much after its capture time and report it in LatencyInfo, ms.
     #[arg(long, value_name = "MS", default_value_t = 0.0)]
     latency_ms: f64,
+    /// Delay each frame by a further random 0..MS before sending it (seeded, per frame
+    /// number; not reported in LatencyInfo): receive jitter for the client's clock fit, ms.
+    #[arg(long, value_name = "MS", default_value_t = 0.0)]
+    jitter_ms: f64,
+    /// Seed of the --jitter-ms draws.
+    #[arg(long, value_name = "SEED", default_value_t = 1)]
+    jitter_seed: u64,
+    /// Send timecode: STANDARD[@HH:MM:SS:FF] at the first frame, STANDARD one of pal, ntsc,
+    /// film, ntsc_film, atsc; each timecode frame holds round(rate / timecode fps) subframes.
+    #[arg(long, value_name = "STANDARD[@HH:MM:SS:FF]")]
+    timecode: Option<TimecodeConfig>,
     /// Close every client connection once, after N frames (clients reconnect; numbering goes on).
     #[arg(long, value_name = "N")]
     disconnect_after: Option<u64>,
@@ -93,6 +107,9 @@ pub fn run(args: &ViconEmuArgs) -> Result<()> {
     if !(args.latency_ms.is_finite() && args.latency_ms >= 0.0) {
         bail!("--latency-ms {}: expected a non-negative number of milliseconds", args.latency_ms);
     }
+    if !(args.jitter_ms.is_finite() && args.jitter_ms >= 0.0) {
+        bail!("--jitter-ms {}: expected a non-negative number of milliseconds", args.jitter_ms);
+    }
     if let Some(r) = args.rate
         && !(r.is_finite() && r > 0.0)
     {
@@ -106,7 +123,10 @@ pub fn run(args: &ViconEmuArgs) -> Result<()> {
             drop: args.drop.clone(),
             latency_s: args.latency_ms / 1000.0,
             disconnect_after: args.disconnect_after,
+            jitter_s: args.jitter_ms / 1000.0,
+            jitter_seed: args.jitter_seed,
         },
+        timecode: args.timecode.clone(),
         loop_playback: !args.no_loop,
         max_frames: args.frames,
         ..EmulatorConfig::default()

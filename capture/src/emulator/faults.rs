@@ -1,5 +1,6 @@
 //! Faults the emulator injects: occluded markers over frame ranges, dropped frames, a fixed
-//! latency and one disconnect mid-stream. Frame numbers here are the ones the SDK reports.
+//! latency, a seeded random send delay per frame (receive jitter) and one disconnect
+//! mid-stream. Frame numbers here are the ones the SDK reports.
 
 use std::str::FromStr;
 
@@ -84,6 +85,12 @@ pub struct Faults {
     pub latency_s: f64,
     /// Close every client connection once, right after this many frames have been sent.
     pub disconnect_after: Option<u64>,
+    /// An extra delay before each frame is sent, uniform in `[0, jitter_s)` and drawn per
+    /// frame number from `jitter_seed`; unlike `latency_s` it is not reported in
+    /// `LatencyInfo`, so clients see it as receive jitter. Seconds.
+    pub jitter_s: f64,
+    /// Seed of the jitter draws (the same seed gives the same delays).
+    pub jitter_seed: u64,
 }
 
 impl Faults {
@@ -92,8 +99,27 @@ impl Faults {
         self.drop.iter().any(|r| r.contains(frame))
     }
 
+    /// The injected send delay of `frame`, ns: `jitter_s` times a uniform draw in [0, 1)
+    /// that depends only on the seed and the frame number.
+    pub fn jitter_ns(&self, frame: u32) -> i64 {
+        if !(self.jitter_s.is_finite() && self.jitter_s > 0.0) {
+            return 0;
+        }
+        let u = (splitmix64(self.jitter_seed ^ (u64::from(frame) << 1)) >> 11) as f64
+            / (1u64 << 53) as f64;
+        (u * self.jitter_s * 1e9) as i64
+    }
+
     /// Whether marker `name` is hidden in `frame`.
     pub fn occluded(&self, name: &str, frame: u32) -> bool {
         self.occlude.iter().any(|o| o.hides(name, frame))
     }
+}
+
+/// SplitMix64 (Steele, Lea and Flood 2014): a stateless, well-mixed hash of a 64-bit value.
+fn splitmix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
 }

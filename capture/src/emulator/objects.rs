@@ -1,12 +1,13 @@
 //! The objects the emulator serves, built from a [`ViconFrame`]: the static ones (stream
 //! info, application info, one subject info per subject) and the per-frame ones (contents,
-//! frame info, hardware frame, latency, labeled and unlabeled reconstructions, global
-//! segments). Layouts follow the SDK's `ViconCGStream` readers field for field.
+//! frame info, hardware frame, latency, timecode, labeled and unlabeled reconstructions,
+//! global segments). Layouts follow the SDK's `ViconCGStream` readers field for field.
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use lingo_schemas::ViconFrame;
+use lingo_schemas::{ViconFrame, ViconTimecode};
 
+use crate::emulator::timecode::wire_standard;
 use crate::emulator::wire::{TICKS_PER_SECOND, Writer, ids};
 
 /// Every object kind the emulator offers in its `ObjectEnums`.
@@ -18,6 +19,7 @@ pub fn supported() -> BTreeSet<u32> {
         ids::FRAME_INFO,
         ids::HARDWARE_FRAME_INFO,
         ids::LATENCY_INFO,
+        ids::TIMECODE,
         ids::APPLICATION_INFO,
         ids::LABELED_RECONS,
         ids::UNLABELED_RECONS,
@@ -156,6 +158,9 @@ pub fn write_frame(w: &mut Writer, wanted: &BTreeSet<u32>, f: &WireFrame) {
                 table.insert(t, 1u32);
             }
         }
+        if has(ids::TIMECODE) && f.frame.timecode.is_some() {
+            table.insert(ids::TIMECODE, 1u32);
+        }
         block(w, ids::CONTENTS, |w| {
             w.count(table.len());
             for (k, v) in &table {
@@ -179,6 +184,11 @@ pub fn write_frame(w: &mut Writer, wanted: &BTreeSet<u32>, f: &WireFrame) {
                 w.f64(*s);
             }
         });
+    }
+    if has(ids::TIMECODE)
+        && let Some(tc) = &f.frame.timecode
+    {
+        block(w, ids::TIMECODE, |w| write_timecode(w, tc));
     }
     if has(ids::LABELED_RECONS) {
         block(w, ids::LABELED_RECONS, |w| {
@@ -235,4 +245,22 @@ pub fn write_frame(w: &mut Writer, wanted: &BTreeSet<u32>, f: &WireFrame) {
             });
         }
     }
+}
+
+/// Writes a `VTimecode` body in the order of the SDK's `VTimecode::Write`
+/// (Vicon/CrossMarket/DataStream/ViconCGStream/Timecode.h in the SDK 1.11 source): hours,
+/// minutes, seconds and frames as `u8`, subframe and subframes per frame as `u16`, then the
+/// standard and the user bits as `u32`, and the field flag as `u8`.
+fn write_timecode(w: &mut Writer, tc: &ViconTimecode) {
+    let u8_of = |v: u32| u8::try_from(v).unwrap_or(u8::MAX);
+    let u16_of = |v: u32| u16::try_from(v).unwrap_or(u16::MAX);
+    w.u8(u8_of(tc.hours));
+    w.u8(u8_of(tc.minutes));
+    w.u8(u8_of(tc.seconds));
+    w.u8(u8_of(tc.frames));
+    w.u16(u16_of(tc.sub_frame));
+    w.u16(u16_of(tc.sub_frames_per_frame));
+    w.u32(wire_standard(tc.standard));
+    w.u32(tc.user_bits);
+    w.u8(u8::from(tc.field_flag));
 }

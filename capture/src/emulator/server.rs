@@ -16,6 +16,7 @@ use lingo_schemas::ViconFrame;
 use crate::clock::HostClock;
 use crate::emulator::faults::Faults;
 use crate::emulator::objects::{Layout, WireFrame, supported, write_frame, write_static};
+use crate::emulator::timecode::TimecodeConfig;
 use crate::emulator::wire::{self, ClientMessage, MAX_CLIENT_PACKET, Writer, ids};
 use crate::source::MarkerSource;
 
@@ -35,10 +36,12 @@ pub struct EmulatorConfig {
     /// Stop producing after this many frames (`None`: as long as the provider lasts).
     pub max_frames: Option<u64>,
     /// Frames queued per connection before the oldest are dropped: ServerPush sends the queue
-    /// as fast as the client reads; ClientPull answers each request with the oldest queued
-    /// frame, so a client that keeps up sees every frame (a real server answers with its
-    /// latest frame instead).
+    /// as fast as the client reads. ClientPull answers each request with the newest frame the
+    /// client has not had (waiting for the next one if it has had the newest), as a real
+    /// server does, so a client that pulls slower than the rate skips frames.
     pub queue_frames: usize,
+    /// Stamp every frame with this timecode source (`None`: no timecode is sent).
+    pub timecode: Option<TimecodeConfig>,
 }
 
 impl Default for EmulatorConfig {
@@ -50,6 +53,7 @@ impl Default for EmulatorConfig {
             loop_playback: true,
             max_frames: None,
             queue_frames: 4096,
+            timecode: None,
         }
     }
 }
@@ -137,7 +141,8 @@ struct Shared {
     published: AtomicU64,
     connections: AtomicU64,
     disconnects: AtomicU64,
-    publish_log: Mutex<Vec<(u32, i64)>>,
+    /// Per frame number (mod [`LOG_SLOTS`]): the number, its capture and its publish time.
+    publish_log: Mutex<Vec<(u32, i64, i64)>>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -199,7 +204,7 @@ impl Emulator {
             published: AtomicU64::new(0),
             connections: AtomicU64::new(0),
             disconnects: AtomicU64::new(0),
-            publish_log: Mutex::new(vec![(u32::MAX, 0); LOG_SLOTS]),
+            publish_log: Mutex::new(vec![(u32::MAX, 0, 0); LOG_SLOTS]),
         });
         let s1 = shared.clone();
         let s2 = shared.clone();
@@ -240,7 +245,16 @@ impl Emulator {
     /// the last 65,536 frames).
     pub fn publish_ns(&self, frame_number: u32) -> Option<i64> {
         let log = lock(&self.shared.publish_log);
-        let (n, ns) = log[frame_number as usize % LOG_SLOTS];
+        let (n, _, ns) = log[frame_number as usize % LOG_SLOTS];
+        (n == frame_number).then_some(ns)
+    }
+
+    /// The capture instant of SDK frame number `frame_number` on the emulator's clock: the
+    /// frame's slot on the stream's pacing grid, before injected latency and jitter (kept for
+    /// the last 65,536 frames).
+    pub fn capture_ns(&self, frame_number: u32) -> Option<i64> {
+        let log = lock(&self.shared.publish_log);
+        let (n, ns, _) = log[frame_number as usize % LOG_SLOTS];
         (n == frame_number).then_some(ns)
     }
 
@@ -391,12 +405,13 @@ fn produce(shared: Arc<Shared>, provider: Box<dyn MarkerSource>, first: ViconFra
             break;
         }
         let Some(mut frame) = frames.next(&shared.clock) else { break };
-        let due = start_ns + (k as f64 * period_ns).round() as i64 + latency_ns;
-        if !sleep_until(&shared, due) {
-            return;
-        }
         let frame_id = u32::try_from(k).unwrap_or(u32::MAX - 1);
         let number = frame_id + 1;
+        let capture_ns = start_ns + (k as f64 * period_ns).round() as i64;
+        if !sleep_until(&shared, capture_ns + latency_ns + faults.jitter_ns(number)) {
+            return;
+        }
+        frame.timecode = shared.cfg.timecode.as_ref().map(|t| t.at(k, shared.rate_hz));
         k += 1;
         shared.produced.fetch_add(1, Ordering::Relaxed);
         if faults.dropped(number) {
@@ -425,30 +440,36 @@ fn produce(shared: Arc<Shared>, provider: Box<dyn MarkerSource>, first: ViconFra
             layout: layout.clone(),
         });
         let now = shared.clock.now_ns();
-        lock(&shared.publish_log)[number as usize % LOG_SLOTS] = (number, now);
-        let sent = shared.published.fetch_add(1, Ordering::Relaxed) + 1;
-        let kill = !disconnected && faults.disconnect_after.is_some_and(|n| sent >= n);
-        let st = lock(&shared.state);
-        for c in &st.conns {
-            let mut cs = lock(&c.st);
-            if cs.streaming || cs.pulling {
-                if cs.queue.len() >= shared.cfg.queue_frames.max(1) {
-                    cs.queue.pop_front();
-                }
-                cs.queue.push_back(p.clone());
-            }
-            if kill {
-                cs.kill = true;
-            }
-            c.cv.notify_all();
-        }
-        if kill {
-            disconnected = true;
-            shared.disconnects.fetch_add(st.conns.len() as u64, Ordering::Relaxed);
-            tracing::info!(after = sent, "vicon emulator: injected disconnect");
-        }
+        lock(&shared.publish_log)[number as usize % LOG_SLOTS] = (number, capture_ns, now);
+        publish(&shared, &p, &mut disconnected);
     }
     tracing::info!(frames = k, "vicon emulator: stream ended");
+}
+
+/// Queues a frame on every streaming or pulling connection, and injects the disconnect when
+/// its count is reached.
+fn publish(shared: &Shared, p: &Arc<Published>, disconnected: &mut bool) {
+    let sent = shared.published.fetch_add(1, Ordering::Relaxed) + 1;
+    let kill = !*disconnected && shared.cfg.faults.disconnect_after.is_some_and(|n| sent >= n);
+    let st = lock(&shared.state);
+    for c in &st.conns {
+        let mut cs = lock(&c.st);
+        if cs.streaming || cs.pulling {
+            if cs.queue.len() >= shared.cfg.queue_frames.max(1) {
+                cs.queue.pop_front();
+            }
+            cs.queue.push_back(p.clone());
+        }
+        if kill {
+            cs.kill = true;
+        }
+        c.cv.notify_all();
+    }
+    if kill {
+        *disconnected = true;
+        shared.disconnects.fetch_add(st.conns.len() as u64, Ordering::Relaxed);
+        tracing::info!(after = sent, "vicon emulator: injected disconnect");
+    }
 }
 
 fn read_client(mut stream: TcpStream, conn: Arc<Conn>, shared: Arc<Shared>) {
@@ -561,10 +582,20 @@ fn serve_conn(stream: &TcpStream, conn: &Arc<Conn>, shared: &Arc<Shared>) -> std
             let frames: Vec<Arc<Published>> = if cs.streaming {
                 cs.queue.drain(..).collect()
             } else {
-                // ClientPull: each request takes the oldest frame this client has not had.
-                let n = (cs.pulls as usize).min(cs.queue.len());
-                cs.pulls -= n as u32;
-                cs.queue.drain(..n).collect()
+                // ClientPull: a request is answered with the newest frame, as a real server
+                // does; older ones this client has not had are skipped (frame numbers jump).
+                match cs.queue.pop_back() {
+                    Some(newest) if cs.pulls > 0 => {
+                        cs.queue.clear();
+                        cs.pulls -= 1;
+                        vec![newest]
+                    }
+                    Some(newest) => {
+                        cs.queue.push_back(newest);
+                        Vec::new()
+                    }
+                    None => Vec::new(),
+                }
             };
             let send_static = std::mem::take(&mut cs.enums_changed);
             // An injected disconnect lands after the frames already due are sent.

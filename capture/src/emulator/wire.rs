@@ -36,7 +36,7 @@ pub mod ids {
     pub const LOCAL_SEGMENTS: u32 = 8;
     /// Segment poses in the world.
     pub const GLOBAL_SEGMENTS: u32 = 9;
-    /// Timecode (not served).
+    /// Timecode (`VTimecode`, served when the emulator has a timecode source).
     pub const TIMECODE: u32 = 23;
     /// Named latency samples, seconds; the SDK sums them.
     pub const LATENCY_INFO: u32 = 26;
@@ -121,6 +121,10 @@ impl Writer {
     /// Writes one byte.
     pub fn u8(&mut self, v: u8) {
         self.buf.push(v);
+    }
+    /// Writes a `u16`.
+    pub fn u16(&mut self, v: u16) {
+        self.buf.extend_from_slice(&v.to_le_bytes());
     }
     /// Writes a `u32`.
     pub fn u32(&mut self, v: u32) {
