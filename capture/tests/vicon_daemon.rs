@@ -1,6 +1,7 @@
 //! The daemon records a take from `--markers vicon:HOST:PORT` (the real SDK against our
-//! emulator playing ThomasFechten.csm); the take validates, holds the file's frames in order,
-//! and a replay of the take gives back the same rows. Needs the `vicon` feature.
+//! emulator playing ThomasFechten.csm with PAL timecode); the take validates, holds the file's
+//! frames in order with the timecode the emulator sent in its timecode column, and a replay
+//! of the take gives back the same rows. Needs the `vicon` feature.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 #[cfg(not(feature = "vicon"))]
@@ -19,7 +20,7 @@ async fn daemon_records_a_vicon_take_that_replays_to_the_same_rows() {
 
     use lingo_capture::clock::HostClock;
     use lingo_capture::daemon::{Daemon, DaemonConfig};
-    use lingo_capture::emulator::{Emulator, EmulatorConfig};
+    use lingo_capture::emulator::{Emulator, EmulatorConfig, TimecodeConfig};
     use lingo_capture::source::MarkerSource;
     use lingo_capture::source::csm::{CsmFile, CsmMarkerSource};
     use lingo_capture::source::replay::{ReplayMarkerSource, ReplaySpeed};
@@ -32,9 +33,11 @@ async fn daemon_records_a_vicon_take_that_replays_to_the_same_rows() {
         return;
     }
     let file = CsmFile::load(Path::new(CSM)).unwrap();
+    let timecode: TimecodeConfig = "pal@09:30:00:00".parse().unwrap();
     let cfg = EmulatorConfig {
         rate_hz: Some(600.0),
         max_frames: Some(FRAMES),
+        timecode: Some(timecode.clone()),
         ..EmulatorConfig::default()
     };
     let emu = Emulator::start(
@@ -91,6 +94,18 @@ async fn daemon_records_a_vicon_take_that_replays_to_the_same_rows() {
             }
         }
         assert!(f.est_capture_ns <= f.host_receive_ns);
+        // The timecode column, frame by frame: 600 Hz against PAL is 24 subframes per
+        // timecode frame, counted from 09:30:00:00 at frame 1.
+        let k = f.frame_number - 1;
+        let tc = f.timecode.as_ref().expect("a timecode in every recorded frame");
+        let total = (9 * 60 + 30) * 60 * 25 + k / 24;
+        assert_eq!(
+            [tc.hours, tc.minutes, tc.seconds, tc.frames, tc.sub_frame, tc.sub_frames_per_frame],
+            [total / 90_000, (total / 1500) % 60, (total / 25) % 60, total % 25, k % 24, 24],
+            "frame {}",
+            f.frame_number
+        );
+        assert_eq!(tc, &timecode.at(u64::from(k), 600.0));
     }
     let manifest = reader.manifest();
     assert!(
@@ -114,6 +129,7 @@ async fn daemon_records_a_vicon_take_that_replays_to_the_same_rows() {
             (b.frame_number, &b.subjects, &b.unlabeled_markers)
         );
         assert_eq!(a.latency_s, b.latency_s);
+        assert_eq!(a.timecode, b.timecode);
     }
     emu.stop();
 }

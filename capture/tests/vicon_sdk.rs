@@ -507,4 +507,90 @@ mod real_sdk {
         }
         emu.stop();
     }
+
+    /// The server restarts (a new emulator on the same port, counting from 1 again): the
+    /// runner reconnects, and the source records the frame-number reset as an event, once.
+    #[test]
+    fn a_server_restart_is_recorded_as_a_frame_number_reset() {
+        let clock = HostClock::new();
+        let cfg = || EmulatorConfig { rate_hz: Some(500.0), ..EmulatorConfig::default() };
+        let emu = synthetic_emulator(&clock, cfg());
+        let addr = emu.local_addr().to_string();
+        let src = ViconMarkerSource::new(ViconConfig::new(&addr));
+        let (tx, rx) = crossbeam_channel::unbounded();
+        let stop = Arc::new(AtomicBool::new(false));
+        let run_cfg =
+            RunnerConfig { backoff_initial: Duration::from_millis(50), ..RunnerConfig::default() };
+        let handle = spawn_marker_source(
+            Box::new(src),
+            clock.clone(),
+            move |o| {
+                let _ = tx.send(o);
+            },
+            run_cfg,
+            stop.clone(),
+        );
+        let next = || rx.recv_timeout(Duration::from_secs(20)).expect("the runner keeps reporting");
+        let mut log = Vec::new();
+        while log.iter().filter(|o| matches!(o, SourceOutput::Vicon(_))).count() < 300 {
+            log.push(next());
+        }
+        emu.stop();
+        let deadline = std::time::Instant::now() + Duration::from_secs(10);
+        let emu2 = loop {
+            let synth = SyntheticMarkerSource::new(SyntheticConfig {
+                pace: false,
+                markers: 12,
+                ..SyntheticConfig::default()
+            });
+            match Emulator::start(&addr, Box::new(synth), cfg(), clock.clone()) {
+                Ok(e) => break e,
+                Err(e) if std::time::Instant::now() < deadline => {
+                    println!("restart: {e}; retrying");
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+                Err(e) => panic!("the emulator does not restart on {addr}: {e}"),
+            }
+        };
+        // Frames from the restarted server, and how many came after the note.
+        let (mut frames, mut after, mut noted) = (0, 0, false);
+        while after < 300 && frames < 3000 {
+            let o = next();
+            noted |= matches!(&o, SourceOutput::Status(EventKind::Note { .. }));
+            if let SourceOutput::Vicon(f) = &o
+                && (frames > 0 || f.frame_number == 1)
+            {
+                frames += 1;
+                after += usize::from(noted);
+            }
+            log.push(o);
+        }
+        stop.store(true, Ordering::Relaxed);
+        let notes: Vec<(usize, &str)> = log
+            .iter()
+            .enumerate()
+            .filter_map(|(i, o)| match o {
+                SourceOutput::Status(EventKind::Note { text }) => Some((i, text.as_str())),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(notes.len(), 1, "one reset note: {notes:?}");
+        let (at, text) = notes[0];
+        assert!(text.contains("frame number reset from") && text.contains("to 1"), "{text}");
+        let before_max = log[..at]
+            .iter()
+            .filter_map(|o| match o {
+                SourceOutput::Vicon(f) => Some(f.frame_number),
+                _ => None,
+            })
+            .max()
+            .unwrap();
+        assert!(text.contains(&format!("from {before_max} ")), "{text} (last frame {before_max})");
+        match &log[at + 1] {
+            SourceOutput::Vicon(f) => assert_eq!(f.frame_number, 1, "the note precedes frame 1"),
+            other => panic!("after the note: {other:?}"),
+        }
+        let _ = handle.join();
+        emu2.stop();
+    }
 }
