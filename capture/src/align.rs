@@ -27,7 +27,7 @@ pub struct ClockFitConfig {
     /// Outlier threshold in robust standard deviations (1.4826 MAD).
     pub mad_k: f64,
     /// Refit after this many new samples (the fit is O(n) in the window); sooner while the
-    /// window holds fewer than four times as many.
+    /// window holds fewer than four times as many, later once it holds over 64 times as many.
     pub refit_every: usize,
     /// Fraction of the lowest residuals that defines the lower envelope.
     pub envelope_fraction: f64,
@@ -112,8 +112,10 @@ impl ClockFit {
         }
         self.since_fit += 1;
         // While the window fills, refit every quarter of it at least: early fits on few
-        // samples are the least accurate and are replaced soonest.
-        let every = self.cfg.refit_every.min(self.samples.len() / 4).max(1);
+        // samples are the least accurate and are replaced soonest. A large window (a fast
+        // source) refits every 1/64 of it at most, so a refit costs O(1) per sample.
+        let n = self.samples.len();
+        let every = self.cfg.refit_every.min(n / 4).max(n / 64).max(1);
         if self.samples.len() >= self.cfg.min_samples.max(2)
             && (self.fit.is_none() || self.since_fit >= every)
         {

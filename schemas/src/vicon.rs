@@ -36,7 +36,10 @@ pub struct ViconFrame {
     pub timecode: Option<ViconTimecode>,
     /// Host monotonic clock when the frame was received, ns.
     pub host_receive_ns: i64,
-    /// Estimated capture time: `host_receive_ns` minus the SDK's total latency, ns.
+    /// Estimated capture time on the host clock, ns, never later than `host_receive_ns`:
+    /// from a live VICON source, the frame number and rate fitted to the receive times with
+    /// the latency as the prior (`lingo_capture::frame_clock`); the other sources document
+    /// theirs (receive minus `latency_s` where they know no better).
     pub est_capture_ns: i64,
     /// `GetLatencyTotal` in seconds.
     pub latency_s: f64,

@@ -533,6 +533,26 @@ fn serve(stream: TcpStream, shared: Arc<Shared>) {
     lock(&shared.state).conns.retain(|c| !Arc::ptr_eq(c, &conn));
 }
 
+/// The frames to send now: in ServerPush every queued frame; in ClientPull the newest one for
+/// a pending request, as a real server does (older ones this client has not had are skipped,
+/// so its frame numbers jump), none while the client has had the newest.
+fn due_frames(cs: &mut ConnState) -> Vec<Arc<Published>> {
+    if cs.streaming {
+        return cs.queue.drain(..).collect();
+    }
+    if cs.pulls == 0 {
+        return Vec::new();
+    }
+    match cs.queue.pop_back() {
+        Some(newest) => {
+            cs.queue.clear();
+            cs.pulls -= 1;
+            vec![newest]
+        }
+        None => Vec::new(),
+    }
+}
+
 fn serve_conn(stream: &TcpStream, conn: &Arc<Conn>, shared: &Arc<Shared>) -> std::io::Result<()> {
     stream.set_nonblocking(false)?;
     stream.set_nodelay(true)?;
@@ -579,24 +599,7 @@ fn serve_conn(stream: &TcpStream, conn: &Arc<Conn>, shared: &Arc<Shared>) -> std
             if cs.closed || shared.stop.load(Ordering::Relaxed) {
                 break Ok(());
             }
-            let frames: Vec<Arc<Published>> = if cs.streaming {
-                cs.queue.drain(..).collect()
-            } else {
-                // ClientPull: a request is answered with the newest frame, as a real server
-                // does; older ones this client has not had are skipped (frame numbers jump).
-                match cs.queue.pop_back() {
-                    Some(newest) if cs.pulls > 0 => {
-                        cs.queue.clear();
-                        cs.pulls -= 1;
-                        vec![newest]
-                    }
-                    Some(newest) => {
-                        cs.queue.push_back(newest);
-                        Vec::new()
-                    }
-                    None => Vec::new(),
-                }
-            };
+            let frames = due_frames(&mut cs);
             let send_static = std::mem::take(&mut cs.enums_changed);
             // An injected disconnect lands after the frames already due are sent.
             (cs.wanted.clone(), send_static, frames, std::mem::take(&mut cs.pings), cs.kill)
