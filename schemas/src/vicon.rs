@@ -4,6 +4,11 @@
 //!
 //! Layout: `subjects` is `List<Struct{name, markers: List<Struct>, segments: List<Struct>}>`,
 //! `unlabeled_markers` is `List<FixedSizeList<f64, 3>>`, `timecode` a nullable struct.
+//!
+//! `timecode` holds `GetTimecode` per frame (hours, minutes, seconds, frames, sub_frame,
+//! field_flag, standard, sub_frames_per_frame, user_bits), null where the server sends none
+//! (standard `none`); it is what lines a take up with video recorded against the same
+//! timecode. It has been in the table since schema 1.0, so every take reads it.
 
 use std::sync::Arc;
 
