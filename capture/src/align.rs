@@ -34,6 +34,10 @@ pub struct ClockFitConfig {
     /// The largest drift the fit may report, ppm (a prior: two crystal clocks differ by tens
     /// of ppm, while a line through few samples can tilt far more); infinite for none.
     pub max_drift_ppm: f64,
+    /// Source time span over which the fitted drift is trusted, ns: a window spanning `T`
+    /// keeps `T^2 / (T^2 + settle^2)` of it (the rest shrinks to zero drift), since a line
+    /// through a short window tilts with the delays; 0 trusts every fit fully.
+    pub drift_settle_ns: f64,
 }
 
 impl Default for ClockFitConfig {
@@ -45,6 +49,7 @@ impl Default for ClockFitConfig {
             refit_every: 32,
             envelope_fraction: 0.25,
             max_drift_ppm: f64::INFINITY,
+            drift_settle_ns: 0.0,
         }
     }
 }
@@ -250,6 +255,11 @@ fn fit_lower_envelope(
     let max_drift = cfg.max_drift_ppm.abs() * 1e-6;
     if max_drift.is_finite() {
         b = b.clamp(1.0 - max_drift, 1.0 + max_drift);
+    }
+    let span = pts.last().map_or(0.0, |p| p.0) - pts.first().map_or(0.0, |p| p.0);
+    let settle = cfg.drift_settle_ns.max(0.0);
+    if settle > 0.0 {
+        b = 1.0 + (b - 1.0) * span * span / (span * span + settle * settle);
     }
     // 4. Put the intercept on the lowest inlier, and measure the spread above it.
     let mut res: Vec<f64> = pts.iter().map(|&(x, y)| y - a - b * x).collect();

@@ -14,13 +14,14 @@ use lingo_schemas::ViconFrame;
 
 use crate::align::{ClockFit, ClockFitConfig, ClockFitResult};
 
-/// Settings for VICON-rate streams: a 5 s window, refitted every 64 frames, drift within
-/// 1000 ppm of the reported rate.
+/// Settings for VICON-rate streams: a 5 s window, refitted every 16 frames, drift within
+/// 1000 ppm of the reported rate and trusted once the window spans well over 2 s.
 pub fn default_fit_config() -> ClockFitConfig {
     ClockFitConfig {
         window_ns: 5_000_000_000,
-        refit_every: 64,
+        refit_every: 16,
         max_drift_ppm: 1000.0,
+        drift_settle_ns: 2e9,
         ..ClockFitConfig::default()
     }
 }

@@ -414,9 +414,13 @@ mod real_sdk {
         let old_over = old.iter().filter(|e| e.abs() > BOUND_NS).count();
         let raw_spread = raw.iter().max().unwrap() - raw.iter().min().unwrap();
         let fit = src.clock_fit().expect("a clock fit");
+        let mut sorted = fitted.clone();
+        sorted.sort_unstable();
         println!(
-            "fitted: worst {:.3} ms; receive - latency: worst {:.3} ms, {old_over} of {} past \
+            "fitted: median {:.3} ms, min {:.3} ms, worst {:.3} ms; receive - latency: worst {:.3} ms, {old_over} of {} past \
              0.5 ms; receive - capture spread {:.3} ms; fit drift {:.1} ppm, spread {:.3} ms",
+            sorted[sorted.len() / 2] as f64 / 1e6,
+            sorted[0] as f64 / 1e6,
             worst(&fitted) as f64 / 1e6,
             worst(&old) as f64 / 1e6,
             settled.len(),

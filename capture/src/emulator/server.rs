@@ -361,7 +361,11 @@ impl Frames {
     }
 }
 
-fn sleep_until(shared: &Shared, due_ns: i64) -> bool {
+/// Waits until `due_ns`: sleeps, then yields through the last `spin_ns` so that a frame goes
+/// out on time rather than a timer wake-up late (a sleep overshoots by 50 us or more, which
+/// would be delay the clients' capture-time fit cannot tell from transport). False if the
+/// emulator is stopping.
+fn sleep_until(shared: &Shared, due_ns: i64, spin_ns: i64) -> bool {
     loop {
         if shared.stop.load(Ordering::Relaxed) {
             return false;
@@ -370,7 +374,12 @@ fn sleep_until(shared: &Shared, due_ns: i64) -> bool {
         if now >= due_ns {
             return true;
         }
-        std::thread::sleep(Duration::from_nanos((due_ns - now).min(20_000_000) as u64));
+        if due_ns - now <= spin_ns {
+            std::thread::yield_now();
+        } else {
+            let nap = (due_ns - now - spin_ns).min(20_000_000);
+            std::thread::sleep(Duration::from_nanos(nap as u64));
+        }
     }
 }
 
@@ -388,6 +397,8 @@ fn produce(shared: Arc<Shared>, provider: Box<dyn MarkerSource>, first: ViconFra
     let faults = &shared.cfg.faults;
     let latency_ns = (faults.latency_s.max(0.0) * 1e9).round() as i64;
     let period_ns = 1e9 / shared.rate_hz;
+    // At most 300 us and an eighth of the period of busy waiting per frame.
+    let spin_ns = (period_ns / 8.0).min(300_000.0) as i64;
     let start_ns = shared.clock.now_ns() + shared.cfg.start_delay.as_nanos() as i64;
     let mut frames = Frames {
         provider,
@@ -408,7 +419,7 @@ fn produce(shared: Arc<Shared>, provider: Box<dyn MarkerSource>, first: ViconFra
         let frame_id = u32::try_from(k).unwrap_or(u32::MAX - 1);
         let number = frame_id + 1;
         let capture_ns = start_ns + (k as f64 * period_ns).round() as i64;
-        if !sleep_until(&shared, capture_ns + latency_ns + faults.jitter_ns(number)) {
+        if !sleep_until(&shared, capture_ns + latency_ns + faults.jitter_ns(number), spin_ns) {
             return;
         }
         frame.timecode = shared.cfg.timecode.as_ref().map(|t| t.at(k, shared.rate_hz));
