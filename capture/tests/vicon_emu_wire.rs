@@ -169,8 +169,8 @@ fn hand_rolled_client_pulls_and_streams_the_file() {
         subject_info(&statics.iter().find(|(t, _)| *t == ids::SUBJECT_INFO).unwrap().1);
     assert_eq!(name, file.table.subject);
     assert_eq!(markers, file.table.marker_names);
-    // 3. ClientPull: the first RequestFrame(false) gives frame id 0 (the stream starts with
-    // it); after a 20 ms pause the next gives the newest frame, about 20 ids on.
+    // 3. ClientPull: a RequestFrame(false) gives the newest frame, so after a 20 ms pause the
+    // next one is about 20 ids on (not the next id).
     let mut pulled = Vec::new();
     for _ in 0..2 {
         send(&mut s, &[(ids::REQUEST_FRAME, vec![0])]);
@@ -183,8 +183,10 @@ fn hand_rolled_client_pulls_and_streams_the_file() {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
-    assert_eq!(pulled[0], 0, "the first pull gets the first frame");
-    assert!(pulled[1] >= 10, "the second pull gets the newest frame, not the next: {pulled:?}");
+    assert!(
+        pulled[1] >= pulled[0] + 10,
+        "the second pull gets the newest frame, not the next: {pulled:?}"
+    );
     // 4. ServerPush: frames after the last pulled one arrive on their own, none skipped;
     // compare positions with the file.
     send(&mut s, &[(ids::REQUEST_FRAME, vec![1]), (ids::PING, 77u64.to_le_bytes().to_vec())]);

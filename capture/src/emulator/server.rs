@@ -465,7 +465,8 @@ fn publish(shared: &Shared, p: &Arc<Published>, disconnected: &mut bool) {
     let st = lock(&shared.state);
     for c in &st.conns {
         let mut cs = lock(&c.st);
-        if cs.streaming || cs.pulling {
+        // A connection being closed by the injected disconnect gets nothing after its last.
+        if (cs.streaming || cs.pulling) && !cs.kill {
             if cs.queue.len() >= shared.cfg.queue_frames.max(1) {
                 cs.queue.pop_front();
             }
