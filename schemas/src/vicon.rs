@@ -4,6 +4,11 @@
 //!
 //! Layout: `subjects` is `List<Struct{name, markers: List<Struct>, segments: List<Struct>}>`,
 //! `unlabeled_markers` is `List<FixedSizeList<f64, 3>>`, `timecode` a nullable struct.
+//!
+//! `timecode` holds `GetTimecode` per frame (hours, minutes, seconds, frames, sub_frame,
+//! field_flag, standard, sub_frames_per_frame, user_bits), null where the server sends none
+//! (standard `none`); it is what lines a take up with video recorded against the same
+//! timecode. It has been in the table since schema 1.0, so every take reads it.
 
 use std::sync::Arc;
 
@@ -36,7 +41,10 @@ pub struct ViconFrame {
     pub timecode: Option<ViconTimecode>,
     /// Host monotonic clock when the frame was received, ns.
     pub host_receive_ns: i64,
-    /// Estimated capture time: `host_receive_ns` minus the SDK's total latency, ns.
+    /// Estimated capture time on the host clock, ns, never later than `host_receive_ns`:
+    /// from a live VICON source, the frame number and rate fitted to the receive times with
+    /// the latency as the prior (`lingo_capture::frame_clock`); the other sources document
+    /// theirs (receive minus `latency_s` where they know no better).
     pub est_capture_ns: i64,
     /// `GetLatencyTotal` in seconds.
     pub latency_s: f64,
