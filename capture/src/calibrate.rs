@@ -138,7 +138,7 @@ fn xyzw(q: &UnitQuaternion<f64>) -> [f64; 4] {
 
 /// The session event recording an estimate.
 pub fn estimate_event(estimate: &CalibrationEstimate) -> EventKind {
-    EventKind::CalibrationEstimated(estimate.clone())
+    EventKind::CalibrationEstimated { estimate: estimate.clone() }
 }
 
 /// Parses an estimate from the `calibration {json}` note that schema 1.0 takes recorded;
@@ -150,7 +150,7 @@ pub fn parse_estimate_note(text: &str) -> Option<CalibrationEstimate> {
 /// The estimate an event records: the typed event, or a 1.0 take's note.
 pub fn estimate_of(kind: &EventKind) -> Option<CalibrationEstimate> {
     match kind {
-        EventKind::CalibrationEstimated(e) => Some(e.clone()),
+        EventKind::CalibrationEstimated { estimate } => Some(estimate.clone()),
         EventKind::Note { text } => parse_estimate_note(text),
         _ => None,
     }

@@ -162,8 +162,10 @@ impl TakeRoute {
     pub fn accept_calibration(&self, estimate: &CalibrationEstimate) -> Option<SessionEvent> {
         let calibration = estimate.to_manifest(self.clock.origin_unix_ns() + self.clock.now_ns());
         *self.calibration.lock().unwrap_or_else(|p| p.into_inner()) = Some(calibration);
-        let event = self
-            .record_event(CALIBRATION_ORIGIN, EventKind::CalibrationEstimated(estimate.clone()))?;
+        let event = self.record_event(
+            CALIBRATION_ORIGIN,
+            EventKind::CalibrationEstimated { estimate: estimate.clone() },
+        )?;
         let _ = self.broadcast.send(ServerMessage::Event { event: event.clone() });
         Some(event)
     }

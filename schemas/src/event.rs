@@ -243,7 +243,11 @@ pub enum EventKind {
     },
     /// The live VR-to-VICON calibration accepted a new estimate (schema 1.1; a 1.0 take
     /// records estimates as `calibration {json}` notes instead).
-    CalibrationEstimated(CalibrationEstimate),
+    CalibrationEstimated {
+        /// The estimate (a field of its own: its `host_ns` would clash with the event's in
+        /// the event's JSON, where the kind's fields sit beside the event's).
+        estimate: CalibrationEstimate,
+    },
     /// A free-text note from a console.
     Note {
         /// The note.
@@ -276,7 +280,7 @@ impl EventKind {
             Self::DiskStall { .. } => "disk_stall",
             Self::RecorderFailed { .. } => "recorder_failed",
             Self::SegmentRetried { .. } => "segment_retried",
-            Self::CalibrationEstimated(_) => "calibration_estimated",
+            Self::CalibrationEstimated { .. } => "calibration_estimated",
             Self::Note { .. } => "note",
             Self::Correction { .. } => "correction",
         }
@@ -432,7 +436,7 @@ impl Row {
                 duration_ns: Some(*waited_ns),
                 ..Row::default()
             },
-            EventKind::CalibrationEstimated(estimate) => {
+            EventKind::CalibrationEstimated { estimate } => {
                 // serialising plain numbers and strings cannot fail; NaN would become null,
                 // which decoding then refuses by name
                 let json = serde_json::to_string(estimate).unwrap_or_default();
@@ -644,7 +648,7 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<SessionEvent>, Schem
                         &format!("a calibration estimate as JSON ({e})"),
                     )
                 })?;
-                EventKind::CalibrationEstimated(estimate)
+                EventKind::CalibrationEstimated { estimate }
             }
             "note" => EventKind::Note { text: s(text, "text")? },
             "correction" => {

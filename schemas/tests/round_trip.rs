@@ -100,6 +100,12 @@ fn events_serialise_to_tagged_json_and_back() {
     assert_eq!(grasp["kind"], "grasp");
     assert_eq!(grasp["hand"], "left");
     assert_eq!(grasp["id"], 7);
+    // a kind whose payload has a field named like the event's keeps both (the consoles get
+    // this JSON)
+    let cal = rows.iter().find(|e| e.kind.name() == "calibration_estimated").unwrap();
+    let json = serde_json::to_value(cal).unwrap();
+    assert_eq!(json["estimate"]["host_ns"], 12_000_000_000i64);
+    assert_eq!(json["host_ns"], cal.host_ns);
 }
 
 #[test]
