@@ -26,6 +26,21 @@ enum Step {
     Bad,
 }
 
+/// A frame with no subjects, received (and captured) at `host` ns.
+fn empty_frame(n: u32, rate_hz: f64, host: i64) -> ViconFrame {
+    ViconFrame {
+        frame_number: n,
+        hardware_frame_number: None,
+        frame_rate_hz: rate_hz,
+        timecode: None,
+        host_receive_ns: host,
+        est_capture_ns: host,
+        latency_s: 0.0,
+        subjects: vec![],
+        unlabeled_markers: vec![],
+    }
+}
+
 /// A marker source that follows a script; connects fail `fail_connects` times first.
 struct Scripted {
     steps: VecDeque<Step>,
@@ -66,17 +81,7 @@ impl MarkerSource for Scripted {
                 source_name: "scripted".into(),
                 message: "row 3: bad".into(),
             }),
-            Some(Step::Frame(n, host)) => Ok(Some(ViconFrame {
-                frame_number: n,
-                hardware_frame_number: None,
-                frame_rate_hz: 100.0,
-                timecode: None,
-                host_receive_ns: host,
-                est_capture_ns: host,
-                latency_s: 0.0,
-                subjects: vec![],
-                unlabeled_markers: vec![],
-            })),
+            Some(Step::Frame(n, host)) => Ok(Some(empty_frame(n, 100.0, host))),
         }
     }
 }
@@ -433,17 +438,7 @@ impl MarkerSource for LearnsItsRate {
         self.started = true;
         let n = 10 - self.frames;
         let host = i64::from(n) * 50_000_000;
-        Ok(Some(ViconFrame {
-            frame_number: n,
-            hardware_frame_number: None,
-            frame_rate_hz: 20.0,
-            timecode: None,
-            host_receive_ns: host,
-            est_capture_ns: host,
-            latency_s: 0.0,
-            subjects: vec![],
-            unlabeled_markers: vec![],
-        }))
+        Ok(Some(empty_frame(n, 20.0, host)))
     }
 }
 

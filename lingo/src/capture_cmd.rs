@@ -344,9 +344,7 @@ fn write_calibration(
             args.take.display()
         );
     }
-    let now = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX));
+    let now = lingo_capture::session::unix_now_ns();
     let written = lingo_capture::calibrate::write_calibration(&args.take, estimate, now)
         .with_context(|| format!("writing the calibration into {}", args.take.display()))?;
     eprintln!(
