@@ -237,3 +237,42 @@ fn marker_residuals_keep_nan_and_files_without_the_column_read_as_empty() {
     assert!(back.iter().all(|f| f.marker_residual_m.is_empty()));
     assert_eq!(back[1].marker_flags, rows[1].marker_flags);
 }
+
+/// Floats carried as JSON inside a take (a calibration estimate in the event table, the
+/// manifest's calibration) come back bit for bit: serde_json's default float parser is off by
+/// one unit in the last place for about 9% of 17-digit values, which made a take's estimate
+/// differ from the one the daemon showed (calibrate_live failed on it in CI).
+#[test]
+fn json_carried_floats_round_trip_exactly() {
+    let mut x = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let rows: Vec<SessionEvent> = (0..2000)
+        .map(|i| SessionEvent {
+            id: i,
+            host_ns: i as i64,
+            origin: "calibration".into(),
+            kind: EventKind::CalibrationEstimated {
+                estimate: CalibrationEstimate {
+                    stage_to_vicon_rotation_xyzw: [next(), next(), next(), next()],
+                    stage_to_vicon_translation_m: [next() * 5.0, -next(), next()],
+                    body_in_headset_rotation_xyzw: [next(), next(), next(), next()],
+                    body_in_headset_translation_m: [next(), next() * 0.1, -next()],
+                    rms_position_m: next() * 0.005,
+                    rms_angle_deg: next(),
+                    inliers: 100,
+                    pairs: 120,
+                    host_ns: 1,
+                },
+            },
+        })
+        .collect();
+    assert_round_trips(&rows);
+    let text = serde_json::to_string(&rows).unwrap();
+    let back: Vec<SessionEvent> = serde_json::from_str(&text).unwrap();
+    assert_eq!(back, rows);
+}
