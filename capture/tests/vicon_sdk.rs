@@ -264,6 +264,61 @@ mod real_sdk {
         emu.stop();
     }
 
+    /// A server that serves a connection's first frames before the client's data request has
+    /// reached it (the SDK sends that request lazily, so this happened at random after a
+    /// reconnect): those frames carry no subject and are not delivered, on the first
+    /// connection and after a reconnect; every delivered frame has the file's subject.
+    #[test]
+    fn frames_sent_before_the_data_request_are_not_delivered() {
+        let Some(file) = csm() else { return };
+        let clock = HostClock::new();
+        let faults =
+            Faults { late_request_frames: 4, disconnect_after: Some(60), ..Faults::default() };
+        let emu = emulator(&file, 500.0, faults.clone(), &clock);
+        let src = ViconMarkerSource::new(ViconConfig::new(&emu.local_addr().to_string()));
+        let (tx, rx) = crossbeam_channel::unbounded();
+        let stop = Arc::new(AtomicBool::new(false));
+        let cfg =
+            RunnerConfig { backoff_initial: Duration::from_millis(50), ..RunnerConfig::default() };
+        let handle = spawn_marker_source(
+            Box::new(src),
+            clock.clone(),
+            move |o| {
+                let _ = tx.send(o);
+            },
+            cfg,
+            stop.clone(),
+        );
+        let (mut ups, mut after_up) = (0, 0);
+        let mut first_of_connection = Vec::new();
+        let mut expect_first = false;
+        while after_up < 50 {
+            let o = rx.recv_timeout(Duration::from_secs(20)).expect("the runner keeps reporting");
+            match &o {
+                SourceOutput::Status(EventKind::SourceUp { .. }) => {
+                    ups += 1;
+                    expect_first = true;
+                }
+                SourceOutput::Vicon(f) => {
+                    check_frame(&file, f, &faults);
+                    if std::mem::take(&mut expect_first) {
+                        first_of_connection.push(f.frame_number);
+                    }
+                    if ups >= 2 {
+                        after_up += 1;
+                    }
+                }
+                _ => {}
+            }
+        }
+        stop.store(true, Ordering::Relaxed);
+        // The first connection's frames 1 to 4 went out without their subject.
+        assert_eq!(first_of_connection.len(), 2, "{first_of_connection:?}");
+        assert!(first_of_connection[0] >= 5, "{first_of_connection:?}");
+        let _ = handle.join();
+        emu.stop();
+    }
+
     /// A provider whose subject renames its markers from frame 101 on (same count) and loses
     /// one from frame 151 on.
     struct Relabel {

@@ -54,6 +54,10 @@ pub struct ViconEmuArgs {
     /// Seed of the --jitter-ms draws.
     #[arg(long, value_name = "SEED", default_value_t = 1)]
     jitter_seed: u64,
+    /// Send the first N frames of each connection without subjects or reconstructions, as a
+    /// server does before the client's request for them arrives (a client must not record them).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    late_request_frames: u32,
     /// Send timecode: STANDARD[@HH:MM:SS:FF] at the first frame, STANDARD one of pal, ntsc,
     /// film, ntsc_film, atsc; each timecode frame holds round(rate / timecode fps) subframes.
     #[arg(long, value_name = "STANDARD[@HH:MM:SS:FF]")]
@@ -125,6 +129,7 @@ pub fn run(args: &ViconEmuArgs) -> Result<()> {
             disconnect_after: args.disconnect_after,
             jitter_s: args.jitter_ms / 1000.0,
             jitter_seed: args.jitter_seed,
+            late_request_frames: args.late_request_frames,
         },
         timecode: args.timecode.clone(),
         loop_playback: !args.no_loop,

@@ -91,6 +91,10 @@ pub struct Faults {
     pub jitter_s: f64,
     /// Seed of the jitter draws (the same seed gives the same delays).
     pub jitter_seed: u64,
+    /// The first this many frames of every connection go out with the frame's numbers and
+    /// timing but without subjects or reconstructions, as a server sends them before a
+    /// client's request for that data has reached it (the SDK asks for it lazily).
+    pub late_request_frames: u32,
 }
 
 impl Faults {

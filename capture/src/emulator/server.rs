@@ -565,6 +565,14 @@ fn due_frames(cs: &mut ConnState) -> Vec<Arc<Published>> {
     }
 }
 
+/// What a connection gets before its client's data request arrives: `wanted` without the
+/// subjects and their reconstructions and segments (frame, stream and timing info stay).
+fn wanted_before_request(wanted: &BTreeSet<u32>) -> BTreeSet<u32> {
+    let data =
+        [ids::SUBJECT_INFO, ids::LABELED_RECONS, ids::UNLABELED_RECONS, ids::GLOBAL_SEGMENTS];
+    wanted.iter().copied().filter(|id| !data.contains(id)).collect()
+}
+
 fn serve_conn(stream: &TcpStream, conn: &Arc<Conn>, shared: &Arc<Shared>) -> std::io::Result<()> {
     stream.set_nonblocking(false)?;
     stream.set_nodelay(true)?;
@@ -582,6 +590,7 @@ fn serve_conn(stream: &TcpStream, conn: &Arc<Conn>, shared: &Arc<Shared>) -> std
             .spawn(move || read_client(s, c, sh))?
     };
     let mut sent_layout: Option<Arc<Layout>> = None;
+    let mut sent_frames = 0u32;
     let mut last_write = Instant::now();
     let result = loop {
         let (wanted, send_static, frames, pings, closing) = {
@@ -619,30 +628,41 @@ fn serve_conn(stream: &TcpStream, conn: &Arc<Conn>, shared: &Arc<Shared>) -> std
         let mut w = Writer::new();
         let mut statics = send_static;
         let mut pings = pings;
-        let write_one =
-            |w: &mut Writer, frame: Option<&Published>, statics: bool, pings: &[u64]| {
-                let m = w.begin(ids::OBJECTS);
-                if statics {
-                    let layout = frame.map(|p| &*p.layout).unwrap_or(&shared.first_layout);
-                    write_static(w, &wanted, layout, shared.rate_hz);
-                }
-                if let Some(p) = frame {
-                    write_frame(w, &wanted, &p.wire);
-                }
-                for id in pings {
-                    let b = w.begin(ids::PING);
-                    w.u64(*id);
-                    w.end(b);
-                }
-                w.end(m);
-            };
+        let write_one = |w: &mut Writer,
+                         wanted: &BTreeSet<u32>,
+                         frame: Option<&Published>,
+                         statics: bool,
+                         pings: &[u64]| {
+            let m = w.begin(ids::OBJECTS);
+            if statics {
+                let layout = frame.map(|p| &*p.layout).unwrap_or(&shared.first_layout);
+                write_static(w, wanted, layout, shared.rate_hz);
+            }
+            if let Some(p) = frame {
+                write_frame(w, wanted, &p.wire);
+            }
+            for id in pings {
+                let b = w.begin(ids::PING);
+                w.u64(*id);
+                w.end(b);
+            }
+            w.end(m);
+        };
         if frames.is_empty() {
-            write_one(&mut w, None, statics, &pings);
+            write_one(&mut w, &wanted, None, statics, &pings);
         }
         for p in &frames {
             let changed =
                 sent_layout.as_ref().is_none_or(|l| !Arc::ptr_eq(l, &p.layout) && **l != *p.layout);
-            write_one(&mut w, Some(p), statics || changed, &pings);
+            // An injected late request: the client's data request is taken as not there yet.
+            let early = sent_frames < shared.cfg.faults.late_request_frames;
+            sent_frames = sent_frames.saturating_add(1);
+            if early {
+                write_one(&mut w, &wanted_before_request(&wanted), Some(p), true, &pings);
+                pings.clear();
+                continue;
+            }
+            write_one(&mut w, &wanted, Some(p), statics || changed, &pings);
             statics = false;
             pings.clear();
             sent_layout = Some(p.layout.clone());

@@ -265,6 +265,8 @@ impl Reader {
 
     /// The SDK thread: `GetFrame` until the connection drops or `stop` is set.
     fn run(mut self, clock: HostClock, tx: Sender<Msg>, stop: Arc<AtomicBool>) {
+        let started_ns = clock.now_ns();
+        let mut settled = false;
         let lost = loop {
             if stop.load(Ordering::Relaxed) {
                 return;
@@ -288,6 +290,13 @@ impl Reader {
                     if self.last_frame == Some(f.frame_number) {
                         continue; // ClientPull can return the same frame twice
                     }
+                    if !settled {
+                        if carries_no_data(&f) && receive - started_ns < SETTLE_NS {
+                            tracing::debug!(frame = f.frame_number, "vicon: frame before its data");
+                            continue;
+                        }
+                        settled = true;
+                    }
                     self.last_frame = Some(f.frame_number);
                     if tx.send(Msg::Frame(Box::new(f))).is_err() {
                         return; // the source was dropped
@@ -306,6 +315,16 @@ impl Reader {
         tracing::debug!(refreshes = self.name_refreshes, "vicon: SDK thread ends");
         let _ = tx.send(Msg::Lost(lost));
     }
+}
+
+/// How long after a (re)connect frames without any subject or marker are taken as sent
+/// before the server had the client's data request (the SDK sends it lazily), and skipped;
+/// after that an empty frame is an empty scene and is delivered.
+const SETTLE_NS: i64 = 500_000_000;
+
+/// Whether a frame has no subject and no unlabeled marker.
+fn carries_no_data(f: &ViconFrame) -> bool {
+    f.subjects.is_empty() && f.unlabeled_markers.is_empty()
 }
 
 /// A VICON DataStream marker source (ServerPush or ClientPull) through the real SDK.
