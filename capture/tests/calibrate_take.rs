@@ -82,6 +82,8 @@ fn a_recorded_take_calibrates_within_2mm_and_0_2deg() {
             orientation_xyzw: [q.i as f32, q.j as f32, q.k as f32, q.w as f32],
             flags: LocationFlags::from_bits(if tracked { 0xF } else { 0x3 }),
             space: "view".into(),
+            left_grip: None,
+            right_grip: None,
         };
         while handle.record_headset(s.clone()).is_err() {
             std::thread::sleep(Duration::from_millis(1));

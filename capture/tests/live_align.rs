@@ -39,6 +39,8 @@ fn sample(t_ns: i64) -> HeadsetSample {
         orientation_xyzw: q.map(|v| v as f32),
         flags: LocationFlags::from_bits(0xF),
         space: "stage".into(),
+        left_grip: None,
+        right_grip: None,
     }
 }
 

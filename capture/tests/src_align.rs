@@ -119,6 +119,8 @@ fn resampler_matches_analytic_rotation_at_vicon_times() {
             orientation_xyzw: axis_angle(axis, omega * t).map(|v| v as f32),
             flags: LocationFlags::from_bits(0xF),
             space: "view".into(),
+            left_grip: None,
+            right_grip: None,
         });
     }
     // VICON frames at 240 Hz over the covered span.

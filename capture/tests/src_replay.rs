@@ -52,6 +52,8 @@ fn samples() -> Vec<HeadsetSample> {
                 orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
                 flags: LocationFlags::from_bits(0xF),
                 space: "view".into(),
+                left_grip: None,
+                right_grip: None,
             }
         })
         .collect()

@@ -1,17 +1,20 @@
-//! Raw headset samples, one row per `xrLocateSpace` result: the runtime's `XrTime`, host
-//! receive and estimated capture times, the pose in stage space (Y up, metres, f32 as OpenXR
-//! gives it) and the four `XrSpaceLocationFlags` bits as boolean columns.
+//! Raw headset samples, one row per located head pose: the runtime's `XrTime`, host receive
+//! and estimated capture times, the pose in stage space (Y up, metres, f32 as OpenXR gives it)
+//! and the four `XrSpaceLocationFlags` bits as boolean columns. Since schema 1.2 a row also
+//! carries the left and right controllers' grip poses located at the same `XrTime`, in
+//! nullable columns (null: the controller was inactive or untracked); files written before
+//! have no such columns and read with both controllers absent.
 
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use arrow_array::types::{Float32Type, Int64Type};
-use arrow_array::{ArrayRef, BooleanArray, PrimitiveArray, RecordBatch, StringArray};
+use arrow_array::types::{Float32Type, Int64Type, UInt8Type};
+use arrow_array::{ArrayRef, BooleanArray, PrimitiveArray, RecordBatch, StringArray, UInt8Array};
 use arrow_schema::{ArrowError, DataType, Field, SchemaRef};
 use serde::{Deserialize, Serialize};
 
 use crate::HEADSET_TABLE as TABLE;
-use crate::columns::{At, Reader, fixed_array, fixed_type, prim, table_schema};
+use crate::columns::{At, Fixed, Reader, fixed_array, fixed_type, prim, table_schema};
 use crate::error::SchemaError;
 use crate::validate::{finite, monotonic, require, unit_quaternion, wide};
 
@@ -32,7 +35,29 @@ pub struct HeadsetSample {
     pub flags: LocationFlags,
     /// Which space was located, e.g. `view` or `left_grip`.
     pub space: String,
+    /// The left controller's grip pose at `xr_time_ns`; `None` when it was inactive or
+    /// untracked (schema 1.2; older files read as `None`).
+    #[serde(default)]
+    pub left_grip: Option<ControllerPose>,
+    /// The right controller's grip pose, as [`HeadsetSample::left_grip`].
+    #[serde(default)]
+    pub right_grip: Option<ControllerPose>,
 }
+
+/// A controller's grip pose in stage space, with the flags the runtime located it with (at
+/// least one valid bit is set: a pose with neither is recorded as absent instead).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ControllerPose {
+    /// Position in stage space, metres; meaningful only where `flags.position_valid`.
+    pub position: [f32; 3],
+    /// Orientation quaternion x y z w; meaningful only where `flags.orientation_valid`.
+    pub orientation_xyzw: [f32; 4],
+    /// `XrSpaceLocationFlags` of this location.
+    pub flags: LocationFlags,
+}
+
+/// The controllers' column prefixes, left then right.
+const HANDS: [&str; 2] = ["left_grip", "right_grip"];
 
 /// The four `XrSpaceLocationFlags` bits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -82,8 +107,56 @@ pub fn schema() -> SchemaRef {
             Field::new("orientation_tracked", DataType::Boolean, false),
             Field::new("position_tracked", DataType::Boolean, false),
             Field::new("space", DataType::Utf8, false),
-        ],
+        ]
+        .into_iter()
+        .chain(HANDS.iter().flat_map(|hand| controller_fields(hand)))
+        .collect(),
     )
+}
+
+/// The nullable columns of one controller (schema 1.2): position, orientation and the four
+/// location bits as one `UInt8` (`XrSpaceLocationFlags`), all null where it is absent.
+fn controller_fields(hand: &str) -> [Field; 3] {
+    [
+        Field::new(format!("{hand}_position"), fixed_type(DataType::Float32, 3), true),
+        Field::new(format!("{hand}_orientation_xyzw"), fixed_type(DataType::Float32, 4), true),
+        Field::new(format!("{hand}_flags"), DataType::UInt8, true),
+    ]
+}
+
+/// The three columns of one controller from its per-row poses.
+fn controller_columns(poses: &[Option<ControllerPose>]) -> Result<[ArrayRef; 3], ArrowError> {
+    let valid: Vec<bool> = poses.iter().map(Option::is_some).collect();
+    let pose = |p: &Option<ControllerPose>| p.unwrap_or(ControllerPose::ABSENT);
+    let flags: UInt8Array =
+        poses.iter().map(|p| p.map(|p| p.flags.bits() as u8)).collect::<UInt8Array>();
+    Ok([
+        fixed_array::<Float32Type>(
+            3,
+            poses.iter().flat_map(|p| pose(p).position).collect(),
+            Some(valid.clone()),
+        )?,
+        fixed_array::<Float32Type>(
+            4,
+            poses.iter().flat_map(|p| pose(p).orientation_xyzw).collect(),
+            Some(valid),
+        )?,
+        Arc::new(flags),
+    ])
+}
+
+impl ControllerPose {
+    /// The placeholder values under a null slot (never read back).
+    const ABSENT: ControllerPose = ControllerPose {
+        position: [0.0; 3],
+        orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+        flags: LocationFlags {
+            orientation_valid: false,
+            position_valid: false,
+            orientation_tracked: false,
+            position_tracked: false,
+        },
+    };
 }
 
 /// Builds one batch of headset samples, values kept exactly.
@@ -92,7 +165,7 @@ pub fn to_record_batch(rows: &[HeadsetSample]) -> Result<RecordBatch, SchemaErro
         let flag = |f: fn(&LocationFlags) -> bool| -> ArrayRef {
             Arc::new(BooleanArray::from(rows.iter().map(|r| f(&r.flags)).collect::<Vec<_>>()))
         };
-        let columns: Vec<ArrayRef> = vec![
+        let mut columns: Vec<ArrayRef> = vec![
             prim::<Int64Type>(rows.iter().map(|r| r.xr_time_ns).collect()),
             prim::<Int64Type>(rows.iter().map(|r| r.host_receive_ns).collect()),
             prim::<Int64Type>(rows.iter().map(|r| r.est_capture_ns).collect()),
@@ -108,6 +181,11 @@ pub fn to_record_batch(rows: &[HeadsetSample]) -> Result<RecordBatch, SchemaErro
             flag(|f| f.position_tracked),
             Arc::new(StringArray::from_iter_values(rows.iter().map(|r| r.space.as_str()))),
         ];
+        for hand in [0, 1] {
+            let poses: Vec<Option<ControllerPose>> =
+                rows.iter().map(|r| if hand == 0 { r.left_grip } else { r.right_grip }).collect();
+            columns.extend(controller_columns(&poses)?);
+        }
         RecordBatch::try_new(schema(), columns)
     };
     build().map_err(|source| SchemaError::Arrow { table: TABLE, source })
@@ -126,6 +204,8 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<HeadsetSample>, Sche
     let ot = r.column::<BooleanArray>("orientation_tracked")?;
     let pt = r.column::<BooleanArray>("position_tracked")?;
     let space = r.column::<StringArray>("space")?;
+    let left = ControllerColumns::of(&r, batch, HANDS[0])?;
+    let right = ControllerColumns::of(&r, batch, HANDS[1])?;
     (0..r.rows())
         .map(|row| {
             let at = At { table: TABLE, row };
@@ -142,14 +222,75 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<HeadsetSample>, Sche
                     position_tracked: at.boolean(pt, row, &|| "position_tracked".into())?,
                 },
                 space: at.string(space, row, &|| "space".into())?,
+                left_grip: left.as_ref().map_or(Ok(None), |c| c.pose(at, row))?,
+                right_grip: right.as_ref().map_or(Ok(None), |c| c.pose(at, row))?,
             })
         })
         .collect()
 }
 
+/// One controller's columns in a batch being read.
+struct ControllerColumns<'a> {
+    hand: &'static str,
+    position: Fixed<'a, Float32Type>,
+    orientation: Fixed<'a, Float32Type>,
+    flags: &'a PrimitiveArray<UInt8Type>,
+}
+
+impl<'a> ControllerColumns<'a> {
+    /// The columns of `hand`, or `None` for a file from before schema 1.2, which has none of
+    /// them (a file with only some of them is refused by the reader's missing-column error).
+    fn of(
+        r: &Reader<'a>,
+        batch: &'a RecordBatch,
+        hand: &'static str,
+    ) -> Result<Option<Self>, SchemaError> {
+        let names = controller_fields(hand).map(|f| f.name().clone());
+        if names.iter().all(|n| batch.column_by_name(n).is_none()) {
+            return Ok(None);
+        }
+        Ok(Some(ControllerColumns {
+            hand,
+            position: r.fixed::<Float32Type>(&names[0])?,
+            orientation: r.fixed::<Float32Type>(&names[1])?,
+            flags: r.column::<PrimitiveArray<UInt8Type>>(&names[2])?,
+        }))
+    }
+
+    /// Row `row`'s pose: `None` where all three are null; a partly null row is an error.
+    fn pose(&self, at: At, row: usize) -> Result<Option<ControllerPose>, SchemaError> {
+        let hand = self.hand;
+        let position = self.position.get::<3>(at, row, &|| format!("{hand}_position"))?;
+        let orientation =
+            self.orientation.get::<4>(at, row, &|| format!("{hand}_orientation_xyzw"))?;
+        let flags = at.opt(self.flags, row, &|| format!("{hand}_flags"))?;
+        match (position, orientation, flags) {
+            (None, None, None) => Ok(None),
+            (Some(position), Some(orientation_xyzw), Some(bits)) => {
+                if u64::from(bits) & !0xF != 0 {
+                    return Err(at.invalid(
+                        format!("{hand}_flags"),
+                        &bits.to_string(),
+                        "the four XrSpaceLocationFlags bits (0..=15)",
+                    ));
+                }
+                Ok(Some(ControllerPose {
+                    position,
+                    orientation_xyzw,
+                    flags: LocationFlags::from_bits(bits.into()),
+                }))
+            }
+            _ => Err(at.null(format!(
+                "{hand}_* (position, orientation and flags must be all null or all set)"
+            ))),
+        }
+    }
+}
+
 /// Checks headset samples: a finite position where `position_valid`, a unit quaternion where
-/// `orientation_valid`, no tracked bit without its valid bit, `XrTime` positive and
-/// non-decreasing per space, host receive time non-decreasing.
+/// `orientation_valid`, no tracked bit without its valid bit (head and controllers alike), a
+/// present controller with at least one valid bit, `XrTime` positive and non-decreasing per
+/// space, host receive time non-decreasing.
 pub fn validate(rows: &[HeadsetSample]) -> Result<(), SchemaError> {
     let mut last_xr: HashMap<&str, i64> = HashMap::new();
     for (row, s) in rows.iter().enumerate() {
@@ -162,29 +303,54 @@ pub fn validate(rows: &[HeadsetSample]) -> Result<(), SchemaError> {
             let prev = rows[row - 1].host_receive_ns;
             monotonic(TABLE, row, "host_receive_ns", prev, s.host_receive_ns, false)?;
         }
-        let flags = s.flags;
-        require(
-            flags.orientation_valid || !flags.orientation_tracked,
-            TABLE,
-            row,
-            "orientation_tracked",
-            true,
-            "orientation_tracked only with orientation_valid",
-        )?;
-        require(
-            flags.position_valid || !flags.position_tracked,
-            TABLE,
-            row,
-            "position_tracked",
-            true,
-            "position_tracked only with position_valid",
-        )?;
-        if flags.position_valid {
-            finite(TABLE, row, &|| "position".into(), &wide(s.position))?;
+        check_pose(row, "", s.flags, s.position, s.orientation_xyzw)?;
+        for (hand, pose) in HANDS.iter().zip([&s.left_grip, &s.right_grip]) {
+            let Some(p) = pose else { continue };
+            let prefix = format!("{hand}_");
+            require(
+                p.flags.position_valid || p.flags.orientation_valid,
+                TABLE,
+                row,
+                &format!("{prefix}flags"),
+                p.flags.bits(),
+                "a valid bit (a controller located with neither is recorded as absent)",
+            )?;
+            check_pose(row, &prefix, p.flags, p.position, p.orientation_xyzw)?;
         }
-        if flags.orientation_valid {
-            unit_quaternion(TABLE, row, &|| "orientation_xyzw".into(), wide(s.orientation_xyzw))?;
-        }
+    }
+    Ok(())
+}
+
+/// The checks of one located pose whose columns start with `prefix`.
+fn check_pose(
+    row: usize,
+    prefix: &str,
+    flags: LocationFlags,
+    position: [f32; 3],
+    orientation_xyzw: [f32; 4],
+) -> Result<(), SchemaError> {
+    let field = |name: &str| format!("{prefix}{name}");
+    require(
+        flags.orientation_valid || !flags.orientation_tracked,
+        TABLE,
+        row,
+        &field("orientation_tracked"),
+        true,
+        "orientation_tracked only with orientation_valid",
+    )?;
+    require(
+        flags.position_valid || !flags.position_tracked,
+        TABLE,
+        row,
+        &field("position_tracked"),
+        true,
+        "position_tracked only with position_valid",
+    )?;
+    if flags.position_valid {
+        finite(TABLE, row, &|| field("position"), &wide(position))?;
+    }
+    if flags.orientation_valid {
+        unit_quaternion(TABLE, row, &|| field("orientation_xyzw"), wide(orientation_xyzw))?;
     }
     Ok(())
 }

@@ -35,7 +35,7 @@ pub use control::{ClientBody, ClientMessage, ErrorCode, PROTOCOL_VERSION, Role, 
 pub use error::{ManifestError, SchemaError};
 pub use event::{CorrectionAction, EventKind, Instruction, LocomotionDirection, SessionEvent};
 pub use hand::Hand;
-pub use headset::{HeadsetSample, LocationFlags};
+pub use headset::{ControllerPose, HeadsetSample, LocationFlags};
 pub use manifest::{
     ActorInfo, Calibration, CalibrationEstimate, RecorderFailure, RepairCut, SegmentFile,
     SourceInfo, SourceKind, StreamSegments, TakeManifest,

@@ -6,7 +6,7 @@
 use std::fmt;
 
 /// The schema version this build writes, `MAJOR.MINOR`.
-pub const SCHEMA_VERSION: &str = "1.1";
+pub const SCHEMA_VERSION: &str = "1.2";
 
 /// Arrow schema metadata key holding the schema version.
 pub const SCHEMA_VERSION_KEY: &str = "lingo.schema_version";
@@ -25,7 +25,7 @@ pub struct SchemaVersion {
 
 impl SchemaVersion {
     /// The version this build writes; must equal [`SCHEMA_VERSION`] parsed.
-    pub const CURRENT: SchemaVersion = SchemaVersion { major: 1, minor: 1 };
+    pub const CURRENT: SchemaVersion = SchemaVersion { major: 1, minor: 2 };
 
     /// Parses `MAJOR.MINOR` (both plain decimal integers); `None` for anything else.
     pub fn parse(text: &str) -> Option<Self> {

@@ -237,3 +237,75 @@ fn marker_residuals_keep_nan_and_files_without_the_column_read_as_empty() {
     assert!(back.iter().all(|f| f.marker_residual_m.is_empty()));
     assert_eq!(back[1].marker_flags, rows[1].marker_flags);
 }
+
+#[test]
+fn a_headset_file_of_schema_1_1_reads_with_both_controllers_absent() {
+    // The first 24 rows of the fixture take's headset segment as the 1.1 recorder wrote it
+    // (no controller columns), in two batches; values below as pyarrow reads them.
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/headset-schema-1.1.arrows");
+    let file = std::fs::File::open(path).unwrap();
+    let reader = arrow_ipc::reader::StreamReader::try_new(file, None).unwrap();
+    assert_eq!(reader.schema().metadata()[SCHEMA_VERSION_KEY], "1.1");
+    assert!(reader.schema().column_with_name("left_grip_position").is_none());
+    let mut rows = Vec::new();
+    for batch in reader {
+        rows.extend(HeadsetSample::from_record_batch(&batch.unwrap()).unwrap());
+    }
+    assert_eq!(rows.len(), 24);
+    HeadsetSample::validate(&rows).unwrap();
+    assert_eq!(rows[0].xr_time_ns, 1_000_027_724_782);
+    assert_eq!(rows[23].est_capture_ns, 283_280_338);
+    assert_eq!(rows[23].orientation_xyzw[0], 0.239_805_88);
+    assert!(rows.iter().all(|r| r.left_grip.is_none() && r.right_grip.is_none()));
+    // Written again, it carries the 1.2 controller columns, all null.
+    let batch = HeadsetSample::to_record_batch(&rows).unwrap();
+    for name in ["left_grip_position", "right_grip_orientation_xyzw", "left_grip_flags"] {
+        assert_eq!(batch.column_by_name(name).unwrap().null_count(), 24, "{name}");
+    }
+    assert_eq!(HeadsetSample::from_record_batch(&batch).unwrap(), rows);
+}
+
+#[test]
+fn controller_columns_are_null_exactly_where_a_controller_is_absent() {
+    use arrow_array::UInt8Array;
+    let rows = headset_samples();
+    let batch = HeadsetSample::to_record_batch(&rows).unwrap();
+    let schema = batch.schema();
+    for hand in ["left_grip", "right_grip"] {
+        for part in ["position", "orientation_xyzw", "flags"] {
+            let name = format!("{hand}_{part}");
+            assert!(schema.field_with_name(&name).unwrap().is_nullable(), "{name}");
+            let col = batch.column_by_name(&name).unwrap();
+            for (i, r) in rows.iter().enumerate() {
+                let pose = if hand == "left_grip" { r.left_grip } else { r.right_grip };
+                assert_eq!(col.is_valid(i), pose.is_some(), "{name} row {i}");
+            }
+        }
+    }
+    let flags =
+        batch.column_by_name("right_grip_flags").unwrap().as_any().downcast_ref::<UInt8Array>();
+    assert_eq!(flags.unwrap().value(2), 0x3);
+}
+
+#[test]
+fn a_partly_null_or_out_of_range_controller_is_refused() {
+    use std::sync::Arc;
+    let batch = HeadsetSample::to_record_batch(&headset_samples()).unwrap();
+    let replace = |name: &str, col: arrow_array::ArrayRef| {
+        let idx = batch.schema().index_of(name).unwrap();
+        let mut columns = batch.columns().to_vec();
+        columns[idx] = col;
+        arrow_array::RecordBatch::try_new(batch.schema(), columns).unwrap()
+    };
+    // Row 0's left controller has a pose but no flags.
+    let flags = arrow_array::UInt8Array::from(vec![None, None, None, Some(1)]);
+    let err = HeadsetSample::from_record_batch(&replace("left_grip_flags", Arc::new(flags)))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("left_grip") && err.contains("row 0"), "{err}");
+    let flags = arrow_array::UInt8Array::from(vec![Some(0x1f), None, Some(3), None]);
+    let err = HeadsetSample::from_record_batch(&replace("right_grip_flags", Arc::new(flags)))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("right_grip_flags") && err.contains("31"), "{err}");
+}

@@ -154,6 +154,35 @@ fn headset_tracked_without_valid_is_refused() {
 }
 
 #[test]
+fn controllers_are_checked_like_the_head_and_need_a_valid_bit() {
+    HeadsetSample::validate(&headset_samples()).unwrap();
+    // Row 3's left controller has only its orientation valid: its position is not checked.
+    let mut rows = headset_samples();
+    if let Some(p) = rows[3].left_grip.as_mut() {
+        p.position = [f32::NAN; 3];
+    }
+    HeadsetSample::validate(&rows).unwrap();
+    let mut rows = headset_samples();
+    if let Some(p) = rows[0].right_grip.as_mut() {
+        p.orientation_xyzw = [0.0, 0.0, 0.0, 2.0];
+    }
+    let err = HeadsetSample::validate(&rows).unwrap_err();
+    assert_eq!((err.row(), err.field()), (Some(0), Some("right_grip_orientation_xyzw")));
+    let mut rows = headset_samples();
+    if let Some(p) = rows[2].right_grip.as_mut() {
+        p.flags = LocationFlags::from_bits(0);
+    }
+    let err = HeadsetSample::validate(&rows).unwrap_err();
+    assert_eq!((err.row(), err.field()), (Some(2), Some("right_grip_flags")));
+    let mut rows = headset_samples();
+    if let Some(p) = rows[0].left_grip.as_mut() {
+        p.flags = LocationFlags::from_bits(0x1 | 0x8);
+    }
+    let err = HeadsetSample::validate(&rows).unwrap_err();
+    assert_eq!((err.row(), err.field()), (Some(0), Some("left_grip_position_tracked")));
+}
+
+#[test]
 fn headset_xr_time_monotonic_per_space() {
     // The fixture interleaves spaces; right_grip's XrTime is earlier than view's, which is fine.
     HeadsetSample::validate(&headset_samples()).unwrap();

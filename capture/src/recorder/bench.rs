@@ -321,6 +321,8 @@ pub fn bench_recorder_with(
                 orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
                 flags: LocationFlags::from_bits(0xF),
                 space: "view".into(),
+                left_grip: None,
+                right_grip: None,
             });
             next_headset += 1;
             headset_offered += 1;

@@ -261,6 +261,8 @@ impl HeadsetSource for SimHeadsetSource {
             orientation_xyzw: q.map(|v| v as f32),
             flags: LocationFlags::from_bits(0xF),
             space: "view".into(),
+            left_grip: None,
+            right_grip: None,
         }))
     }
 }

@@ -358,6 +358,8 @@ impl HeadsetSource for SyntheticHeadsetSource {
             orientation_xyzw: q.map(|v| v as f32),
             flags: LocationFlags::from_bits(0xF),
             space: self.cfg.space.clone(),
+            left_grip: None,
+            right_grip: None,
         }))
     }
 }

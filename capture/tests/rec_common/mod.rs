@@ -32,6 +32,8 @@ pub fn sample(k: i64, host_ns: i64) -> HeadsetSample {
         orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
         flags: LocationFlags::from_bits(0xF),
         space: "view".into(),
+        left_grip: None,
+        right_grip: None,
     }
 }
 

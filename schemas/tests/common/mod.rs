@@ -179,13 +179,26 @@ pub fn headset_samples() -> Vec<HeadsetSample> {
         orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
         flags: LocationFlags::from_bits(bits),
         space: space.into(),
+        left_grip: None,
+        right_grip: None,
     };
-    vec![
+    let grip = |x: f32, bits: u64| ControllerPose {
+        position: [x, 1.1, -0.3],
+        orientation_xyzw: [0.0, 0.6, 0.0, 0.8],
+        flags: LocationFlags::from_bits(bits),
+    };
+    let mut rows = vec![
         s(1_000_000, 10, "view", 0xf),
         s(1_000_100, 11, "left_grip", 0x3),
         s(1_011_111, 12, "view", 0x0),
         s(1_011_000, 13, "right_grip", 0x1),
-    ]
+    ];
+    // Both controllers, one only, none, and one with its orientation alone valid.
+    rows[0].left_grip = Some(grip(-0.2, 0xf));
+    rows[0].right_grip = Some(grip(0.2, 0xf));
+    rows[2].right_grip = Some(grip(0.25, 0x3));
+    rows[3].left_grip = Some(grip(-0.25, 0x1));
+    rows
 }
 
 /// One event of every kind (and every correction action), with and without optional values.
