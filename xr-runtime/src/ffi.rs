@@ -1,6 +1,7 @@
 //! The OpenXR entry points: loader negotiation, `xrGetInstanceProcAddr` and the functions a
 //! headless or Vulkan-bound session needs (the Vulkan functions are in [`crate::vulkan`], the
-//! frame loop in [`crate::frames`]). Everything else answers `XR_ERROR_FUNCTION_UNSUPPORTED`.
+//! frame loop in [`crate::frames`], the input system in [`crate::actions`]). Everything else
+//! answers `XR_ERROR_FUNCTION_UNSUPPORTED`.
 //!
 //! State lives in one process-wide table behind a mutex, keyed by handle values (counters, never
 //! pointers), so a stale or foreign handle is answered with `XR_ERROR_HANDLE_INVALID` instead
@@ -18,6 +19,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use openxr_sys as xr;
 use xr::Handle as _;
 
+use crate::actions::{ActionRec, ActionSetRec, ActionSpace, InstInput, SessInput};
 use crate::frames::FrameClock;
 use crate::pose::Pose;
 use crate::script::{FLAGS_ALL, Script};
@@ -40,10 +42,12 @@ pub(crate) struct Runtime {
     pub(crate) instances: HashMap<u64, Inst>,
     pub(crate) sessions: HashMap<u64, Sess>,
     spaces: HashMap<u64, Space>,
+    pub(crate) action_sets: HashMap<u64, ActionSetRec>,
+    pub(crate) actions: HashMap<u64, ActionRec>,
 }
 
 pub(crate) struct Inst {
-    script: Arc<Script>,
+    pub(crate) script: Arc<Script>,
     pub(crate) epoch_mono_ns: i64,
     headless: bool,
     timespec: bool,
@@ -55,6 +59,8 @@ pub(crate) struct Inst {
     pub(crate) vk: Option<VkObjects>,
     pub(crate) lost: bool,
     events: VecDeque<Event>,
+    /// Paths and suggested bindings.
+    pub(crate) input: InstInput,
 }
 
 enum Event {
@@ -69,16 +75,25 @@ pub(crate) struct Sess {
     /// Bound to a Vulkan device (else headless): focus waits for the first ended frame.
     pub(crate) graphics: bool,
     pub(crate) frame: FrameClock,
+    /// Attached action sets and action states.
+    pub(crate) input: SessInput,
+}
+
+/// What a space's origin follows.
+#[derive(Clone, Copy)]
+enum SpaceKind {
+    Reference(xr::ReferenceSpaceType),
+    Action(ActionSpace),
 }
 
 struct Space {
     session: u64,
-    kind: xr::ReferenceSpaceType,
+    kind: SpaceKind,
     offset: Pose,
 }
 
 impl Runtime {
-    fn handle(&mut self) -> u64 {
+    pub(crate) fn handle(&mut self) -> u64 {
         self.next_handle += 1;
         self.next_handle
     }
@@ -117,7 +132,7 @@ impl Inst {
         mono_ns - self.epoch_mono_ns + self.script.xr_time_base_ns
     }
 
-    fn xr_now(&self) -> i64 {
+    pub(crate) fn xr_now(&self) -> i64 {
         self.xr_time_of_mono(monotonic_ns())
     }
 
@@ -145,6 +160,23 @@ impl Inst {
                 (Pose::from_script(&self.script.local_in_stage), FLAGS_ALL)
             }
             _ => (Pose::IDENTITY, FLAGS_ALL),
+        }
+    }
+}
+
+/// The pose and location flags of a space's origin (before its offset) in STAGE at `time`:
+/// a reference space's, or an action space's controller as the script has it, untracked
+/// (flags 0) unless the action was active in that hand at the session's last sync.
+fn origin_in_stage(sess: &Sess, inst: &Inst, kind: SpaceKind, time: i64) -> (Pose, u64) {
+    match kind {
+        SpaceKind::Reference(r) => inst.reference_in_stage(r, time),
+        SpaceKind::Action(a) => {
+            let hand = crate::actions::is_active(sess, a.action, a.hand);
+            let at = time - inst.script.xr_time_base_ns;
+            match hand.and_then(|h| inst.script.controller_at(h, at)) {
+                Some(c) if c.active => (Pose::from_script(&c.pose), c.flags),
+                _ => (Pose::IDENTITY, 0),
+            }
         }
     }
 }
@@ -260,7 +292,6 @@ unsupported! {
     AcquireSwapchainImage => acquire_swapchain_image(xr::Swapchain, *const xr::SwapchainImageAcquireInfo, *mut u32);
     WaitSwapchainImage => wait_swapchain_image(xr::Swapchain, *const xr::SwapchainImageWaitInfo);
     ReleaseSwapchainImage => release_swapchain_image(xr::Swapchain, *const xr::SwapchainImageReleaseInfo);
-    CreateActionSpace => create_action_space(xr::Session, *const xr::ActionSpaceCreateInfo, *mut xr::Space);
     EnumerateViewConfigurations => enumerate_view_configurations(xr::Instance, xr::SystemId, u32, *mut u32, *mut xr::ViewConfigurationType);
     EnumerateEnvironmentBlendModes => enumerate_environment_blend_modes(xr::Instance, xr::SystemId, xr::ViewConfigurationType, u32, *mut u32, *mut xr::EnvironmentBlendMode);
     GetViewConfigurationProperties => get_view_configuration_properties(xr::Instance, xr::SystemId, xr::ViewConfigurationType, *mut xr::ViewConfigurationProperties);
@@ -268,23 +299,12 @@ unsupported! {
     LocateViews => locate_views(xr::Session, *const xr::ViewLocateInfo, *mut xr::ViewState, u32, *mut u32, *mut xr::View);
     ApplyHapticFeedback => apply_haptic_feedback(xr::Session, *const xr::HapticActionInfo, *const xr::HapticBaseHeader);
     StopHapticFeedback => stop_haptic_feedback(xr::Session, *const xr::HapticActionInfo);
-    StringToPath => string_to_path(xr::Instance, *const c_char, *mut xr::Path);
-    PathToString => path_to_string(xr::Instance, xr::Path, u32, *mut u32, *mut c_char);
     GetReferenceSpaceBoundsRect => get_reference_space_bounds_rect(xr::Session, xr::ReferenceSpaceType, *mut xr::Extent2Df);
     GetActionStateBoolean => get_action_state_boolean(xr::Session, *const xr::ActionStateGetInfo, *mut xr::ActionStateBoolean);
     GetActionStateFloat => get_action_state_float(xr::Session, *const xr::ActionStateGetInfo, *mut xr::ActionStateFloat);
     GetActionStateVector2f => get_action_state_vector2f(xr::Session, *const xr::ActionStateGetInfo, *mut xr::ActionStateVector2f);
-    GetActionStatePose => get_action_state_pose(xr::Session, *const xr::ActionStateGetInfo, *mut xr::ActionStatePose);
-    CreateActionSet => create_action_set(xr::Instance, *const xr::ActionSetCreateInfo, *mut xr::ActionSet);
-    DestroyActionSet => destroy_action_set(xr::ActionSet);
-    CreateAction => create_action(xr::ActionSet, *const xr::ActionCreateInfo, *mut xr::Action);
-    DestroyAction => destroy_action(xr::Action);
-    SuggestInteractionProfileBindings => suggest_interaction_profile_bindings(xr::Instance, *const xr::InteractionProfileSuggestedBinding);
-    AttachSessionActionSets => attach_session_action_sets(xr::Session, *const xr::SessionActionSetsAttachInfo);
-    GetCurrentInteractionProfile => get_current_interaction_profile(xr::Session, xr::Path, *mut xr::InteractionProfileState);
     EnumerateBoundSourcesForAction => enumerate_bound_sources_for_action(xr::Session, *const xr::BoundSourcesForActionEnumerateInfo, u32, *mut u32, *mut xr::Path);
     GetInputSourceLocalizedName => get_input_source_localized_name(xr::Session, *const xr::InputSourceLocalizedNameGetInfo, u32, *mut u32, *mut c_char);
-    SyncActions => sync_actions(xr::Session, *const xr::ActionsSyncInfo);
 }
 
 unsafe extern "system" fn get_instance_proc_addr(
@@ -364,6 +384,7 @@ fn instance_function(name: &[u8]) -> Option<xr::pfn::VoidFunction> {
         b"xrConvertTimeToTimespecTimeKHR" => {
             entry!(pfn::ConvertTimeToTimespecTimeKHR, convert_time_to_timespec_time)
         }
+        b"xrCreateActionSpace" => entry!(pfn::CreateActionSpace, create_action_space),
         b"xrWaitFrame" => entry!(pfn::WaitFrame, frames::wait_frame),
         b"xrBeginFrame" => entry!(pfn::BeginFrame, frames::begin_frame),
         b"xrEndFrame" => entry!(pfn::EndFrame, frames::end_frame),
@@ -379,7 +400,33 @@ fn instance_function(name: &[u8]) -> Option<xr::pfn::VoidFunction> {
         b"xrCreateVulkanDeviceKHR" => {
             entry!(pfn::CreateVulkanDeviceKHR, vulkan::create_vulkan_device)
         }
-        _ => unsupported_core(name),
+        _ => action_function(name).or_else(|| unsupported_core(name)),
+    }
+}
+
+/// An input-system function by name (see [`crate::actions`]).
+fn action_function(name: &[u8]) -> Option<xr::pfn::VoidFunction> {
+    use crate::actions as a;
+    use xr::pfn;
+    match name {
+        b"xrStringToPath" => entry!(pfn::StringToPath, a::string_to_path),
+        b"xrPathToString" => entry!(pfn::PathToString, a::path_to_string),
+        b"xrCreateActionSet" => entry!(pfn::CreateActionSet, a::create_action_set),
+        b"xrDestroyActionSet" => entry!(pfn::DestroyActionSet, a::destroy_action_set),
+        b"xrCreateAction" => entry!(pfn::CreateAction, a::create_action),
+        b"xrDestroyAction" => entry!(pfn::DestroyAction, a::destroy_action),
+        b"xrSuggestInteractionProfileBindings" => {
+            entry!(pfn::SuggestInteractionProfileBindings, a::suggest_interaction_profile_bindings)
+        }
+        b"xrAttachSessionActionSets" => {
+            entry!(pfn::AttachSessionActionSets, a::attach_session_action_sets)
+        }
+        b"xrSyncActions" => entry!(pfn::SyncActions, a::sync_actions),
+        b"xrGetActionStatePose" => entry!(pfn::GetActionStatePose, a::get_action_state_pose),
+        b"xrGetCurrentInteractionProfile" => {
+            entry!(pfn::GetCurrentInteractionProfile, a::get_current_interaction_profile)
+        }
+        _ => None,
     }
 }
 
@@ -484,6 +531,7 @@ unsafe extern "system" fn create_instance(
                 vk: None,
                 lost: false,
                 events: VecDeque::new(),
+                input: InstInput::default(),
             },
         );
         // SAFETY: checked non-null above.
@@ -504,6 +552,10 @@ unsafe extern "system" fn destroy_instance(instance: xr::Instance) -> xr::Result
             rt.sessions.remove(s);
         }
         rt.spaces.retain(|_, sp| !sessions.contains(&sp.session));
+        let sets: Vec<u64> =
+            rt.action_sets.iter().filter(|(_, s)| s.instance == h).map(|(k, _)| *k).collect();
+        rt.action_sets.retain(|k, _| !sets.contains(k));
+        rt.actions.retain(|_, a| !sets.contains(&a.set));
         xr::Result::SUCCESS
     })
 }
@@ -718,6 +770,7 @@ unsafe extern "system" fn create_session(
             running: false,
             graphics,
             frame: FrameClock::default(),
+            input: SessInput::default(),
         };
         rt.sessions.insert(h, sess);
         // SAFETY: checked non-null above.
@@ -900,7 +953,35 @@ unsafe extern "system" fn create_reference_space(
             return xr::Result::ERROR_POSE_INVALID;
         };
         let h = rt.handle();
-        rt.spaces.insert(h, Space { session: sh, kind: info.reference_space_type, offset });
+        let kind = SpaceKind::Reference(info.reference_space_type);
+        rt.spaces.insert(h, Space { session: sh, kind, offset });
+        // SAFETY: checked non-null above.
+        unsafe { *space_out = xr::Space::from_raw(h) };
+        xr::Result::SUCCESS
+    })
+}
+
+unsafe extern "system" fn create_action_space(
+    session: xr::Session,
+    create_info: *const xr::ActionSpaceCreateInfo,
+    space_out: *mut xr::Space,
+) -> xr::Result {
+    if create_info.is_null() || space_out.is_null() {
+        return xr::Result::ERROR_VALIDATION_FAILURE;
+    }
+    guarded(|rt| {
+        let sh = session.into_raw();
+        // SAFETY: checked non-null; valid for the call.
+        let info = unsafe { &*create_info };
+        let followed = match crate::actions::action_space(rt, sh, info) {
+            Ok(a) => a,
+            Err(e) => return e,
+        };
+        let Some(offset) = pose_of(&info.pose_in_action_space) else {
+            return xr::Result::ERROR_POSE_INVALID;
+        };
+        let h = rt.handle();
+        rt.spaces.insert(h, Space { session: sh, kind: SpaceKind::Action(followed), offset });
         // SAFETY: checked non-null above.
         unsafe { *space_out = xr::Space::from_raw(h) };
         xr::Result::SUCCESS
@@ -933,22 +1014,24 @@ unsafe extern "system" fn locate_space(
         };
         let (a_kind, a_off, b_kind, b_off, session) =
             (a.kind, a.offset, b.kind, b.offset, a.session);
-        let Some(instance) = rt.sessions.get(&session).map(|s| s.instance) else {
-            return xr::Result::ERROR_HANDLE_INVALID;
-        };
-        let Some(inst) = rt.instances.get_mut(&instance) else {
-            return xr::Result::ERROR_HANDLE_INVALID;
-        };
-        inst.check_loss();
-        if inst.lost {
-            return xr::Result::ERROR_INSTANCE_LOST;
+        if b.session != session {
+            return xr::Result::ERROR_VALIDATION_FAILURE;
+        }
+        if let Err(e) = session_of(rt, session) {
+            return e;
         }
         let t = time.as_nanos();
         if t <= 0 {
             return xr::Result::ERROR_TIME_INVALID;
         }
-        let (a_ref, a_flags) = inst.reference_in_stage(a_kind, t);
-        let (b_ref, b_flags) = inst.reference_in_stage(b_kind, t);
+        let (Some(sess), Some(inst)) = (
+            rt.sessions.get(&session),
+            rt.sessions.get(&session).and_then(|s| rt.instances.get(&s.instance)),
+        ) else {
+            return xr::Result::ERROR_HANDLE_INVALID;
+        };
+        let (a_ref, a_flags) = origin_in_stage(sess, inst, a_kind, t);
+        let (b_ref, b_flags) = origin_in_stage(sess, inst, b_kind, t);
         let rel = b_ref.compose(&b_off).inverse().compose(&a_ref.compose(&a_off));
         // SAFETY: checked non-null; the caller owns the struct and its `next` chain.
         let loc = unsafe { &mut *location };

@@ -5,7 +5,9 @@
 //!
 //! It implements what `XR_MND_headless`, the STAGE/LOCAL/VIEW reference spaces,
 //! `xrLocateSpace`, `XR_KHR_convert_timespec_time`, the instance/system/session lifecycle and
-//! `xrPollEvent` need, and a Vulkan-bound session (`XR_KHR_vulkan_enable2`, see [`vulkan`])
+//! `xrPollEvent` need, the input system for controllers (action sets, pose actions, suggested
+//! bindings, `xrSyncActions` and action spaces located from the script's `controllers`, see
+//! [`actions`]), and a Vulkan-bound session (`XR_KHR_vulkan_enable2`, see [`vulkan`])
 //! with its frame loop ([`frames`]); every other function is `XR_ERROR_FUNCTION_UNSUPPORTED`.
 //! Set `LINGO_XR_NO_HEADLESS=1` to hide `XR_MND_headless` (so an application must take the
 //! Vulkan path), `LINGO_XR_NO_VULKAN=1` to hide `XR_KHR_vulkan_enable2`, and
@@ -16,6 +18,7 @@
 //! `target/release/liblingo_xr_runtime.so`; [`write_manifest`] writes the runtime manifest that
 //! names it, and `xr-runtime/lingo_xr_runtime.json` is one for the default target directory.
 
+pub mod actions;
 pub mod ffi;
 pub mod frames;
 pub mod pose;

@@ -5,7 +5,11 @@
 //! - JSON (`{`): `{"xr_time_base_ns": 1000000000, "lose_runtime_at_s": 2.5,
 //!   "local_in_stage": {"position": [x,y,z], "orientation_xyzw": [x,y,z,w]},
 //!   "samples": [{"t_s": 0.0, "position": [x,y,z], "orientation_xyzw": [x,y,z,w], "flags": 15}]}`
-//!   (every field but `samples` optional);
+//!   "controllers": {"left": [{"t_s": 0.0, "position": [x,y,z], "orientation_xyzw": [x,y,z,w],
+//!   "flags": 15, "active": true}], "right": [...]}}`
+//!   (every field but `samples` optional; a hand with no controller samples has no controller,
+//!   so its actions are never active; `active: false` is a controller switched off, `flags: 0`
+//!   one that is on but untracked);
 //! - CSV: one sample per line, `t_s,px,py,pz,qx,qy,qz,qw,flags`; blank lines, `#` comments and
 //!   a header line starting with `t_s` are skipped.
 //!
@@ -47,6 +51,19 @@ pub struct ScriptSample {
     pub flags: u64,
 }
 
+/// One scripted controller grip pose in STAGE space (held like head samples).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerSample {
+    /// Time after the script's zero, ns.
+    pub t_ns: i64,
+    /// The grip pose.
+    pub pose: ScriptPose,
+    /// `XrSpaceLocationFlags` bits served with it while active.
+    pub flags: u64,
+    /// Whether the controller is on: its pose actions are active at a sync in this sample.
+    pub active: bool,
+}
+
 /// A parsed, checked script.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Script {
@@ -58,6 +75,8 @@ pub struct Script {
     pub local_in_stage: ScriptPose,
     /// Samples in time order (at least one).
     pub samples: Vec<ScriptSample>,
+    /// Controller samples in time order, left then right (empty: no controller in that hand).
+    pub controllers: [Vec<ControllerSample>; 2],
 }
 
 /// Why a script was refused (names the file or line and field).
@@ -79,6 +98,33 @@ struct JsonScript {
     lose_runtime_at_s: Option<f64>,
     local_in_stage: Option<ScriptPose>,
     samples: Vec<JsonSample>,
+    #[serde(default)]
+    controllers: JsonControllers,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct JsonControllers {
+    #[serde(default)]
+    left: Vec<JsonController>,
+    #[serde(default)]
+    right: Vec<JsonController>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JsonController {
+    t_s: f64,
+    position: [f32; 3],
+    orientation_xyzw: [f32; 4],
+    #[serde(default = "all_flags")]
+    flags: u64,
+    #[serde(default = "yes")]
+    active: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 #[derive(Deserialize)]
@@ -117,6 +163,7 @@ impl Script {
                 },
                 flags: FLAGS_ALL,
             }],
+            controllers: [Vec::new(), Vec::new()],
         }
     }
 
@@ -151,11 +198,30 @@ impl Script {
                 flags: s.flags,
             });
         }
+        let hand = |name: &str, rows: &[JsonController]| -> Result<_, ScriptError> {
+            let mut out = Vec::with_capacity(rows.len());
+            for (i, c) in rows.iter().enumerate() {
+                let t_ns = seconds_to_ns(c.t_s).ok_or_else(|| {
+                    ScriptError(format!(
+                        "{origin}: controllers.{name}[{i}].t_s {} is not a finite time",
+                        c.t_s
+                    ))
+                })?;
+                let pose =
+                    ScriptPose { position: c.position, orientation_xyzw: c.orientation_xyzw };
+                out.push(ControllerSample { t_ns, pose, flags: c.flags, active: c.active });
+            }
+            Ok(out)
+        };
         Ok(Script {
             xr_time_base_ns: raw.xr_time_base_ns.unwrap_or(DEFAULT_XR_TIME_BASE_NS),
             lose_runtime_at_ns,
             local_in_stage: raw.local_in_stage.unwrap_or(ScriptPose::IDENTITY),
             samples,
+            controllers: [
+                hand("left", &raw.controllers.left)?,
+                hand("right", &raw.controllers.right)?,
+            ],
         })
     }
 
@@ -203,6 +269,7 @@ impl Script {
             lose_runtime_at_ns: None,
             local_in_stage: ScriptPose::IDENTITY,
             samples,
+            controllers: [Vec::new(), Vec::new()],
         })
     }
 
@@ -246,6 +313,22 @@ impl Script {
                 )));
             }
         }
+        for (name, rows) in ["left", "right"].iter().zip(&self.controllers) {
+            for (i, c) in rows.iter().enumerate() {
+                let at = format!("{origin}: controllers.{name}[{i}]");
+                if !pose_ok(&c.pose) {
+                    return Err(ScriptError(format!(
+                        "{at} needs a finite position and a unit quaternion"
+                    )));
+                }
+                if c.flags & !FLAGS_ALL != 0 {
+                    return Err(ScriptError(format!("{at} flags {:#x} beyond bit 3", c.flags)));
+                }
+                if i > 0 && c.t_ns <= rows[i - 1].t_ns {
+                    return Err(ScriptError(format!("{at} time is not after the previous one")));
+                }
+            }
+        }
         Ok(())
     }
 
@@ -253,6 +336,16 @@ impl Script {
     pub fn sample_at(&self, t_ns: i64) -> &ScriptSample {
         let after = self.samples.partition_point(|s| s.t_ns <= t_ns);
         &self.samples[after.saturating_sub(1).min(self.samples.len() - 1)]
+    }
+}
+
+impl Script {
+    /// The controller sample that holds at script time `t_ns` in `hand` (0 left, 1 right),
+    /// `None` when the script has no controller there.
+    pub fn controller_at(&self, hand: usize, t_ns: i64) -> Option<&ControllerSample> {
+        let rows = self.controllers.get(hand)?;
+        let after = rows.partition_point(|s| s.t_ns <= t_ns);
+        rows.get(after.saturating_sub(1))
     }
 }
 
@@ -280,6 +373,24 @@ mod tests {
         assert_eq!(a.sample_at(499_999_999).flags, 15);
         assert_eq!(a.sample_at(500_000_000).flags, 3);
         assert_eq!(a.sample_at(i64::MAX).flags, 3);
+    }
+
+    #[test]
+    fn controllers_hold_per_hand_and_a_hand_without_samples_has_none() {
+        let json = r#"{"samples":[{"t_s":0,"position":[0,1.5,0],"orientation_xyzw":[0,0,0,1]}],
+            "controllers":{"left":[
+              {"t_s":0,"position":[-0.2,1,0],"orientation_xyzw":[0,0,0,1]},
+              {"t_s":1,"position":[-0.3,1,0],"orientation_xyzw":[0,0,0,1],"flags":0},
+              {"t_s":2,"position":[-0.4,1,0],"orientation_xyzw":[0,0,0,1],"active":false}]}}"#;
+        let s = Script::parse(json, "c.json").expect("script");
+        assert_eq!(s.controller_at(0, -1).map(|c| c.flags), Some(FLAGS_ALL));
+        assert_eq!(s.controller_at(0, 1_500_000_000).map(|c| c.flags), Some(0));
+        let off = s.controller_at(0, 9_000_000_000).expect("held after the last");
+        assert!(!off.active && off.pose.position[0] == -0.4);
+        assert!(s.controller_at(1, 0).is_none() && s.controller_at(2, 0).is_none());
+        let bad = json.replace("\"t_s\":2", "\"t_s\":0.5");
+        let e = Script::parse(&bad, "c.json").expect_err("order");
+        assert!(e.0.contains("controllers.left[2]"), "{e}");
     }
 
     #[test]
