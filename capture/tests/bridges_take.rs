@@ -50,7 +50,10 @@ async fn a_take_from_both_real_bridges_replays_to_the_same_rows() {
         })
         .collect();
     let script = dir.path().join("script.json");
-    std::fs::write(&script, serde_json::json!({ "samples": samples }).to_string()).unwrap();
+    // The controllers as the OpenXR source tests script them (one untracked, one off a while).
+    let controllers = openxr_common::controllers_json(500);
+    let script_text = serde_json::json!({ "samples": samples, "controllers": controllers });
+    std::fs::write(&script, script_text.to_string()).unwrap();
     openxr_common::set_env("XR_RUNTIME_JSON", openxr_common::write_manifest(dir.path(), &lib));
     openxr_common::set_env("LINGO_XR_SCRIPT", &script);
 
@@ -104,6 +107,25 @@ async fn a_take_from_both_real_bridges_replays_to_the_same_rows() {
     assert!(names.contains(&"headset"), "{names:?}");
     // The samples are the runtime's: its XrTime stamps, the script's constant height.
     assert!(headset.iter().all(|s| s.xr_time_ns > 0 && (s.position[1] - 1.6).abs() < 1e-6));
+    // The take's headset segments carry the controller columns, with the script's grips.
+    let segment = reader.segments().find(|s| s.stream.name() == "headset").unwrap();
+    let stream =
+        arrow_ipc::reader::StreamReader::try_new(std::fs::File::open(&segment.path).unwrap(), None)
+            .unwrap();
+    let schema = stream.schema();
+    for column in ["left_grip_position", "right_grip_orientation_xyzw", "right_grip_flags"] {
+        assert!(schema.field_with_name(column).is_ok_and(|f| f.is_nullable()), "{schema:?}");
+    }
+    let mut grips = 0;
+    for s in &headset {
+        let t = s.xr_time_ns - 1_000_000_000;
+        let want = [0, 1].map(|h| openxr_common::expected_grip(h, t, 5_000_000));
+        if let [Some(l), Some(r)] = want {
+            assert_eq!((s.left_grip, s.right_grip), (l, r), "grips at XrTime {}", s.xr_time_ns);
+            grips += 1;
+        }
+    }
+    assert!(grips > 100, "{grips} samples with the script's controllers");
 
     let clock = HostClock::new();
     let mut markers = ReplayMarkerSource::open(&take.dir, ReplaySpeed::Max).unwrap();
@@ -131,5 +153,6 @@ async fn a_take_from_both_real_bridges_replays_to_the_same_rows() {
             (a.xr_time_ns, a.position, a.orientation_xyzw, &a.flags),
             (b.xr_time_ns, b.position, b.orientation_xyzw, &b.flags)
         );
+        assert_eq!((a.left_grip, a.right_grip), (b.left_grip, b.right_grip));
     }
 }

@@ -1,7 +1,10 @@
 //! The OpenXR headset source through the real Khronos loader against our scripted test
 //! runtime (`XR_RUNTIME_JSON`): every located pose equals the script row that holds at its
 //! `XrTime`, a scripted tracking loss shows in the flags and as events, session states are
-//! recorded, and a scripted runtime loss gives source-down, a reconnect and source-up.
+//! recorded, and a scripted runtime loss gives source-down, a reconnect and source-up. The
+//! controllers' grips, synced and located through the runtime's action system, equal the
+//! script at the same `XrTime`, absent while untracked or switched off, with a note at each
+//! change.
 
 #![cfg(feature = "openxr")]
 
@@ -63,6 +66,7 @@ fn script_json(rows: &[Row]) -> String {
         "xr_time_base_ns": BASE_NS,
         "lose_runtime_at_s": LOSE_RUNTIME_AT_S,
         "samples": samples,
+        "controllers": openxr_common::controllers_json(ROWS),
     })
     .to_string()
 }
@@ -185,12 +189,13 @@ fn poses_equal_the_script_with_tracking_and_runtime_loss() {
 
     // The loss and the regain are events, placed before the first sample that shows them.
     let first_lost = samples.iter().find(|(_, s)| s.flags.bits() == 0x3).map(|(k, _)| *k);
-    let lost_note = notes.iter().find(|(_, t)| t.contains("tracking lost")).map(|(k, _)| *k);
+    let lost_note =
+        notes.iter().find(|(_, t)| t.starts_with("hmd: tracking lost")).map(|(k, _)| *k);
     assert!(
         matches!((lost_note, first_lost), (Some(n), Some(s)) if n < s),
         "tracking-lost note {lost_note:?} must precede the first lost sample {first_lost:?}"
     );
-    assert!(notes.iter().any(|(_, t)| t.contains("tracking regained")), "{notes:?}");
+    assert!(notes.iter().any(|(_, t)| t.starts_with("hmd: tracking regained")), "{notes:?}");
     assert!(
         notes.iter().any(|(_, t)| t.starts_with("hmd: ") && t.contains("session FOCUSED")),
         "{notes:?}"
@@ -211,4 +216,21 @@ fn poses_equal_the_script_with_tracking_and_runtime_loss() {
         .map(|(_, s)| s.xr_time_ns - BASE_NS)
         .collect();
     assert!(before.windows(2).all(|w| w[0] <= w[1]), "XrTime went back within a connection");
+
+    // The controllers, per connection: headless, the runtime's "on" is judged at the sync
+    // just after the located time, so 5 ms of slack at a switch suffice.
+    // (A connection's session states are noted while it connects, before its source-up.)
+    let first = openxr_common::check_grips(&items[..lost_down], "hmd", BASE_NS, 5_000_000);
+    let second = openxr_common::check_grips(&items[lost_down..], "hmd", BASE_NS, 5_000_000);
+    eprintln!("openxr_source: controllers {first:?} then {second:?}");
+    assert!(first.checked > 60 && second.checked >= 25, "{first:?} {second:?}");
+    // Left untracked 0.4-0.7 s, right off 1.0-1.3 s: both absent for a while, both back.
+    assert!(first.absent[0] > 5 && first.absent[1] > 5, "{first:?}");
+    assert!(first.checked > first.absent[0] + first.absent[1] + 30, "{first:?}");
+    for side in ["left", "right"] {
+        for what in ["tracking lost", "tracking regained"] {
+            let text = format!("hmd: {side} controller: {what}");
+            assert!(notes.iter().any(|(_, t)| t.starts_with(&text)), "no '{text}' in {notes:?}");
+        }
+    }
 }

@@ -3,7 +3,8 @@
 //! device through `XR_KHR_vulkan_enable2`, bind the session to them and run the frame loop.
 //! The runtime only focuses a bound session once frames are ended, displays at 72 Hz (not the
 //! source's 90 Hz headless rate) and returns the script's pose at each predicted display time,
-//! so the checks below fail unless all of that happened.
+//! so the checks below fail unless all of that happened. The controllers are synced and
+//! located on the frame loop at the same predicted display time as the head.
 
 #![cfg(feature = "openxr")]
 
@@ -48,6 +49,7 @@ fn script_json() -> String {
         "xr_time_base_ns": BASE_NS,
         "lose_runtime_at_s": LOSE_RUNTIME_AT_S,
         "samples": samples,
+        "controllers": openxr_common::controllers_json(ROWS),
     })
     .to_string()
 }
@@ -204,8 +206,8 @@ fn vulkan_path_on_lavapipe_reaches_focus_and_samples_each_frame() {
     );
     let period_note = "hmd: openxr display period 13.889 ms (72.0 Hz): one sample per frame";
     assert!(notes.iter().filter(|(_, t)| t == period_note).count() >= 2, "{notes:?}");
-    assert!(notes.iter().any(|(_, t)| t.contains("tracking lost")), "{notes:?}");
-    assert!(notes.iter().any(|(_, t)| t.contains("tracking regained")), "{notes:?}");
+    assert!(notes.iter().any(|(_, t)| t.starts_with("hmd: tracking lost")), "{notes:?}");
+    assert!(notes.iter().any(|(_, t)| t.starts_with("hmd: tracking regained")), "{notes:?}");
 
     // Each connection's samples, split at the source-down of the runtime loss.
     let first_down = downs.first().copied().expect("a source-down at the runtime loss");
@@ -234,4 +236,13 @@ fn vulkan_path_on_lavapipe_reaches_focus_and_samples_each_frame() {
         before.iter().any(|s| s.flags.bits() == 0x3),
         "no sample in the scripted tracking loss"
     );
+
+    // The controllers at each frame's display time: the sync that decides "on" runs a frame
+    // or two before it (at 72 Hz), so 60 ms of slack at a switch.
+    let first = openxr_common::check_grips(&items[..first_down], "hmd", BASE_NS, 60_000_000);
+    let second = openxr_common::check_grips(&items[first_down..], "hmd", BASE_NS, 60_000_000);
+    eprintln!("openxr_vulkan: controllers {first:?} then {second:?}");
+    assert!(first.checked >= 60 && second.checked >= 25, "{first:?} {second:?}");
+    assert!(first.absent[0] > 5 && first.absent[1] > 5, "{first:?}");
+    assert!(first.checked > first.absent[0] + first.absent[1] + 30, "{first:?}");
 }

@@ -1,6 +1,6 @@
 //! The frame loop of a graphics-bound session, on its own thread: `xrWaitFrame`,
-//! `xrBeginFrame`, VIEW located in STAGE at the frame's predicted display time, `xrEndFrame`
-//! with no layers. A runtime without `XR_MND_headless` only keeps a session running and
+//! `xrBeginFrame`, VIEW and the controllers' grips located in STAGE at the frame's predicted
+//! display time, `xrEndFrame` with no layers. A runtime without `XR_MND_headless` only keeps a session running and
 //! focused while frames are submitted, so this loop is what keeps the headset source alive;
 //! the poses it locates are the source's samples, at the runtime's display rate.
 
@@ -12,17 +12,33 @@ use std::time::Duration;
 
 use openxr as xr;
 
+use super::controllers::{Controllers, Grips};
 use super::timespec::{Timespec, monotonic_ns};
 
 /// How many located frames wait for the source before new ones are dropped (about 3 s at
 /// 90 Hz; the runner drains them as fast as the recorder takes them).
 const QUEUE: usize = 256;
 
-/// The reference spaces a connection locates, shared with the frame loop.
+/// The spaces a connection locates, shared with the frame loop.
 pub(super) struct Spaces {
     pub(super) view: xr::Space,
     pub(super) stage: xr::Space,
     pub(super) local: xr::Space,
+    /// The controllers, unless the runtime refused the input objects (a note says why).
+    pub(super) controllers: Option<Controllers>,
+    /// Whether the session is FOCUSED (set by the source as state events arrive): actions
+    /// are synced only then.
+    pub(super) focused: AtomicBool,
+}
+
+impl Spaces {
+    /// The controllers' grips at `t` (both absent without controllers).
+    pub(super) fn grips(&self, t: xr::Time) -> Result<Grips, xr::sys::Result> {
+        match &self.controllers {
+            Some(c) => c.locate(&self.stage, t, self.focused.load(Ordering::Relaxed)),
+            None => Ok([None, None]),
+        }
+    }
 }
 
 /// One frame's pose.
@@ -35,6 +51,8 @@ pub(super) struct Located {
     /// When the pose was located, `CLOCK_MONOTONIC` ns.
     pub(super) located_mono_ns: i64,
     pub(super) location: xr::SpaceLocation,
+    /// The controllers' grips at the same time.
+    pub(super) grips: Grips,
     /// The runtime's predicted display period, ns.
     pub(super) period_ns: i64,
 }
@@ -129,6 +147,7 @@ impl Worker {
         let t = state.predicted_display_time;
         let location =
             self.spaces.view.locate(&self.spaces.stage, t).map_err(|e| ("xrLocateSpace", e));
+        let grips = self.spaces.grips(t).map_err(|e| ("xrSyncActions/xrLocateSpace(grip)", e));
         let located_mono_ns = monotonic_ns();
         let display = self.times.mono_of(t).map_err(|e| ("xrConvertTimeToTimespecTimeKHR", e));
         // End the frame even when locating failed, so the frame calls stay paired.
@@ -139,6 +158,7 @@ impl Worker {
             display_mono_ns: display?,
             located_mono_ns,
             location: location?,
+            grips: grips?,
             period_ns,
         })
     }

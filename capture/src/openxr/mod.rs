@@ -1,5 +1,5 @@
-//! The OpenXR headset source (feature `openxr`): the VIEW pose located in STAGE space, through
-//! the Khronos loader loaded at run time (`libopenxr_loader.so.1`, Debian `libopenxr-loader1`).
+//! The OpenXR headset source (feature `openxr`): the VIEW pose and the left and right
+//! controllers' grip poses located in STAGE space, through the Khronos loader loaded at run time (`libopenxr_loader.so.1`, Debian `libopenxr-loader1`).
 //! It takes one of two paths, and reports which (with the runtime and its extensions) on
 //! stderr and as events:
 //!
@@ -13,8 +13,14 @@
 //!   the runtime keeps the session running and focused. VIEW is located at each frame's
 //!   predicted display time, so samples come at the runtime's display rate.
 //!
+//! The controllers (`controllers.rs`: an action set with a grip-pose action per hand, bindings
+//! suggested for the simple, Touch, Index and Vive controller profiles, one action space per
+//! hand) are synced while the session is FOCUSED and located at the same `XrTime` as VIEW, so
+//! each sample carries both grips; one inactive or located with no valid bit is absent.
+//!
 //! Either way the sample's capture time is its `XrTime` converted to the monotonic clock
 //! (`XR_KHR_convert_timespec_time`) and shifted onto the daemon's [`HostClock`]. Tracking-flag
+//! changes of the head and of each controller (present, absent, flags), interaction profile
 //! changes and every session state become events (`note`s naming the source).
 //! `XrEventDataInstanceLossPending`, `XR_ERROR_INSTANCE_LOST` or a session that the runtime
 //! stops give a [`SourceError::Disconnected`], so the runner records a source-down event and
@@ -26,19 +32,24 @@
 
 #![allow(unsafe_code)]
 
+mod controllers;
 mod frame_loop;
 mod instance;
 mod timespec;
 mod vulkan;
 
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use lingo_schemas::{EventKind, HeadsetSample, LocationFlags, SourceInfo, SourceKind};
+use lingo_schemas::{
+    ControllerPose, EventKind, HeadsetSample, LocationFlags, SourceInfo, SourceKind,
+};
 use openxr as xr;
 
 use crate::clock::HostClock;
 use crate::source::{HeadsetSource, SourceError};
+use controllers::{Controllers, Grips};
 use frame_loop::{Frame, FrameLoop, Spaces};
 use timespec::{Timespec, monotonic_timespec, timespec_ns};
 
@@ -138,6 +149,8 @@ pub struct OpenXrHeadset {
     conn: Option<Connection>,
     events: Vec<EventKind>,
     last_flags: Option<u64>,
+    /// Each controller's last state (`Some(None)`: absent), `None` before its first sample.
+    last_grips: [Option<Option<u64>>; 2],
     next_tick: Option<Instant>,
     /// `CLOCK_MONOTONIC` ns minus host-clock ns, measured at connect.
     mono_minus_host_ns: i64,
@@ -214,6 +227,7 @@ impl OpenXrHeadset {
             conn: None,
             events: Vec::new(),
             last_flags: None,
+            last_grips: [None, None],
             next_tick: None,
             mono_minus_host_ns: 0,
             printed: None,
@@ -377,7 +391,30 @@ impl OpenXrHeadset {
             stage: make(xr::ReferenceSpaceType::STAGE)?,
             local: make(xr::ReferenceSpaceType::LOCAL)?,
             view: make(xr::ReferenceSpaceType::VIEW)?,
+            controllers: None,
+            focused: AtomicBool::new(false),
         })
+    }
+
+    /// The controllers' input objects, or `None` after a note saying why the runtime gave
+    /// none (the head is recorded regardless).
+    fn controllers(
+        &mut self,
+        instance: &xr::Instance,
+        session: &xr::Session<xr::AnyGraphics>,
+    ) -> Option<Controllers> {
+        match Controllers::create(instance, session) {
+            Ok((c, refused)) => {
+                for line in refused {
+                    self.note(format!("openxr controllers: {line}"));
+                }
+                Some(c)
+            }
+            Err(e) => {
+                self.note(format!("openxr controllers unavailable, head only: {e}"));
+                None
+            }
+        }
     }
 
     fn open(&mut self) -> Result<Connection, SourceError> {
@@ -410,7 +447,8 @@ impl OpenXrHeadset {
                 (s, f, format!("vulkan ({VULKAN2} on {device}, no window; {why})"))
             }
         };
-        let spaces = self.spaces(&session)?;
+        let mut spaces = self.spaces(&session)?;
+        spaces.controllers = self.controllers(&instance, &session);
         self.report(report_lines(&name, &version, &offered, &path));
         Ok(Connection {
             frames,
@@ -466,6 +504,7 @@ impl OpenXrHeadset {
     fn on_state(&mut self, state: xr::SessionState) -> Result<(), SourceError> {
         self.note(format!("openxr session {state:?}"));
         let Some(conn) = &mut self.conn else { return Ok(()) };
+        conn.spaces.focused.store(state == xr::SessionState::FOCUSED, Ordering::Relaxed);
         match state {
             xr::SessionState::READY if !conn.running => self.begin(),
             xr::SessionState::STOPPING => {
@@ -494,6 +533,12 @@ impl OpenXrHeadset {
             };
             match event {
                 xr::Event::SessionStateChanged(s) => self.on_state(s.state())?,
+                xr::Event::InteractionProfileChanged(_) => {
+                    let text = conn.spaces.controllers.as_ref().map(|c| c.profiles(&conn.instance));
+                    if let Some(text) = text {
+                        self.note(format!("openxr interaction profiles: {text}"));
+                    }
+                }
                 xr::Event::InstanceLossPending(_) => {
                     self.note("openxr instance loss pending".into());
                     return Err(
@@ -544,16 +589,46 @@ impl OpenXrHeadset {
         self.last_flags = Some(bits);
     }
 
-    /// The sample of a located VIEW (capture and receive times on the host clock).
+    /// Records a change of a controller's state (present with its flags, or absent).
+    fn note_grip(&mut self, hand: usize, pose: Option<&ControllerPose>) {
+        let now = pose.map(|p| p.flags.bits());
+        let before = self.last_grips[hand];
+        if before == Some(now) {
+            return;
+        }
+        self.last_grips[hand] = Some(now);
+        let side = ["left", "right"][hand];
+        let state = |s: Option<u64>| match s {
+            Some(bits) => format!("flags {}", describe_flags(bits)),
+            None => "absent (inactive or untracked)".into(),
+        };
+        let text = match (before, now) {
+            (None, _) => format!("{side} controller: {}", state(now)),
+            (Some(Some(_)), None) => format!("{side} controller: tracking lost: {}", state(now)),
+            (Some(None), Some(_)) => {
+                format!("{side} controller: tracking regained: {}", state(now))
+            }
+            (Some(old), _) => {
+                format!("{side} controller: tracking changed: {} -> {}", state(old), state(now))
+            }
+        };
+        self.note(text);
+    }
+
+    /// The sample of a located VIEW and grips (capture and receive times on the host clock).
     fn sample(
         &mut self,
         t: xr::Time,
         loc: &xr::SpaceLocation,
+        grips: Grips,
         capture_mono_ns: i64,
         host_receive_ns: i64,
     ) -> HeadsetSample {
         let bits = loc.location_flags.into_raw();
         self.note_flags(bits);
+        for (hand, grip) in grips.iter().enumerate() {
+            self.note_grip(hand, grip.as_ref());
+        }
         let (p, q) = (loc.pose.position, loc.pose.orientation);
         HeadsetSample {
             xr_time_ns: t.as_nanos(),
@@ -563,10 +638,12 @@ impl OpenXrHeadset {
             orientation_xyzw: [q.x, q.y, q.z, q.w],
             flags: LocationFlags::from_bits(bits),
             space: "view".into(),
+            left_grip: grips[0],
+            right_grip: grips[1],
         }
     }
 
-    /// Headless: VIEW located at the runtime's "now", at the configured rate.
+    /// Headless: VIEW and the grips located at the runtime's "now", at the configured rate.
     fn headless_sample(&mut self, clock: &HostClock) -> Result<HeadsetSample, SourceError> {
         self.pace();
         self.pump_events()?;
@@ -577,11 +654,12 @@ impl OpenXrHeadset {
         let host_receive_ns = clock.now_ns();
         let located = conn.times.xr_time_of(&ts).and_then(|t| {
             let loc = conn.spaces.view.locate(&conn.spaces.stage, t)?;
+            let grips = conn.spaces.grips(t)?;
             let back = conn.times.mono_of(t)?;
-            Ok((t, loc, back))
+            Ok((t, loc, grips, back))
         });
         match located {
-            Ok((t, loc, back)) => Ok(self.sample(t, &loc, back, host_receive_ns)),
+            Ok((t, loc, grips, back)) => Ok(self.sample(t, &loc, grips, back, host_receive_ns)),
             Err(e) if is_lost(e) => {
                 Err(self.drop_conn(format!("the OpenXR runtime was lost: {e}")))
             }
@@ -589,7 +667,8 @@ impl OpenXrHeadset {
         }
     }
 
-    /// Vulkan: the next frame's VIEW, located by the frame loop at its predicted display time.
+    /// Vulkan: the next frame's VIEW and grips, located by the frame loop at its predicted
+    /// display time.
     fn frame_sample(&mut self) -> Result<HeadsetSample, SourceError> {
         let deadline = Instant::now() + self.cfg.ready_timeout;
         loop {
@@ -615,7 +694,13 @@ impl OpenXrHeadset {
                         self.dropped_reported = dropped;
                     }
                     let receive = f.located_mono_ns - self.mono_minus_host_ns;
-                    return Ok(self.sample(f.xr_time, &f.location, f.display_mono_ns, receive));
+                    return Ok(self.sample(
+                        f.xr_time,
+                        &f.location,
+                        f.grips,
+                        f.display_mono_ns,
+                        receive,
+                    ));
                 }
                 Ok(Frame::Failed { call, result }) if is_lost(result) => {
                     return Err(
@@ -679,6 +764,7 @@ impl HeadsetSource for OpenXrHeadset {
     fn connect(&mut self, clock: &HostClock) -> Result<(), SourceError> {
         self.conn = None;
         self.last_flags = None;
+        self.last_grips = [None, None];
         self.next_tick = None;
         self.dropped_reported = 0;
         let conn = self.open()?;
