@@ -1,7 +1,7 @@
 //! The committed fixture take is a real recording in today's take format: its manifest and
 //! every segment's Arrow schema match what the recorder writes now (otherwise: "re-record
 //! with scripts/record-fixtures"), it decodes whole, `lingo capture validate` passes it, and
-//! it stays small (under 2 MB) while holding instructions to learn from.
+//! it stays small (under 2.5 MB) while holding instructions to learn from.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
@@ -106,7 +106,9 @@ fn a_changed_schema_is_reported_with_the_rerecord_hint() {
 fn the_fixture_is_small_validates_and_holds_instructions() {
     let take = common::fixture_take();
     let bytes: usize = common::files(&take).iter().map(|(_, b)| b.len()).sum();
-    assert!(bytes < 2_000_000, "the fixture is {bytes} bytes, over 2 MB");
+    // 2 MB until schema 1.2's six controller columns added about 120 kB of per-batch IPC
+    // metadata to the headset segment.
+    assert!(bytes < 2_500_000, "the fixture is {bytes} bytes, over 2.5 MB");
     let take_s = take.display().to_string();
     let out = common::lingo_ok(&["capture", "validate", "--json", &take_s]);
     let report: serde_json::Value = serde_json::from_str(&out).unwrap();
