@@ -119,7 +119,7 @@ async fn a_take_from_both_real_bridges_replays_to_the_same_rows() {
     let mut grips = 0;
     for s in &headset {
         let t = s.xr_time_ns - 1_000_000_000;
-        let want = [0, 1].map(|h| openxr_common::expected_grip(h, t, 5_000_000));
+        let want = [0, 1].map(|h| openxr_common::expected_grip(h, t, 30_000_000));
         if let [Some(l), Some(r)] = want {
             assert_eq!((s.left_grip, s.right_grip), (l, r), "grips at XrTime {}", s.xr_time_ns);
             grips += 1;

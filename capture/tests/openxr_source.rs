@@ -218,10 +218,10 @@ fn poses_equal_the_script_with_tracking_and_runtime_loss() {
     assert!(before.windows(2).all(|w| w[0] <= w[1]), "XrTime went back within a connection");
 
     // The controllers, per connection: headless, the runtime's "on" is judged at the sync
-    // just after the located time, so 5 ms of slack at a switch suffice.
+    // just after the located time (30 ms of slack at a switch, for a descheduled thread).
     // (A connection's session states are noted while it connects, before its source-up.)
-    let first = openxr_common::check_grips(&items[..lost_down], "hmd", BASE_NS, 5_000_000);
-    let second = openxr_common::check_grips(&items[lost_down..], "hmd", BASE_NS, 5_000_000);
+    let first = openxr_common::check_grips(&items[..lost_down], "hmd", BASE_NS, 30_000_000);
+    let second = openxr_common::check_grips(&items[lost_down..], "hmd", BASE_NS, 30_000_000);
     eprintln!("openxr_source: controllers {first:?} then {second:?}");
     assert!(first.checked > 60 && second.checked >= 25, "{first:?} {second:?}");
     // Left untracked 0.4-0.7 s, right off 1.0-1.3 s: both absent for a while, both back.

@@ -51,8 +51,9 @@ pub(super) struct Located {
     /// When the pose was located, `CLOCK_MONOTONIC` ns.
     pub(super) located_mono_ns: i64,
     pub(super) location: xr::SpaceLocation,
-    /// The controllers' grips at the same time.
-    pub(super) grips: Grips,
+    /// The controllers' grips at the same time, or the failed call's result (the head is
+    /// kept; the source decides whether the runtime is gone).
+    pub(super) grips: Result<Grips, xr::sys::Result>,
     /// The runtime's predicted display period, ns.
     pub(super) period_ns: i64,
 }
@@ -147,7 +148,7 @@ impl Worker {
         let t = state.predicted_display_time;
         let location =
             self.spaces.view.locate(&self.spaces.stage, t).map_err(|e| ("xrLocateSpace", e));
-        let grips = self.spaces.grips(t).map_err(|e| ("xrSyncActions/xrLocateSpace(grip)", e));
+        let grips = self.spaces.grips(t);
         let located_mono_ns = monotonic_ns();
         let display = self.times.mono_of(t).map_err(|e| ("xrConvertTimeToTimespecTimeKHR", e));
         // End the frame even when locating failed, so the frame calls stay paired.
@@ -158,7 +159,7 @@ impl Worker {
             display_mono_ns: display?,
             located_mono_ns,
             location: location?,
-            grips: grips?,
+            grips,
             period_ns,
         })
     }

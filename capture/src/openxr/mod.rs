@@ -151,6 +151,8 @@ pub struct OpenXrHeadset {
     last_flags: Option<u64>,
     /// Each controller's last state (`Some(None)`: absent), `None` before its first sample.
     last_grips: [Option<Option<u64>>; 2],
+    /// The last failure of the controllers' sync or locate that was noted.
+    grip_failure: Option<xr::sys::Result>,
     next_tick: Option<Instant>,
     /// `CLOCK_MONOTONIC` ns minus host-clock ns, measured at connect.
     mono_minus_host_ns: i64,
@@ -228,6 +230,7 @@ impl OpenXrHeadset {
             events: Vec::new(),
             last_flags: None,
             last_grips: [None, None],
+            grip_failure: None,
             next_tick: None,
             mono_minus_host_ns: 0,
             printed: None,
@@ -615,6 +618,27 @@ impl OpenXrHeadset {
         self.note(text);
     }
 
+    /// The grips, or both absent after a note when the controllers' calls failed; an error
+    /// when the failure says the runtime is gone.
+    fn grips_or_absent(&mut self, r: Result<Grips, xr::sys::Result>) -> Result<Grips, SourceError> {
+        match r {
+            Ok(g) => Ok(g),
+            Err(e) if is_lost(e) => {
+                Err(self.drop_conn(format!("the OpenXR runtime was lost: {e}")))
+            }
+            Err(e) => {
+                if self.grip_failure != Some(e) {
+                    self.note(format!(
+                        "openxr controllers: xrSyncActions/xrLocateSpace failed ({e}); recorded \
+                         as absent"
+                    ));
+                    self.grip_failure = Some(e);
+                }
+                Ok([None, None])
+            }
+        }
+    }
+
     /// The sample of a located VIEW and grips (capture and receive times on the host clock).
     fn sample(
         &mut self,
@@ -654,12 +678,15 @@ impl OpenXrHeadset {
         let host_receive_ns = clock.now_ns();
         let located = conn.times.xr_time_of(&ts).and_then(|t| {
             let loc = conn.spaces.view.locate(&conn.spaces.stage, t)?;
-            let grips = conn.spaces.grips(t)?;
+            let grips = conn.spaces.grips(t);
             let back = conn.times.mono_of(t)?;
             Ok((t, loc, grips, back))
         });
         match located {
-            Ok((t, loc, grips, back)) => Ok(self.sample(t, &loc, grips, back, host_receive_ns)),
+            Ok((t, loc, grips, back)) => {
+                let grips = self.grips_or_absent(grips)?;
+                Ok(self.sample(t, &loc, grips, back, host_receive_ns))
+            }
             Err(e) if is_lost(e) => {
                 Err(self.drop_conn(format!("the OpenXR runtime was lost: {e}")))
             }
@@ -694,10 +721,11 @@ impl OpenXrHeadset {
                         self.dropped_reported = dropped;
                     }
                     let receive = f.located_mono_ns - self.mono_minus_host_ns;
+                    let grips = self.grips_or_absent(f.grips)?;
                     return Ok(self.sample(
                         f.xr_time,
                         &f.location,
-                        f.grips,
+                        grips,
                         f.display_mono_ns,
                         receive,
                     ));
@@ -765,6 +793,7 @@ impl HeadsetSource for OpenXrHeadset {
         self.conn = None;
         self.last_flags = None;
         self.last_grips = [None, None];
+        self.grip_failure = None;
         self.next_tick = None;
         self.dropped_reported = 0;
         let conn = self.open()?;
