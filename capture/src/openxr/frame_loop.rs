@@ -1,8 +1,9 @@
 //! The frame loop of a graphics-bound session, on its own thread: `xrWaitFrame`,
 //! `xrBeginFrame`, VIEW and the controllers' grips located in STAGE at the frame's predicted
-//! display time, `xrEndFrame` with no layers. A runtime without `XR_MND_headless` only keeps a session running and
-//! focused while frames are submitted, so this loop is what keeps the headset source alive;
-//! the poses it locates are the source's samples, at the runtime's display rate.
+//! display time, `xrEndFrame` with no layers. A runtime without `XR_MND_headless` only keeps a
+//! session running and focused while frames are submitted, so this loop is what keeps the
+//! headset source alive; the poses it locates are the source's samples, at the runtime's
+//! display rate.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};

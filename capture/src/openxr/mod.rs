@@ -1,5 +1,6 @@
 //! The OpenXR headset source (feature `openxr`): the VIEW pose and the left and right
-//! controllers' grip poses located in STAGE space, through the Khronos loader loaded at run time (`libopenxr_loader.so.1`, Debian `libopenxr-loader1`).
+//! controllers' grip poses located in STAGE space, through the Khronos loader loaded at run
+//! time (`libopenxr_loader.so.1`, Debian `libopenxr-loader1`).
 //! It takes one of two paths, and reports which (with the runtime and its extensions) on
 //! stderr and as events:
 //!
