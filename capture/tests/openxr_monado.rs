@@ -86,5 +86,18 @@ fn monado_rate_latency_and_dropped_frames() {
         quantile(&mut latency_ms, 0.95),
         quantile(&mut ahead_ms.clone(), 0.5),
     );
+    // The controllers (Monado's remote driver offers a pair; the driver sends them no pose).
+    let with = |f: fn(&HeadsetSample) -> bool| samples.iter().filter(|s| f(s)).count();
+    let controller_notes: Vec<&String> = notes
+        .iter()
+        .filter(|n| n.contains(" controller") || n.contains("interaction profiles"))
+        .collect();
+    println!(
+        "monado: controllers present in {} (left) and {} (right) of {} samples; notes \
+         {controller_notes:?}",
+        with(|s| s.left_grip.is_some()),
+        with(|s| s.right_grip.is_some()),
+        samples.len(),
+    );
     assert!(focused, "the session never reached FOCUSED: {notes:?}");
 }
