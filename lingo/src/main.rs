@@ -19,6 +19,7 @@ mod eval_cmd;
 mod eval_interaction;
 mod files;
 mod import_cmd;
+mod layout_cmd;
 mod machine;
 mod plan_cmd;
 mod postprocess_cmd;
@@ -76,6 +77,10 @@ enum Command {
     /// The actor, controller and assistant consoles (windows), their screenshots, and a
     /// whole simulated session with the three consoles on one machine.
     Console(console_cmd::ConsoleArgs),
+    /// Marker layouts: place an unknown marker set on the body from a take (`layout fit`),
+    /// for `lingo postprocess --layout FILE`.
+    #[command(subcommand)]
+    Layout(layout_cmd::LayoutCommand),
     /// Turn raw takes into the Parquet store: marker clean-up, body fit, objects, clips,
     /// paraphrases, mirroring (idempotent, resumable, sharded).
     Postprocess(postprocess_cmd::PostprocessArgs),
@@ -124,6 +129,7 @@ fn main() -> ExitCode {
         Command::ViconEmu(args) => vicon_emu_cmd::run(&args),
         Command::Plan(args) => plan_cmd::run(&args),
         Command::Console(args) => console_cmd::run(&args),
+        Command::Layout(cmd) => layout_cmd::run(cmd),
         Command::Postprocess(args) => postprocess_cmd::run(&args),
         Command::Corpus(args) => corpus_cmd::run(&args),
         Command::Import(cmd) => import_cmd::run(cmd),

@@ -19,6 +19,7 @@
 
 pub mod calibrate;
 pub mod joints;
+pub mod layout_fit;
 pub mod marker_model;
 pub mod sheet;
 pub mod solver;

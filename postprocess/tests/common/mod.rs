@@ -217,16 +217,36 @@ pub fn write_take_at(root: &Path, spec: &TakeSpec, shift_ns: i64) -> PathBuf {
     let mut sums = write_stream(&dir.join("markers-000.arrows"), &frames);
     sums += &write_stream(&dir.join("events-000.arrows"), &events);
     std::fs::write(dir.join(CHECKSUM_FILE), sums).unwrap();
-    let seg = |stream: &str, file: &str, rows: usize| StreamSegments {
+    let segments = vec![
+        segment("markers", "markers-000.arrows", frames.len()),
+        segment("events", "events-000.arrows", events.len()),
+    ];
+    let manifest = test_manifest(&spec.id, &layout.name, segments, shift_ns);
+    manifest.save(&dir.join("take.json")).unwrap();
+    dir
+}
+
+/// The manifest of one stream's single segment.
+fn segment(stream: &str, file: &str, rows: usize) -> StreamSegments {
+    StreamSegments {
         stream: stream.into(),
         files: vec![SegmentFile { file: file.into(), rows: rows as u64 }],
-    };
-    let manifest = TakeManifest {
+    }
+}
+
+/// The manifest of a test take recorded from VICON at [`RATE`] with `layout` named.
+fn test_manifest(
+    id: &str,
+    layout: &str,
+    segments: Vec<StreamSegments>,
+    shift_ns: i64,
+) -> TakeManifest {
+    TakeManifest {
         schema_version: lingo_schemas::SCHEMA_VERSION.into(),
-        take_id: spec.id.clone(),
+        take_id: id.into(),
         scene_id: "living_room".into(),
         actor: ActorInfo { id: "test".into(), height_m: None, notes: None },
-        marker_layout: layout.name.clone(),
+        marker_layout: layout.into(),
         sources: vec![SourceInfo {
             name: "vicon".into(),
             kind: SourceKind::Vicon,
@@ -242,12 +262,18 @@ pub fn write_take_at(root: &Path, spec: &TakeSpec, shift_ns: i64) -> PathBuf {
         recorder_failure: None,
         repairs: Vec::new(),
         software_version: "test".into(),
-        segments: vec![
-            seg("markers", "markers-000.arrows", frames.len()),
-            seg("events", "events-000.arrows", events.len()),
-        ],
-    };
-    manifest.save(&dir.join("take.json")).unwrap();
+        segments,
+    }
+}
+
+/// Writes a take folder of `frames` alone (no events) under `root`; returns its path.
+pub fn write_frames_take(root: &Path, id: &str, layout: &str, frames: &[ViconFrame]) -> PathBuf {
+    let dir = root.join(id);
+    std::fs::create_dir_all(&dir).unwrap();
+    let sums = write_stream(&dir.join("markers-000.arrows"), frames);
+    std::fs::write(dir.join(CHECKSUM_FILE), sums).unwrap();
+    let segments = vec![segment("markers", "markers-000.arrows", frames.len())];
+    test_manifest(id, layout, segments, 0).save(&dir.join("take.json")).unwrap();
     dir
 }
 
