@@ -18,7 +18,8 @@ pub enum LayoutCommand {
     ///
     /// Markers whose names a shipped layout knows (case-insensitive, `Subject:` prefix
     /// stripped) anchor a coarse fit of the body; every other marker is put on the body
-    /// surface point that follows it best, then refined by the fitter's offset calibration.
+    /// surface point that follows it best, then refined over rounds of the fitter's offset
+    /// calibration with every marker and a new search on the refitted body.
     /// Anchors keep the start layout's places; placed markers are written as joint points
     /// (`joint` + `at`, body/README.md), so the layout fits any body model.
     ///

@@ -193,16 +193,16 @@ pub enum LayoutFitError {
         take: String,
         /// Which fit.
         stage: String,
-        /// The fitter's error.
-        source: FitError,
+        /// The fitter's error (boxed: it is large).
+        source: Box<FitError>,
     },
     /// The body model refused a layout or could not be posed.
     #[error("take {take}: {source}")]
     Body {
         /// The take.
         take: String,
-        /// The body crate's error.
-        source: lingo_body::BodyError,
+        /// The body crate's error (boxed: it is large).
+        source: Box<lingo_body::BodyError>,
     },
     /// The take could not be read.
     #[error(transparent)]
@@ -212,8 +212,8 @@ pub enum LayoutFitError {
     Frames {
         /// The take.
         take: String,
-        /// Why.
-        source: crate::frames::FramesError,
+        /// Why (boxed: it is large).
+        source: Box<crate::frames::FramesError>,
     },
 }
 
@@ -418,7 +418,11 @@ impl Ctx<'_> {
     }
 
     fn fit_error(&self, stage: &str, source: FitError) -> LayoutFitError {
-        LayoutFitError::Fit { take: self.take.into(), stage: stage.into(), source }
+        LayoutFitError::Fit {
+            take: self.take.into(),
+            stage: stage.into(),
+            source: Box::new(source),
+        }
     }
 
     /// The sampled frames' markers of take indices `idx`, in that order.

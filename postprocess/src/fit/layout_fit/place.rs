@@ -43,9 +43,10 @@ impl Ctx<'_> {
         for (sample, f) in fit.fits.iter().enumerate() {
             let Some(f) = f else { continue };
             let params = BodyParams { betas: &fit.betas, pose: &f.pose, trans: f.trans };
-            self.body
-                .skin_into(&params, &mut ws)
-                .map_err(|source| LayoutFitError::Body { take: self.take.into(), source })?;
+            self.body.skin_into(&params, &mut ws).map_err(|source| LayoutFitError::Body {
+                take: self.take.into(),
+                source: Box::new(source),
+            })?;
             let vertices = ws.vertices().to_vec();
             let normals = vertex_normals(&vertices, self.body.faces());
             out.push(PosedMesh { sample, vertices, normals });
@@ -132,7 +133,8 @@ impl Ctx<'_> {
         let idx = self.indices(layout);
         let stage = format!("refining, round {}/{}", round + 1, self.cfg.refine_rounds);
         let fit = self.fit_sampled(&stage, layout, &idx, true)?;
-        let body_err = |source| LayoutFitError::Body { take: self.take.into(), source };
+        let body_err =
+            |source| LayoutFitError::Body { take: self.take.into(), source: Box::new(source) };
         let resolved = layout.for_model(self.body).map_err(body_err)?;
         let meshes = self.posed_meshes(&fit)?;
         let dominant = dominant_joints(self.body);

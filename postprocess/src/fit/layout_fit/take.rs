@@ -69,8 +69,9 @@ pub fn take_markers(dir: &Path) -> Result<TakeMarkers, LayoutFitError> {
         markers: names.iter().map(|n| MarkerSpec::on_vertex(n.clone(), 0, 0.0)).collect(),
     };
     let world = WorldTransform::new(take.manifest.calibration.as_ref());
-    let track = MarkerTrack::from_frames(&take.frames, &labels, &world)
-        .map_err(|source| LayoutFitError::Frames { take: dir.display().to_string(), source })?;
+    let track = MarkerTrack::from_frames(&take.frames, &labels, &world).map_err(|source| {
+        LayoutFitError::Frames { take: dir.display().to_string(), source: Box::new(source) }
+    })?;
     // markers never seen carry nothing to fit
     let seen: Vec<bool> =
         (0..names.len()).map(|i| track.frames.iter().any(|f| f[i].is_some())).collect();
