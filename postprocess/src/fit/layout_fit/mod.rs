@@ -1,7 +1,9 @@
 //! Placing an unknown marker set on the body (`lingo layout fit`): the take's markers whose
 //! names a known layout recognises (the anchors) fix a coarse fit of shape and pose; every
 //! other marker is put on the body surface point that best follows it over frames spread
-//! through the take, then moved by the fitter's own offset calibration until it settles. The
+//! through the take, then refined over rounds of the fitter's own calibration (betas and
+//! marker offsets) with every marker and a new search on the refitted body, until no marker
+//! moves by a millimetre. The
 //! result is a layout JSON (body/README.md) of joint points, which any body model can use.
 //!
 //! The fitter itself is not changed: this module only chooses frames, calls
@@ -30,8 +32,8 @@ pub struct LayoutFitConfig {
     /// Skin-to-marker distance given to placed markers, metres; `None`: the median of the
     /// start layout's anchors.
     pub offset_m: Option<f64>,
-    /// Most refinement rounds (offset calibration, then each placed marker moved to where
-    /// it calibrated to); they stop early once no marker moves by a millimetre.
+    /// Most refinement rounds (calibration and fits with every marker, then each placed
+    /// marker searched for again on those bodies); they stop once no marker moves by 1 mm.
     pub refine_rounds: usize,
     /// Pose prior σ (radians) of the fits that place markers: tighter than tracking's, so
     /// that a limb whose twist few anchors fix is taken at its least-twisted pose rather
