@@ -129,7 +129,9 @@ mod tests {
 
     #[test]
     fn existing_paths_come_back() {
-        let here = Path::new(env!("CARGO_MANIFEST_DIR"));
-        assert_eq!(existing(here, "-"), Some(here.to_path_buf()));
+        // The running test binary, not the compile-time manifest dir: cargo reuses a build
+        // made in another checkout of the same workspace, whose path may be gone.
+        let here = std::env::current_exe().expect("the test binary's path");
+        assert_eq!(existing(&here, "-"), Some(here.clone()));
     }
 }
