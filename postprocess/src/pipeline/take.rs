@@ -12,7 +12,7 @@ use lingo_schemas::{ClipRow, FrameRow, Record};
 use sha2::{Digest, Sha256};
 
 use super::{BodyTrack, Pipeline, PipelineError, TakeReport, TakeStatus};
-use crate::cleanup::clean;
+use crate::cleanup::{LabelTrust, clean};
 use crate::clips::{Advance, Contact, cut_clips};
 use crate::events::{TakeEvents, take_events};
 use crate::fit::{FitConfig, FrameFit, MarkerObs};
@@ -57,6 +57,20 @@ fn take_source(m: &lingo_schemas::TakeManifest) -> TakeSource {
         TakeSource::Sim
     } else {
         TakeSource::Capture
+    }
+}
+
+/// Who labelled the take's markers: the capture system (a VICON live take, a C3D or CSM
+/// import, a replay of either) unless a simulated actor made them.
+fn label_trust(m: &lingo_schemas::TakeManifest) -> LabelTrust {
+    use lingo_schemas::SourceKind;
+    let kinds = || m.sources.iter().map(|s| s.kind);
+    if kinds().any(|k| k == SourceKind::Simulated)
+        || !kinds().any(|k| matches!(k, SourceKind::Vicon | SourceKind::Replay))
+    {
+        LabelTrust::Unverified
+    } else {
+        LabelTrust::System
     }
 }
 
@@ -207,7 +221,8 @@ impl Pipeline<'_> {
         }
         report.warnings.extend(p.layout_note.take());
         check_marker_set(&p.track, &p.layout)?;
-        let (markers, flags) = self.clean_and_resample(&mut p.track, report);
+        let trust = label_trust(&p.take.manifest);
+        let (markers, flags) = self.clean_and_resample(&mut p.track, trust, report);
         let m = &p.take.manifest;
         let body = self.fit(&m.take_id, &p.layout, &markers, report)?;
         let posed = self.pose(&body)?;
@@ -285,15 +300,28 @@ impl Pipeline<'_> {
         same
     }
 
-    /// Steps 2 and 3a: clean-up on the source grid, then resampling to the store rate.
+    /// Steps 2 and 3a: clean-up on the source grid (swap repairs by the rule for `trust`, each
+    /// noted in the report), then resampling to the store rate.
     fn clean_and_resample(
         &self,
         track: &mut MarkerTrack,
+        trust: LabelTrust,
         report: &mut TakeReport,
     ) -> (Vec<MarkerObs>, Vec<Vec<u8>>) {
         report.warnings.append(&mut track.warnings);
         report.source_frames = track.frames.len();
-        let (flags, stats) = clean(&mut track.frames, track.rate_hz, &self.settings.cleanup);
+        let cfg = &self.settings.cleanup;
+        let (flags, stats) = clean(&mut track.frames, &track.names, track.rate_hz, trust, cfg);
+        const NOTED: usize = 5;
+        for r in stats.swap_repairs.iter().take(NOTED) {
+            report.warnings.push(format!("clean-up: {}", r.reason));
+        }
+        if stats.swap_repairs.len() > NOTED {
+            report.warnings.push(format!(
+                "clean-up: {} more swap repairs (see the report's cleanup.swap_repairs)",
+                stats.swap_repairs.len() - NOTED
+            ));
+        }
         report.cleanup = stats;
         let (markers, frame_flags) =
             resample_markers(&track.frames, &flags, track.rate_hz, STORE_FPS);

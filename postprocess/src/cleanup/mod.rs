@@ -1,9 +1,14 @@
-//! Marker clean-up on the source-rate grid: label swaps are undone, spikes removed, short
-//! gaps filled with a cubic spline and long gaps by a rigid fill from neighbouring markers.
-//! Every sample touched gets a flag (bits below), so that the store says what was made up.
+//! Marker clean-up on the source-rate grid: label swaps are undone where rigid evidence shows
+//! them ([`swaps`]), spikes removed, short gaps filled with a cubic spline and long gaps by a
+//! rigid fill from neighbouring markers. Every sample touched gets a flag (bits below), so
+//! that the store says what was made up.
+
+pub mod swaps;
 
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
+
+pub use swaps::{LabelTrust, SwapConfig, SwapRepair, SwapRule};
 
 use crate::fit::MarkerObs;
 
@@ -28,9 +33,8 @@ pub struct CleanupConfig {
     /// A sample further than this from the mean of its two neighbours is a spike, metres
     /// (scaled by the frame interval relative to 120 Hz).
     pub spike_m: f64,
-    /// A swap is undone when swapping two markers' labels makes both predictions at least
-    /// this much closer in total, metres.
-    pub swap_gain_m: f64,
+    /// Label-swap repair: the rigid neighbours and the evidence needed per label trust.
+    pub swaps: SwapConfig,
     /// Number of neighbouring markers used for a rigid fill.
     pub rigid_donors: usize,
 }
@@ -41,14 +45,14 @@ impl Default for CleanupConfig {
             spline_max_s: 0.1,
             fill_max_s: 2.0,
             spike_m: 0.03,
-            swap_gain_m: 0.03,
+            swaps: SwapConfig::default(),
             rigid_donors: 3,
         }
     }
 }
 
-/// What clean-up did, in counts of marker samples.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+/// What clean-up did, in counts of marker samples, and each swap repair with its reason.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct CleanupStats {
     /// Gaps found (runs of missing samples inside a marker's trajectory).
     pub gaps: usize,
@@ -62,14 +66,26 @@ pub struct CleanupStats {
     pub spikes: usize,
     /// Samples whose label was swapped back.
     pub swaps: usize,
+    /// The label trust the swap repair judged by (`None` before clean-up ran).
+    pub label_trust: Option<LabelTrust>,
+    /// Each swap repaired: the markers, the frames and the evidence.
+    pub swap_repairs: Vec<SwapRepair>,
+    /// Runs of frames that looked like a swap but lacked the evidence the rule asks for (in
+    /// the last pass of the repair).
+    pub swap_runs_declined: usize,
+    /// Markers with too few rigid neighbours to judge their labels (never repaired).
+    pub swap_unjudged_markers: usize,
     /// Samples still missing.
     pub missing: usize,
 }
 
-/// Cleans marker frames in place and returns per-frame, per-marker flags and the counts.
+/// Cleans marker frames in place and returns per-frame, per-marker flags and the counts;
+/// `names` (layout order) name the markers in the swap repairs, `trust` picks their rule.
 pub fn clean(
     frames: &mut [MarkerObs],
+    names: &[String],
     rate_hz: f64,
+    trust: LabelTrust,
     cfg: &CleanupConfig,
 ) -> (Vec<Vec<u8>>, CleanupStats) {
     let markers = frames.first().map_or(0, Vec::len);
@@ -79,7 +95,12 @@ pub fn clean(
         return (flags, stats);
     }
     let scale = (120.0 / rate_hz).max(1.0);
-    stats.swaps = fix_swaps(frames, &mut flags, cfg.swap_gain_m * scale);
+    let swapped = swaps::fix_swaps(frames, &mut flags, names, trust, &cfg.swaps, scale);
+    stats.swaps = swapped.samples;
+    stats.label_trust = Some(trust);
+    stats.swap_repairs = swapped.repairs;
+    stats.swap_runs_declined = swapped.declined;
+    stats.swap_unjudged_markers = swapped.unjudged;
     stats.spikes = remove_spikes(frames, &mut flags, cfg.spike_m * scale);
     let spline_max = (cfg.spline_max_s * rate_hz).round().max(1.0) as usize;
     let fill_max = (cfg.fill_max_s * rate_hz).round().max(1.0) as usize;
@@ -141,60 +162,6 @@ fn gaps(frames: &[MarkerObs], m: usize) -> Vec<(usize, usize)> {
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-}
-
-/// Constant-velocity prediction of marker `m` at frame `k` from the two frames before.
-fn predict(frames: &[MarkerObs], m: usize, k: usize) -> Option<[f64; 3]> {
-    let p1 = frames.get(k.checked_sub(1)?)?[m]?;
-    match k.checked_sub(2).and_then(|i| frames[i][m]) {
-        Some(p2) => Some([2.0 * p1[0] - p2[0], 2.0 * p1[1] - p2[1], 2.0 * p1[2] - p2[2]]),
-        None => Some(p1),
-    }
-}
-
-/// Undoes label swaps: at each frame, markers far from their prediction are tried pairwise;
-/// where exchanging two labels brings both much closer, they are exchanged. A swap that
-/// persists over frames is caught at every frame, since predictions use the corrected past.
-fn fix_swaps(frames: &mut [MarkerObs], flags: &mut [Vec<u8>], gain_m: f64) -> usize {
-    let markers = frames[0].len();
-    let mut swapped = 0;
-    for k in 2..frames.len() {
-        let mut suspects: Vec<(usize, [f64; 3], [f64; 3])> = Vec::new();
-        for m in 0..markers {
-            if let (Some(p), Some(x)) = (predict(frames, m, k), frames[k][m])
-                && dist(p, x) > gain_m * 0.5
-            {
-                suspects.push((m, p, x));
-            }
-        }
-        let mut used = vec![false; suspects.len()];
-        for i in 0..suspects.len() {
-            if used[i] {
-                continue;
-            }
-            let (mi, pi, xi) = suspects[i];
-            let mut best: Option<(usize, f64)> = None;
-            for (j, &(_, pj, xj)) in suspects.iter().enumerate().skip(i + 1) {
-                if used[j] {
-                    continue;
-                }
-                let gain = dist(pi, xi) + dist(pj, xj) - dist(pi, xj) - dist(pj, xi);
-                if gain > gain_m && best.is_none_or(|(_, g)| gain > g) {
-                    best = Some((j, gain));
-                }
-            }
-            if let Some((j, _)) = best {
-                let mj = suspects[j].0;
-                frames[k].swap(mi, mj);
-                flags[k][mi] |= FLAG_SWAP;
-                flags[k][mj] |= FLAG_SWAP;
-                used[i] = true;
-                used[j] = true;
-                swapped += 2;
-            }
-        }
-    }
-    swapped
 }
 
 /// Removes isolated spikes: a sample far from both neighbours' mean while the neighbours are
@@ -388,6 +355,10 @@ mod tests {
             .collect()
     }
 
+    fn cfg() -> CleanupConfig {
+        CleanupConfig::default()
+    }
+
     fn max_err(a: &[MarkerObs], b: &[MarkerObs]) -> f64 {
         let mut e: f64 = 0.0;
         for (fa, fb) in a.iter().zip(b) {
@@ -410,7 +381,7 @@ mod tests {
         for f in &mut data[200..400] {
             f[1] = None; // 200 frames: rigid
         }
-        let (flags, stats) = clean(&mut data, 120.0, &CleanupConfig::default());
+        let (flags, stats) = clean(&mut data, &[], 120.0, LabelTrust::Unverified, &cfg());
         assert_eq!(stats.gaps, 2);
         assert_eq!(stats.gaps_filled, 2);
         assert_eq!(stats.spline_samples, 6);
@@ -433,7 +404,7 @@ mod tests {
         for f in &mut data[120..160] {
             f.swap(3, 4);
         }
-        let (flags, stats) = clean(&mut data, 120.0, &CleanupConfig::default());
+        let (flags, stats) = clean(&mut data, &[], 120.0, LabelTrust::System, &cfg());
         assert_eq!(stats.spikes, 1);
         assert!(flags[50][2] & FLAG_SPIKE != 0 && flags[50][2] & FLAG_SPLINE != 0);
         assert_eq!(stats.swaps, 80, "{stats:?}");
@@ -446,7 +417,7 @@ mod tests {
     fn edge_gaps_without_donors_stay_missing_and_are_flagged() {
         let mut data: Vec<MarkerObs> =
             (0..50).map(|k| vec![(k >= 10).then_some([0.0, k as f64, 0.0])]).collect();
-        let (flags, stats) = clean(&mut data, 120.0, &CleanupConfig::default());
+        let (flags, stats) = clean(&mut data, &[], 120.0, LabelTrust::Unverified, &cfg());
         assert_eq!(stats.missing, 10);
         assert!(flags[5][0] & FLAG_MISSING != 0);
         assert!(data[5][0].is_none());
