@@ -589,3 +589,70 @@ pub(super) fn fix_swaps(
     out.repairs.sort_by_key(|r| (r.first_frame, r.markers));
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Six markers of one rigid body turning and moving at 120 Hz.
+    fn body(n: usize) -> Vec<MarkerObs> {
+        let local = [
+            [0.1, 0.0, 0.0],
+            [-0.1, 0.05, 0.0],
+            [0.0, 0.2, 0.05],
+            [0.0, -0.1, -0.1],
+            [0.12, 0.1, 0.1],
+            [-0.05, -0.05, 0.15],
+        ];
+        (0..n)
+            .map(|k| {
+                let t = k as f64 / 120.0;
+                let (s, c) = (2.0 * t).sin_cos();
+                local
+                    .iter()
+                    .map(|p| Some([c * p[0] + s * p[2] + t, p[1] + 1.0, -s * p[0] + c * p[2]]))
+                    .collect()
+            })
+            .collect()
+    }
+
+    fn repair(frames: &mut [MarkerObs], trust: LabelTrust) -> SwapOutcome {
+        let mut flags = vec![vec![0u8; frames[0].len()]; frames.len()];
+        fix_swaps(frames, &mut flags, &[], trust, &SwapConfig::default(), 1.0)
+    }
+
+    #[test]
+    fn a_swap_that_runs_to_the_end_is_kept_on_system_labels_and_undone_on_unverified_ones() {
+        let truth = body(300);
+        let mut data = truth.clone();
+        for f in &mut data[200..] {
+            f.swap(1, 4);
+        }
+        let mut system = data.clone();
+        let kept = repair(&mut system, LabelTrust::System);
+        assert!(kept.repairs.is_empty() && kept.declined == 1, "{kept:?}");
+        assert_eq!(system, data);
+        let undone = repair(&mut data, LabelTrust::Unverified);
+        assert_eq!(undone.repairs.len(), 1, "{undone:?}");
+        let r = &undone.repairs[0];
+        assert_eq!((r.markers, r.first_frame, r.last_frame), ([1, 4], 200, 299));
+        assert!(r.reason.contains("#1 and #4") && r.reason.contains("200-299"), "{}", r.reason);
+        assert_eq!(data, truth);
+    }
+
+    #[test]
+    fn a_bounded_swap_is_undone_under_both_rules_and_a_clean_take_is_left_alone() {
+        let truth = body(300);
+        for trust in [LabelTrust::System, LabelTrust::Unverified] {
+            let mut clean = truth.clone();
+            assert_eq!(repair(&mut clean, trust), SwapOutcome::default());
+            let mut data = truth.clone();
+            for f in &mut data[100..130] {
+                f.swap(0, 5);
+            }
+            let out = repair(&mut data, trust);
+            assert_eq!(out.samples, 60, "{trust:?} {out:?}");
+            assert_eq!(data, truth, "{trust:?}");
+        }
+    }
+}

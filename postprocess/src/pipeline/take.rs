@@ -487,6 +487,41 @@ mod tests {
     }
 
     #[test]
+    fn labels_are_the_capture_systems_unless_a_simulated_actor_made_them() {
+        use lingo_schemas::{SourceInfo, SourceKind};
+        let source = |kind| SourceInfo {
+            name: "s".into(),
+            kind,
+            frame: "vicon_z_up_mm".into(),
+            units: "mm".into(),
+            nominal_rate_hz: Some(120.0),
+        };
+        let trust = |kinds: &[SourceKind]| {
+            label_trust(&lingo_schemas::TakeManifest {
+                schema_version: "1.1".into(),
+                take_id: "t".into(),
+                scene_id: "s".into(),
+                actor: lingo_schemas::ActorInfo { id: "a".into(), height_m: None, notes: None },
+                marker_layout: "plug-in-gait".into(),
+                sources: kinds.iter().map(|k| source(*k)).collect(),
+                calibration: None,
+                planner_seed: 0,
+                start_unix_ns: 0,
+                stop_unix_ns: None,
+                software_version: "test".into(),
+                segments: vec![],
+                host_epoch_unix_ns: None,
+                recorder_failure: None,
+                repairs: vec![],
+            })
+        };
+        assert_eq!(trust(&[SourceKind::Vicon, SourceKind::Headset]), LabelTrust::System);
+        assert_eq!(trust(&[SourceKind::Replay, SourceKind::Replay]), LabelTrust::System);
+        assert_eq!(trust(&[SourceKind::Simulated, SourceKind::Headset]), LabelTrust::Unverified);
+        assert_eq!(trust(&[SourceKind::Headset]), LabelTrust::Unverified);
+    }
+
+    #[test]
     fn a_take_of_another_marker_set_is_refused_naming_what_it_has() {
         let layout = MarkerLayout::named("plug-in-gait").unwrap();
         let e = check_marker_set(&track(4, 41), &layout).unwrap_err().to_string();
