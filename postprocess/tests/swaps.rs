@@ -247,22 +247,19 @@ struct Geometry {
 
 fn geometry(take: &Take) -> Geometry {
     let m = take.names.len();
-    let mut stats = vec![vec![(0.0, 0.0); m]; m];
-    for a in 0..m {
-        for b in a + 1..m {
-            stats[a][b] = pair_stats(&take.truth, a, b);
-            stats[b][a] = stats[a][b];
-        }
-    }
+    // (median distance, spread) of every pair, symmetric
+    let stats: Vec<Vec<(f64, f64)>> = (0..m)
+        .map(|a| (0..m).map(|b| pair_stats(&take.truth, a.min(b), a.max(b))).collect())
+        .collect();
     let rigid: Vec<Vec<usize>> =
         (0..m).map(|a| (0..m).filter(|&n| n != a && stats[a][n].1 < 0.005).collect()).collect();
     let (mut near, mut far) = (Vec::new(), Vec::new());
-    for a in 0..m {
-        for b in a + 1..m {
-            match stats[a][b].0 {
-                d if (0.08..0.2).contains(&d) => near.push((a, b)),
-                d if d > 0.5 => far.push((a, b)),
-                _ => {}
+    for (a, row) in stats.iter().enumerate() {
+        for (b, &(d, _)) in row.iter().enumerate().skip(a + 1) {
+            if (0.08..0.2).contains(&d) {
+                near.push((a, b));
+            } else if d > 0.5 {
+                far.push((a, b));
             }
         }
     }

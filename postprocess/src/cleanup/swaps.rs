@@ -44,10 +44,12 @@ impl LabelTrust {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SwapRule {
     /// A frame shows the exchange clearly when both markers deviate more than this as
-    /// labelled, metres...
+    /// labelled, metres (each plus its slack: twice its median deviation over the take, so
+    /// that a marker its neighbours hold loosely needs more)...
     pub off_m: f64,
-    /// ...and at most this with their positions exchanged, metres. Both deviating at most this
-    /// as labelled means the labels are right at that frame (it ends a run).
+    /// ...and at most this (plus its slack) with their positions exchanged, metres. Both
+    /// deviating at most this as labelled means the labels are right at that frame (it ends
+    /// a run).
     pub fit_m: f64,
     /// ...or at most this fraction of its deviation as labelled (a far exchange of a marker
     /// its neighbours hold loosely, such as a knee marker in a deep kick).
