@@ -565,6 +565,80 @@ fn due_frames(cs: &mut ConnState) -> Vec<Arc<Published>> {
     }
 }
 
+/// What a connection has been sent: the layout its client last got, and how many frames.
+#[derive(Default)]
+struct Sent {
+    layout: Option<Arc<Layout>>,
+    frames: u32,
+}
+
+impl Sent {
+    /// One packet for the frames due (or none): the static objects when asked for or when the
+    /// layout changed, each frame's objects, and the ping echoes.
+    fn packet(
+        &mut self,
+        shared: &Shared,
+        wanted: &BTreeSet<u32>,
+        frames: &[Arc<Published>],
+        mut statics: bool,
+        mut pings: Vec<u64>,
+    ) -> Writer {
+        let mut w = Writer::new();
+        if frames.is_empty() {
+            write_objects(&mut w, shared, wanted, None, statics, &pings);
+        }
+        for p in frames {
+            let changed =
+                self.layout.as_ref().is_none_or(|l| !Arc::ptr_eq(l, &p.layout) && **l != *p.layout);
+            // An injected late request: the client's data request is taken as not there yet.
+            let early = self.frames < shared.cfg.faults.late_request_frames;
+            self.frames = self.frames.saturating_add(1);
+            if early {
+                write_objects(
+                    &mut w,
+                    shared,
+                    &wanted_before_request(wanted),
+                    Some(p),
+                    true,
+                    &pings,
+                );
+                pings.clear();
+                continue;
+            }
+            write_objects(&mut w, shared, wanted, Some(p), statics || changed, &pings);
+            statics = false;
+            pings.clear();
+            self.layout = Some(p.layout.clone());
+        }
+        w
+    }
+}
+
+/// One OBJECTS block: the static objects (when `statics`), a frame's objects, ping echoes.
+fn write_objects(
+    w: &mut Writer,
+    shared: &Shared,
+    wanted: &BTreeSet<u32>,
+    frame: Option<&Published>,
+    statics: bool,
+    pings: &[u64],
+) {
+    let m = w.begin(ids::OBJECTS);
+    if statics {
+        let layout = frame.map(|p| &*p.layout).unwrap_or(&shared.first_layout);
+        write_static(w, wanted, layout, shared.rate_hz);
+    }
+    if let Some(p) = frame {
+        write_frame(w, wanted, &p.wire);
+    }
+    for id in pings {
+        let b = w.begin(ids::PING);
+        w.u64(*id);
+        w.end(b);
+    }
+    w.end(m);
+}
+
 /// What a connection gets before its client's data request arrives: `wanted` without the
 /// subjects and their reconstructions and segments (frame, stream and timing info stay).
 fn wanted_before_request(wanted: &BTreeSet<u32>) -> BTreeSet<u32> {
@@ -589,8 +663,7 @@ fn serve_conn(stream: &TcpStream, conn: &Arc<Conn>, shared: &Arc<Shared>) -> std
             .name("vicon-emu-read".into())
             .spawn(move || read_client(s, c, sh))?
     };
-    let mut sent_layout: Option<Arc<Layout>> = None;
-    let mut sent_frames = 0u32;
+    let mut sent = Sent::default();
     let mut last_write = Instant::now();
     let result = loop {
         let (wanted, send_static, frames, pings, closing) = {
@@ -625,48 +698,7 @@ fn serve_conn(stream: &TcpStream, conn: &Arc<Conn>, shared: &Arc<Shared>) -> std
             // An injected disconnect lands after the frames already due are sent.
             (cs.wanted.clone(), send_static, frames, std::mem::take(&mut cs.pings), cs.kill)
         };
-        let mut w = Writer::new();
-        let mut statics = send_static;
-        let mut pings = pings;
-        let write_one = |w: &mut Writer,
-                         wanted: &BTreeSet<u32>,
-                         frame: Option<&Published>,
-                         statics: bool,
-                         pings: &[u64]| {
-            let m = w.begin(ids::OBJECTS);
-            if statics {
-                let layout = frame.map(|p| &*p.layout).unwrap_or(&shared.first_layout);
-                write_static(w, wanted, layout, shared.rate_hz);
-            }
-            if let Some(p) = frame {
-                write_frame(w, wanted, &p.wire);
-            }
-            for id in pings {
-                let b = w.begin(ids::PING);
-                w.u64(*id);
-                w.end(b);
-            }
-            w.end(m);
-        };
-        if frames.is_empty() {
-            write_one(&mut w, &wanted, None, statics, &pings);
-        }
-        for p in &frames {
-            let changed =
-                sent_layout.as_ref().is_none_or(|l| !Arc::ptr_eq(l, &p.layout) && **l != *p.layout);
-            // An injected late request: the client's data request is taken as not there yet.
-            let early = sent_frames < shared.cfg.faults.late_request_frames;
-            sent_frames = sent_frames.saturating_add(1);
-            if early {
-                write_one(&mut w, &wanted_before_request(&wanted), Some(p), true, &pings);
-                pings.clear();
-                continue;
-            }
-            write_one(&mut w, &wanted, Some(p), statics || changed, &pings);
-            statics = false;
-            pings.clear();
-            sent_layout = Some(p.layout.clone());
-        }
+        let w = sent.packet(shared, &wanted, &frames, send_static, pings);
         if let Err(e) = std::io::Write::write_all(&mut out, w.bytes()) {
             break Err(e);
         }
