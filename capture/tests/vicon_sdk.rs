@@ -35,6 +35,14 @@ mod real_sdk {
 
     const CSM: &str = "/usr/share/assimp/models/CSM/ThomasFechten.csm";
 
+    /// The timing test takes this for writing, so that it runs alone on the host; every other
+    /// test takes it for reading (they may run together).
+    static HOST: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
+    fn shared_host() -> std::sync::RwLockReadGuard<'static, ()> {
+        HOST.read().unwrap_or_else(|p| p.into_inner())
+    }
+
     fn csm() -> Option<CsmFile> {
         lingo_testdata::existing(CSM, lingo_testdata::ASSIMP_TESTMODELS)?;
         Some(CsmFile::load(Path::new(CSM)).expect("ThomasFechten.csm parses"))
@@ -134,16 +142,19 @@ mod real_sdk {
 
     #[test]
     fn server_push_1000_csm_frames_equal_the_file() {
+        let _host = shared_host();
         thousand_frames(StreamMode::ServerPush);
     }
 
     #[test]
     fn client_pull_1000_csm_frames_equal_the_file() {
+        let _host = shared_host();
         thousand_frames(StreamMode::ClientPull);
     }
 
     #[test]
     fn segments_and_unlabeled_markers_pass_through() {
+        let _host = shared_host();
         let clock = HostClock::new();
         let synth = SyntheticMarkerSource::new(SyntheticConfig {
             pace: false,
@@ -191,6 +202,7 @@ mod real_sdk {
 
     #[test]
     fn disconnect_gives_source_down_then_up_and_frames_continue() {
+        let _host = shared_host();
         let Some(file) = csm() else { return };
         let clock = HostClock::new();
         let faults = Faults { disconnect_after: Some(300), ..Faults::default() };
@@ -270,6 +282,7 @@ mod real_sdk {
     /// connection and after a reconnect; every delivered frame has the file's subject.
     #[test]
     fn frames_sent_before_the_data_request_are_not_delivered() {
+        let _host = shared_host();
         let Some(file) = csm() else { return };
         let clock = HostClock::new();
         let faults =
@@ -353,6 +366,7 @@ mod real_sdk {
 
     #[test]
     fn renamed_markers_refresh_the_name_cache() {
+        let _host = shared_host();
         let Some(file) = csm() else { return };
         let clock = HostClock::new();
         let provider =
@@ -391,6 +405,7 @@ mod real_sdk {
 
     #[test]
     fn closed_port_is_a_clear_connection_error() {
+        let _host = shared_host();
         let port = {
             let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
             l.local_addr().unwrap().port()
@@ -411,6 +426,7 @@ mod real_sdk {
 
     #[test]
     fn injected_drops_are_gaps_in_frame_numbers() {
+        let _host = shared_host();
         let Some(file) = csm() else { return };
         let clock = HostClock::new();
         let faults = Faults { drop: vec!["50-59".parse().unwrap()], ..Faults::default() };
@@ -439,6 +455,8 @@ mod real_sdk {
     /// 0.5 ms of the emulator's capture instants, while receive minus latency is not.
     #[test]
     fn capture_times_fitted_to_jittered_receive_times_are_within_half_a_millisecond() {
+        // Receive times are what this measures: no other test of this binary runs beside it.
+        let _alone = HOST.write().unwrap_or_else(|p| p.into_inner());
         const FRAMES: usize = 1400;
         const WARMUP: usize = 200;
         const BOUND_NS: i64 = 500_000;
@@ -494,6 +512,7 @@ mod real_sdk {
     /// it was published after the request), so frame numbers advance by about three.
     #[test]
     fn client_pull_at_a_third_of_the_rate_gets_the_newest_frame() {
+        let _host = shared_host();
         const RATE: f64 = 300.0;
         let clock = HostClock::new();
         let emu = synthetic_emulator(
@@ -537,6 +556,7 @@ mod real_sdk {
     /// crossing the hour) arrives through `GetTimecode` as sent, frame by frame.
     #[test]
     fn timecode_reaches_the_sdk_as_the_emulator_sent_it() {
+        let _host = shared_host();
         let clock = HostClock::new();
         let mut timecode: TimecodeConfig = "pal@10:59:59:20".parse().unwrap();
         timecode.user_bits = 0xCAFE;
@@ -571,6 +591,7 @@ mod real_sdk {
     /// runner reconnects, and the source records the frame-number reset as an event, once.
     #[test]
     fn a_server_restart_is_recorded_as_a_frame_number_reset() {
+        let _host = shared_host();
         let clock = HostClock::new();
         let cfg = || EmulatorConfig { rate_hz: Some(500.0), ..EmulatorConfig::default() };
         let emu = synthetic_emulator(&clock, cfg());
