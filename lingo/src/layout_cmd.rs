@@ -160,10 +160,33 @@ fn table(f: &FittedLayout) -> String {
     s
 }
 
+/// Writes the layout atomically (temporary file, fsync, rename), so that a full disk or a
+/// kill leaves either the old file or the whole new one, never a partial layout.
 fn write_layout(path: &Path, layout: &MarkerLayout) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    std::fs::write(path, layout.to_json() + "\n")
+    // A bare file name lies in the current folder (the folder is synced after the rename).
+    let path = match path.parent() {
+        Some(d) if d.as_os_str().is_empty() => Path::new(".").join(path),
+        _ => path.to_path_buf(),
+    };
+    lingo_postprocess::store::write_atomic(&path, (layout.to_json() + "\n").as_bytes())
         .with_context(|| format!("writing {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_layout_is_written_whole_over_an_old_one_with_no_temporary_file_left() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("new").join("layout.json");
+        std::fs::create_dir_all(path.parent().expect("a parent")).expect("folder");
+        std::fs::write(&path, "old").expect("old file");
+        let layout = MarkerLayout::builtin();
+        write_layout(&path, layout).expect("written");
+        let back = MarkerLayout::load(&path).expect("reads back");
+        assert_eq!(back.names(), layout.names());
+        let entries = std::fs::read_dir(path.parent().expect("a parent")).expect("list").count();
+        assert_eq!(entries, 1, "only layout.json is left");
+    }
 }
