@@ -305,13 +305,18 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
     let unique = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let tmp = dir.join(format!(".{name}.tmp.{}.{unique}", std::process::id()));
-    {
+    let written = (|| {
         use std::io::Write;
         let mut f = File::create(&tmp).map_err(|e| io(&tmp, e))?;
         f.write_all(bytes).map_err(|e| io(&tmp, e))?;
         f.sync_all().map_err(|e| io(&tmp, e))?;
+        std::fs::rename(&tmp, path).map_err(|e| io(path, e))
+    })();
+    if written.is_err() {
+        // A failed write (a full disk) leaves the old file; the partial copy goes too.
+        let _ = std::fs::remove_file(&tmp);
     }
-    std::fs::rename(&tmp, path).map_err(|e| io(path, e))?;
+    written?;
     sync_dir(dir)
 }
 
@@ -573,4 +578,28 @@ pub fn write_scene(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::expect_used)]
+    use super::*;
+
+    /// A write that fails (here the rename, onto a folder that is in the way) names the path
+    /// and leaves neither a changed target nor its temporary copy behind.
+    #[test]
+    fn a_failed_atomic_write_leaves_no_temporary_file() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let target = dir.path().join("busy");
+        std::fs::create_dir(&target).expect("folder");
+        std::fs::write(target.join("inside"), "kept").expect("file");
+        let err = write_atomic(&target, b"new").expect_err("a folder is in the way");
+        assert!(err.to_string().contains("busy"), "{err}");
+        let names: Vec<String> = std::fs::read_dir(dir.path())
+            .expect("list")
+            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, ["busy"]);
+        assert_eq!(std::fs::read_to_string(target.join("inside")).expect("kept"), "kept");
+    }
 }
