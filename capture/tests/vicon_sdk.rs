@@ -54,6 +54,25 @@ mod real_sdk {
         Emulator::start("127.0.0.1:0", provider, cfg, clock.clone()).expect("emulator starts")
     }
 
+    /// The SDK source for `addr` under the runner (50 ms first backoff), its outputs on a
+    /// channel: the receiver, the stop flag and the runner's thread.
+    fn run_source(
+        addr: &str,
+        clock: &HostClock,
+    ) -> (crossbeam_channel::Receiver<SourceOutput>, Arc<AtomicBool>, std::thread::JoinHandle<()>)
+    {
+        let src = ViconMarkerSource::new(ViconConfig::new(addr));
+        let (tx, rx) = crossbeam_channel::unbounded();
+        let stop = Arc::new(AtomicBool::new(false));
+        let cfg =
+            RunnerConfig { backoff_initial: Duration::from_millis(50), ..RunnerConfig::default() };
+        let send = move |o| {
+            let _ = tx.send(o);
+        };
+        let handle = spawn_marker_source(Box::new(src), clock.clone(), send, cfg, stop.clone());
+        (rx, stop, handle)
+    }
+
     /// Checks one received frame against the file row its frame number names (the emulator
     /// numbers frames from 1 and loops the file), with `occluded(name, frame)` injected.
     fn check_frame(file: &CsmFile, f: &ViconFrame, injected: &Faults) {
@@ -207,20 +226,7 @@ mod real_sdk {
         let clock = HostClock::new();
         let faults = Faults { disconnect_after: Some(300), ..Faults::default() };
         let emu = emulator(&file, 500.0, faults.clone(), &clock);
-        let src = ViconMarkerSource::new(ViconConfig::new(&emu.local_addr().to_string()));
-        let (tx, rx) = crossbeam_channel::unbounded();
-        let stop = Arc::new(AtomicBool::new(false));
-        let cfg =
-            RunnerConfig { backoff_initial: Duration::from_millis(50), ..RunnerConfig::default() };
-        let handle = spawn_marker_source(
-            Box::new(src),
-            clock.clone(),
-            move |o| {
-                let _ = tx.send(o);
-            },
-            cfg,
-            stop.clone(),
-        );
+        let (rx, stop, handle) = run_source(&emu.local_addr().to_string(), &clock);
         let mut log = Vec::new();
         let mut after_up = 0;
         let mut ups = 0;
@@ -288,20 +294,7 @@ mod real_sdk {
         let faults =
             Faults { late_request_frames: 4, disconnect_after: Some(60), ..Faults::default() };
         let emu = emulator(&file, 500.0, faults.clone(), &clock);
-        let src = ViconMarkerSource::new(ViconConfig::new(&emu.local_addr().to_string()));
-        let (tx, rx) = crossbeam_channel::unbounded();
-        let stop = Arc::new(AtomicBool::new(false));
-        let cfg =
-            RunnerConfig { backoff_initial: Duration::from_millis(50), ..RunnerConfig::default() };
-        let handle = spawn_marker_source(
-            Box::new(src),
-            clock.clone(),
-            move |o| {
-                let _ = tx.send(o);
-            },
-            cfg,
-            stop.clone(),
-        );
+        let (rx, stop, handle) = run_source(&emu.local_addr().to_string(), &clock);
         let (mut ups, mut after_up) = (0, 0);
         let mut first_of_connection = Vec::new();
         let mut expect_first = false;
@@ -596,20 +589,7 @@ mod real_sdk {
         let cfg = || EmulatorConfig { rate_hz: Some(500.0), ..EmulatorConfig::default() };
         let emu = synthetic_emulator(&clock, cfg());
         let addr = emu.local_addr().to_string();
-        let src = ViconMarkerSource::new(ViconConfig::new(&addr));
-        let (tx, rx) = crossbeam_channel::unbounded();
-        let stop = Arc::new(AtomicBool::new(false));
-        let run_cfg =
-            RunnerConfig { backoff_initial: Duration::from_millis(50), ..RunnerConfig::default() };
-        let handle = spawn_marker_source(
-            Box::new(src),
-            clock.clone(),
-            move |o| {
-                let _ = tx.send(o);
-            },
-            run_cfg,
-            stop.clone(),
-        );
+        let (rx, stop, handle) = run_source(&addr, &clock);
         let next = || rx.recv_timeout(Duration::from_secs(20)).expect("the runner keeps reporting");
         let mut log = Vec::new();
         while log.iter().filter(|o| matches!(o, SourceOutput::Vicon(_))).count() < 300 {
