@@ -31,6 +31,10 @@ pub struct ClockFitConfig {
     pub refit_every: usize,
     /// Fraction of the lowest residuals that defines the lower envelope.
     pub envelope_fraction: f64,
+    /// A sample more than this far under the window's 1% quantile (about the lower envelope)
+    /// is taken as stamped early, not as the floor, ns: a source that now and then overstates
+    /// its latency would otherwise pull the whole line down. Infinite keeps every sample.
+    pub floor_gap_ns: f64,
     /// The largest drift the fit may report, ppm (a prior: two crystal clocks differ by tens
     /// of ppm, while a line through few samples can tilt far more); infinite for none.
     pub max_drift_ppm: f64,
@@ -48,6 +52,7 @@ impl Default for ClockFitConfig {
             mad_k: 4.0,
             refit_every: 32,
             envelope_fraction: 0.25,
+            floor_gap_ns: 100_000.0,
             max_drift_ppm: f64::INFINITY,
             drift_settle_ns: 0.0,
         }
@@ -247,7 +252,8 @@ fn fit_lower_envelope(
             None => break,
         }
     }
-    // 3. The lower hull's edge under the centre of the inliers.
+    // 3. The lower hull's edge under the centre of the inliers, without the few far under it.
+    trim_floor(&mut pts, a, b, cfg.floor_gap_ns);
     if let Some(l) = lower_hull_line(&pts) {
         (a, b) = l;
     }
@@ -280,6 +286,19 @@ fn fit_lower_envelope(
         samples: total,
         inliers: pts.len(),
     })
+}
+
+/// Drops the points more than `gap` under the 1% quantile of their residuals from the line
+/// `a + b x` (the order is kept): on a clean stream the least delayed samples crowd together at
+/// the floor, so one far under them was stamped early and must not become the floor.
+fn trim_floor(points: &mut Vec<(f64, f64)>, a: f64, b: f64, gap: f64) {
+    if !gap.is_finite() || points.len() < 4 {
+        return;
+    }
+    let mut res: Vec<f64> = points.iter().map(|&(x, y)| y - a - b * x).collect();
+    let k = (points.len() / 100).max(1);
+    let floor = *res.select_nth_unstable_by(k, f64::total_cmp).1;
+    points.retain(|&(x, y)| y - a - b * x >= floor - gap.max(0.0));
 }
 
 /// The line through the edge of the lower convex hull of `points` (sorted by x) that spans

@@ -6,9 +6,14 @@
 //! source's reported latency with the lower-envelope [`ClockFit`] (offset and drift, refitted
 //! as the take goes), so the receive jitter drops out of the capture times while the latency
 //! estimate stays the prior: until the fit has enough frames a frame is stamped receive minus
-//! latency, and a fitted stamp is never later than that. Dropped frames are simply absent
+//! latency. A fitted stamp is never later than the receive, but may pass receive minus
+//! latency: the SDK's total latency carries a client share that a loaded host overstates, so
+//! that prior is no bound (and a sample far under the others is not trusted as the floor). Dropped
+//! frames are simply absent
 //! frame numbers; a frame number that goes back (server restarted) or a rate change starts a
 //! new fit and is reported as a [`FrameClockEvent`].
+
+use std::collections::VecDeque;
 
 use lingo_schemas::ViconFrame;
 
@@ -72,7 +77,13 @@ pub struct FrameClock {
     base: Option<(u32, f64)>,
     last: Option<u32>,
     events: Vec<FrameClockEvent>,
+    /// Sliding minimum of the network-transit estimates: (frame count, value), increasing.
+    network: VecDeque<(u64, f64)>,
+    network_seen: u64,
 }
+
+/// Frames over which the least network-transit estimate is taken (5 s at 200 Hz).
+pub const NETWORK_FLOOR_FRAMES: u64 = 1000;
 
 impl Default for FrameClock {
     fn default() -> Self {
@@ -89,6 +100,8 @@ impl FrameClock {
             base: None,
             last: None,
             events: Vec::new(),
+            network: VecDeque::new(),
+            network_seen: 0,
         }
     }
 
@@ -111,7 +124,39 @@ impl FrameClock {
         let source_ns = (f64::from(frame_number - n0) * 1e9 / rate).round() as i64;
         self.fit.push(source_ns, prior);
         self.last = Some(frame_number);
-        self.fit.estimate(source_ns).map_or(prior, |est| est.min(prior)).min(host_receive_ns)
+        self.fit.estimate(source_ns).unwrap_or(prior).min(host_receive_ns)
+    }
+
+    /// [`FrameClock::stamp`] for a latency in two shares: the server's pipeline (`pipeline_s`,
+    /// what it measured) and the SDK's estimate of the network transit (`network_s`), which a
+    /// loaded client host overstates now and then. The transit taken is the least estimate of
+    /// the last [`NETWORK_FLOOR_FRAMES`] frames, so an inflated one cannot stamp a frame (or
+    /// the fit's floor) before its capture.
+    pub fn stamp_split(
+        &mut self,
+        frame_number: u32,
+        rate_hz: f64,
+        host_receive_ns: i64,
+        pipeline_s: f64,
+        network_s: f64,
+    ) -> i64 {
+        let network = self.network_floor(network_s);
+        self.stamp(frame_number, rate_hz, host_receive_ns, pipeline_s + network)
+    }
+
+    /// Pushes `network_s` into the sliding minimum and returns it (0 for no usable value).
+    fn network_floor(&mut self, network_s: f64) -> f64 {
+        let v = if network_s.is_finite() { network_s.max(0.0) } else { 0.0 };
+        let k = self.network_seen;
+        self.network_seen += 1;
+        while self.network.back().is_some_and(|&(_, b)| b >= v) {
+            self.network.pop_back();
+        }
+        self.network.push_back((k, v));
+        while self.network.front().is_some_and(|&(i, _)| k - i >= NETWORK_FLOOR_FRAMES) {
+            self.network.pop_front();
+        }
+        self.network.front().map_or(0.0, |&(_, m)| m)
     }
 
     fn restart_if_needed(&mut self, frame_number: u32, rate_hz: f64) {

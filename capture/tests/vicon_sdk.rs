@@ -105,10 +105,9 @@ mod real_sdk {
                 }
             }
         }
-        // The fitted capture time is never later than the prior, receive minus latency.
-        assert!(
-            f.est_capture_ns <= ViconFrame::estimate_capture_ns(f.host_receive_ns, f.latency_s)
-        );
+        // The fitted capture time is never later than the receive (receive minus the SDK's
+        // latency is no bound: the SDK adds a client share that a loaded host overstates).
+        assert!(f.est_capture_ns <= f.host_receive_ns);
         assert!(f.timecode.is_none(), "no timecode unless the emulator is given one");
     }
 

@@ -70,6 +70,75 @@ fn worst(rows: &[(Received, i64, i64)], pick: impl Fn(&(Received, i64, i64)) -> 
     rows.iter().map(|r| (pick(r) - r.0.truth_ns).abs()).max().unwrap()
 }
 
+/// The real SDK's `GetLatencyTotal` adds a client-side share that grows on a loaded host, so a
+/// few frames report more latency than they had and receive minus latency lands before the
+/// capture instant (CI saw one such frame 0.66 ms early). Those frames must neither set the
+/// floor of the fit nor be stamped early themselves.
+#[test]
+fn a_few_overstated_latencies_do_not_pull_the_capture_times_early() {
+    const OVERSTATED_NS: f64 = 700_000.0;
+    let mut stream = Stream { rng: Rng(11), offset_ns: 1_000_000_000.0 };
+    let mut clock = FrameClock::default();
+    let rows: Vec<(Received, i64)> = (1..=1400u32)
+        .map(|n| {
+            let mut r = stream.frame(n);
+            // Five frames whose receive came with the least jitter report 0.7 ms too much.
+            let over = [260, 480, 700, 905, 1210].contains(&n);
+            if over {
+                r.receive_ns = r.truth_ns + (LATENCY_S * 1e9) as i64 + 30_000;
+            }
+            let latency = LATENCY_S + if over { OVERSTATED_NS / 1e9 } else { 0.0 };
+            let fitted = clock.stamp(n, RATE_HZ, r.receive_ns, latency);
+            (r, fitted)
+        })
+        .collect();
+    let settled = &rows[200..];
+    let (worst_frame, err) = settled
+        .iter()
+        .map(|(r, fitted)| (r.number, fitted - r.truth_ns))
+        .max_by_key(|(_, e)| e.abs())
+        .unwrap();
+    println!("fitted: worst {:.3} ms at frame {worst_frame}", err as f64 / 1e6);
+    assert!(err.abs() <= BOUND_NS, "frame {worst_frame}: fitted capture time off by {err} ns");
+    assert!(rows.iter().all(|(r, fitted)| *fitted <= r.receive_ns), "never after its receive");
+}
+
+/// The SDK's own share of the latency, its "Network Transmission" estimate, runs high on a
+/// loaded host: here one frame in ten reports 0.4 to 1 ms of transit for 50 us of real transit.
+/// Stamped with the SDK's total those frames pull the fit early; split into the server's
+/// pipeline and the least transit estimate seen, every frame stays within the bound.
+#[test]
+fn an_inflated_network_estimate_does_not_stamp_frames_early() {
+    const TRANSIT_NS: f64 = 50_000.0;
+    let mut stream = Stream { rng: Rng(23), offset_ns: 2_000_000_000.0 };
+    let mut noise = Rng(5);
+    let (mut split, mut total) = (FrameClock::default(), FrameClock::default());
+    let mut worst = (0i64, 0i64);
+    for n in 1..=2000u32 {
+        let r = stream.frame(n);
+        let receive_ns = r.receive_ns + TRANSIT_NS as i64;
+        let network_s = if noise.next() < 0.1 {
+            (400e3 + 600e3 * noise.next()) / 1e9
+        } else {
+            (TRANSIT_NS + 20e3 * noise.next()) / 1e9
+        };
+        let a = split.stamp_split(n, RATE_HZ, receive_ns, LATENCY_S, network_s);
+        let b = total.stamp(n, RATE_HZ, receive_ns, LATENCY_S + network_s);
+        assert!(a <= receive_ns && b <= receive_ns, "frame {n}: after its receive");
+        if n > 200 {
+            worst.0 = worst.0.max((a - r.truth_ns).abs());
+            worst.1 = worst.1.max((b - r.truth_ns).abs());
+        }
+    }
+    println!(
+        "split: worst {:.3} ms; total: worst {:.3} ms",
+        worst.0 as f64 / 1e6,
+        worst.1 as f64 / 1e6
+    );
+    assert!(worst.0 <= BOUND_NS, "split latency: off by up to {} ns", worst.0);
+    assert!(worst.1 > BOUND_NS, "the SDK's total pulls frames early: worst {} ns", worst.1);
+}
+
 #[test]
 fn fitted_capture_times_are_within_half_a_millisecond_under_drift_jitter_and_drops() {
     let mut stream = Stream { rng: Rng(7), offset_ns: 3_000_000_000.0 };
@@ -78,12 +147,10 @@ fn fitted_capture_times_are_within_half_a_millisecond_under_drift_jitter_and_dro
     let numbers: Vec<u32> =
         (1..=6000).filter(|n| !(1500..1600).contains(n) && !(4000..4007).contains(n)).collect();
     let rows = run(&mut clock, &mut stream, &numbers);
-    for (r, fitted, old) in &rows {
-        assert!(
-            *fitted <= *old && *fitted <= r.receive_ns,
-            "frame {}: later than the prior",
-            r.number
-        );
+    // Never after the receive. Receive minus latency is no bound: a source may overstate its
+    // latency (see the test above), so a fitted stamp may pass it by what the floor leaves.
+    for (r, fitted, _) in &rows {
+        assert!(*fitted <= r.receive_ns, "frame {}: later than its receive", r.number);
     }
     // The first second is the warm-up (the prior, then fits on few frames).
     let settled = &rows[200..];

@@ -148,8 +148,9 @@ pub struct WireFrame {
     pub latency: Vec<(String, f64)>,
 }
 
-/// Writes the per-frame objects `wanted` asks for.
-pub fn write_frame(w: &mut Writer, wanted: &BTreeSet<u32>, f: &WireFrame) {
+/// Writes the per-frame objects `wanted` asks for; the latency info starts with the sample
+/// "Emulator pacing", `pacing_s` (how late the frame went out), then `f.latency`.
+pub fn write_frame(w: &mut Writer, wanted: &BTreeSet<u32>, f: &WireFrame, pacing_s: f64) {
     let has = |t: u32| wanted.contains(&t);
     if has(ids::CONTENTS) {
         let mut table = BTreeMap::new();
@@ -178,7 +179,9 @@ pub fn write_frame(w: &mut Writer, wanted: &BTreeSet<u32>, f: &WireFrame) {
     }
     if has(ids::LATENCY_INFO) {
         block(w, ids::LATENCY_INFO, |w| {
-            w.count(f.latency.len());
+            w.count(f.latency.len() + 1);
+            w.str("Emulator pacing");
+            w.f64(pacing_s);
             for (name, s) in &f.latency {
                 w.str(name);
                 w.f64(*s);

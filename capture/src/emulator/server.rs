@@ -97,6 +97,8 @@ pub struct EmulatorStats {
 struct Published {
     wire: WireFrame,
     layout: Arc<Layout>,
+    /// When the frame was due out (capture, injected latency and jitter), host ns.
+    due_ns: i64,
 }
 
 #[derive(Debug, Default)]
@@ -419,7 +421,8 @@ fn produce(shared: Arc<Shared>, provider: Box<dyn MarkerSource>, first: ViconFra
         let frame_id = u32::try_from(k).unwrap_or(u32::MAX - 1);
         let number = frame_id + 1;
         let capture_ns = start_ns + (k as f64 * period_ns).round() as i64;
-        if !sleep_until(&shared, capture_ns + latency_ns + faults.jitter_ns(number), spin_ns) {
+        let due_ns = capture_ns + latency_ns + faults.jitter_ns(number);
+        if !sleep_until(&shared, due_ns, spin_ns) {
             return;
         }
         frame.timecode = shared.cfg.timecode.as_ref().map(|t| t.at(k, shared.rate_hz));
@@ -442,13 +445,14 @@ fn produce(shared: Arc<Shared>, provider: Box<dyn MarkerSource>, first: ViconFra
         if *layout != this {
             layout = Arc::new(this);
         }
-        let mut latency = vec![("Emulator pacing".to_string(), 0.0)];
+        let mut latency = Vec::new();
         if latency_ns > 0 {
             latency.push(("Injected latency".into(), faults.latency_s));
         }
         let p = Arc::new(Published {
             wire: WireFrame { frame_id, frame, latency },
             layout: layout.clone(),
+            due_ns,
         });
         let now = shared.clock.now_ns();
         lock(&shared.publish_log)[number as usize % LOG_SLOTS] = (number, capture_ns, now);
@@ -629,7 +633,10 @@ fn write_objects(
         write_static(w, wanted, layout, shared.rate_hz);
     }
     if let Some(p) = frame {
-        write_frame(w, wanted, &p.wire);
+        // How late this host lets the frame out, reported as a real server reports its
+        // pipeline's stages up to the send (the injected jitter is not latency: unreported).
+        let pacing_s = (shared.clock.now_ns() - p.due_ns).max(0) as f64 / 1e9;
+        write_frame(w, wanted, &p.wire, pacing_s);
     }
     for id in pings {
         let b = w.begin(ids::PING);

@@ -86,7 +86,8 @@ impl ViconConfig {
 }
 
 enum Msg {
-    Frame(Box<ViconFrame>),
+    /// A frame and the SDK's own network-transit share of its `latency_s`, s.
+    Frame(Box<ViconFrame>, f64),
     Lost(String),
 }
 
@@ -201,6 +202,13 @@ impl Reader {
         }
     }
 
+    /// The SDK's own estimate of the network transit in the current frame's total latency
+    /// (its "Network Transmission" sample), s; 0 when it sends none.
+    fn network_share(&self) -> f64 {
+        let samples = self.client.latency_samples().unwrap_or_default();
+        samples.iter().filter(|(name, _)| name == NETWORK_SAMPLE).map(|(_, v)| *v).sum()
+    }
+
     /// Reads the current frame with the cached names.
     fn read(&self, host_receive_ns: i64) -> Result<ViconFrame, ViconError> {
         let cl = &self.client;
@@ -298,7 +306,8 @@ impl Reader {
                         settled = true;
                     }
                     self.last_frame = Some(f.frame_number);
-                    if tx.send(Msg::Frame(Box::new(f))).is_err() {
+                    let network_s = self.network_share();
+                    if tx.send(Msg::Frame(Box::new(f), network_s)).is_err() {
                         return; // the source was dropped
                     }
                 }
@@ -321,6 +330,10 @@ impl Reader {
 /// before the server had the client's data request (the SDK sends it lazily), and skipped;
 /// after that an empty frame is an empty scene and is delivered.
 const SETTLE_NS: i64 = 500_000_000;
+
+/// The latency sample the SDK adds itself: its estimate of the network transit, which on a
+/// loaded client host runs higher than the frame's real transit.
+const NETWORK_SAMPLE: &str = "Network Transmission";
 
 /// Whether a frame has no subject and no unlabeled marker.
 fn carries_no_data(f: &ViconFrame) -> bool {
@@ -428,15 +441,17 @@ impl MarkerSource for ViconMarkerSource {
             return Err(self.lost("not connected".into()));
         };
         match rx.recv_timeout(self.cfg.silence_timeout) {
-            Ok(Msg::Frame(mut f)) => {
+            Ok(Msg::Frame(mut f, network_s)) => {
                 if f.frame_rate_hz > 0.0 {
                     self.rate_hz = Some(f.frame_rate_hz);
                 }
-                f.est_capture_ns = self.timing.stamp(
+                let network_s = network_s.clamp(0.0, f.latency_s.max(0.0));
+                f.est_capture_ns = self.timing.stamp_split(
                     f.frame_number,
                     f.frame_rate_hz,
                     f.host_receive_ns,
-                    f.latency_s,
+                    f.latency_s - network_s,
+                    network_s,
                 );
                 let name = self.name();
                 self.events.extend(
