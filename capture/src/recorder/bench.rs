@@ -23,8 +23,8 @@ use lingo_schemas::{
 use serde::Serialize;
 
 use super::{
-    LatencyHistogram, LatencySummary, Recorder, RecorderConfig, RecorderError, io_err,
-    process_cpu_seconds,
+    LatencyHistogram, LatencySummary, Recorder, RecorderConfig, RecorderError, RecorderHandle,
+    io_err, process_cpu_seconds,
 };
 use crate::clock::HostClock;
 
@@ -264,8 +264,7 @@ pub fn bench_recorder_with(
     dir: &Path,
     cfg: RecorderConfig,
 ) -> Result<RecorderBenchReport, RecorderError> {
-    let flush_interval = cfg.flush_interval;
-    let sync_when_idle = cfg.sync_when_idle;
+    let (flush_interval, sync_when_idle) = (cfg.flush_interval, cfg.sync_when_idle);
     if !(seconds > 0.0 && marker_rate_hz > 0.0 && headset_hz >= 0.0) {
         return Err(RecorderError::Config(
             "bench: seconds and marker rate must be > 0, headset rate >= 0".into(),
@@ -278,65 +277,9 @@ pub fn bench_recorder_with(
     let take_dir = dir.join(&take_id);
     let manifest = bench_manifest(&take_id, marker_rate_hz, headset_hz, &clock);
     let (recorder, handle) = Recorder::start(&take_dir, manifest, cfg, clock.clone())?;
-
-    // Template frame, cloned per tick with fresh numbers and stamps (the names are fixed).
-    let template = synthetic_frame(0, marker_rate_hz, markers, 0);
-    let total_frames = (seconds * marker_rate_hz).round() as u64;
-    let frame_ns = 1e9 / marker_rate_hz;
-    let headset_ns = if headset_hz > 0.0 { 1e9 / headset_hz } else { f64::INFINITY };
     let cpu0 = process_cpu_seconds();
     let t0 = clock.now_ns();
-    let (mut offered, mut headset_offered, mut late, mut next_headset, mut event_id) =
-        (0u64, 0u64, 0u64, 0u64, 0u64);
-    for k in 0..total_frames {
-        let due = t0 + (k as f64 * frame_ns) as i64;
-        let now = clock.now_ns();
-        if now < due {
-            std::thread::sleep(
-                clock.instant_at(due).saturating_duration_since(std::time::Instant::now()),
-            );
-        } else if now - due > frame_ns as i64 {
-            late += 1;
-        }
-        let host = clock.now_ns();
-        let mut frame = template.clone();
-        frame.frame_number = u32::try_from(k).unwrap_or(u32::MAX);
-        frame.hardware_frame_number = Some(frame.frame_number);
-        frame.host_receive_ns = host;
-        frame.est_capture_ns = host;
-        let phase = k as f64 / marker_rate_hz;
-        for (i, m) in frame.subjects.iter_mut().flat_map(|s| s.markers.iter_mut()).enumerate() {
-            m.xyz[0] = 1000.0 * (phase + i as f64 * 0.1).cos();
-        }
-        let _ = handle.record_vicon(frame);
-        offered += 1;
-        let elapsed = (host - t0) as f64;
-        while (next_headset as f64) * headset_ns <= elapsed {
-            let s = host as f32 * 1e-9;
-            let _ = handle.record_headset(HeadsetSample {
-                xr_time_ns: host.max(1),
-                host_receive_ns: host,
-                est_capture_ns: host,
-                position: [s.sin(), 1.6, s.cos()],
-                orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
-                flags: LocationFlags::from_bits(0xF),
-                space: "view".into(),
-                left_grip: None,
-                right_grip: None,
-            });
-            next_headset += 1;
-            headset_offered += 1;
-        }
-        if k % (marker_rate_hz.round().max(1.0) as u64) == 0 {
-            event_id += 1;
-            let _ = handle.record_event(SessionEvent {
-                id: event_id,
-                host_ns: host,
-                origin: "controller".into(),
-                kind: EventKind::Note { text: format!("tick {event_id}") },
-            });
-        }
-    }
+    let offers = offer_paced(&handle, &clock, t0, seconds, marker_rate_hz, markers, headset_hz);
     let summary = recorder.stop(clock.origin_unix_ns() + clock.now_ns())?;
     let elapsed_s = (clock.now_ns() - t0) as f64 / 1e9;
     let cpu = match (cpu0, process_cpu_seconds()) {
@@ -354,14 +297,14 @@ pub fn bench_recorder_with(
         headset_hz,
         flush_interval_ms: flush_interval.as_secs_f64() * 1e3,
         sync_when_idle,
-        frames_offered: offered,
+        frames_offered: offers.frames,
         frames_written: stats.frames_written,
-        frames_lost: offered.saturating_sub(stats.frames_written),
-        headset_offered,
+        frames_lost: offers.frames.saturating_sub(stats.frames_written),
+        headset_offered: offers.headset,
         headset_written: stats.headset_written,
         events_written: stats.events_written,
         latency: stats.durable_latency,
-        late_offers: late,
+        late_offers: offers.late,
         cpu_s_per_s: cpu,
         writer_cpu_s_per_s: summary.writer_cpu_s.map(|c| c / elapsed_s),
         bytes_per_s: stats.bytes_written as f64 / elapsed_s,
@@ -370,6 +313,93 @@ pub fn bench_recorder_with(
         disk,
         p99_over_disk_p99,
     })
+}
+
+/// What the bench's producer offered the recorder.
+#[derive(Debug, Default)]
+struct Offers {
+    frames: u64,
+    headset: u64,
+    /// Frames offered more than a frame period after they were due.
+    late: u64,
+}
+
+/// The producer loop: one VICON frame per tick on the host clock from `t0`, headset samples
+/// at `headset_hz` between them and one console event per second.
+fn offer_paced(
+    handle: &RecorderHandle,
+    clock: &HostClock,
+    t0: i64,
+    seconds: f64,
+    marker_rate_hz: f64,
+    markers: usize,
+    headset_hz: f64,
+) -> Offers {
+    // Template frame, cloned per tick with fresh numbers and stamps (the names are fixed).
+    let template = synthetic_frame(0, marker_rate_hz, markers, 0);
+    let total_frames = (seconds * marker_rate_hz).round() as u64;
+    let frame_ns = 1e9 / marker_rate_hz;
+    let headset_ns = if headset_hz > 0.0 { 1e9 / headset_hz } else { f64::INFINITY };
+    let per_second = marker_rate_hz.round().max(1.0) as u64;
+    let mut offers = Offers::default();
+    for k in 0..total_frames {
+        let due = t0 + (k as f64 * frame_ns) as i64;
+        let now = clock.now_ns();
+        if now < due {
+            std::thread::sleep(
+                clock.instant_at(due).saturating_duration_since(std::time::Instant::now()),
+            );
+        } else if now - due > frame_ns as i64 {
+            offers.late += 1;
+        }
+        let host = clock.now_ns();
+        let _ = handle.record_vicon(bench_frame(&template, k, host, marker_rate_hz));
+        offers.frames += 1;
+        while (offers.headset as f64) * headset_ns <= (host - t0) as f64 {
+            let _ = handle.record_headset(bench_headset(host));
+            offers.headset += 1;
+        }
+        if k % per_second == 0 {
+            let id = k / per_second + 1;
+            let _ = handle.record_event(SessionEvent {
+                id,
+                host_ns: host,
+                origin: "controller".into(),
+                kind: EventKind::Note { text: format!("tick {id}") },
+            });
+        }
+    }
+    offers
+}
+
+/// Tick `k` of the bench stream: `template` renumbered, stamped `host` and its markers moved.
+fn bench_frame(template: &ViconFrame, k: u64, host: i64, marker_rate_hz: f64) -> ViconFrame {
+    let mut frame = template.clone();
+    frame.frame_number = u32::try_from(k).unwrap_or(u32::MAX);
+    frame.hardware_frame_number = Some(frame.frame_number);
+    frame.host_receive_ns = host;
+    frame.est_capture_ns = host;
+    let phase = k as f64 / marker_rate_hz;
+    for (i, m) in frame.subjects.iter_mut().flat_map(|s| s.markers.iter_mut()).enumerate() {
+        m.xyz[0] = 1000.0 * (phase + i as f64 * 0.1).cos();
+    }
+    frame
+}
+
+/// A tracked headset sample stamped `host`, moving on a circle.
+fn bench_headset(host: i64) -> HeadsetSample {
+    let s = host as f32 * 1e-9;
+    HeadsetSample {
+        xr_time_ns: host.max(1),
+        host_receive_ns: host,
+        est_capture_ns: host,
+        position: [s.sin(), 1.6, s.cos()],
+        orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+        flags: LocationFlags::from_bits(0xF),
+        space: "view".into(),
+        left_grip: None,
+        right_grip: None,
+    }
 }
 
 #[cfg(test)]
