@@ -87,7 +87,7 @@ fn thomas_fechten_is_fitted_with_the_builtin_body() {
     let loose: Vec<usize> =
         (0..names.len()).filter(|&i| fit_support::rms(&per_marker[i]) > 0.04).collect();
     for &i in &loose {
-        let s = neighbour_spread(&csm.frames, i);
+        let s = fit_support::neighbour_spread(&csm.frames, i);
         println!(
             "{} fits at {:.1} mm RMS; its nearest-neighbour distance varies by {:.1} mm (std)",
             names[i],
@@ -109,23 +109,4 @@ fn thomas_fechten_is_fitted_with_the_builtin_body() {
     let rest_rms = fit_support::rms(&rest);
     println!("marker RMS without the loose markers: {:.2} mm", rest_rms * 1e3);
     assert!(rest_rms < 0.015, "marker RMS {:.2} mm without the loose markers", rest_rms * 1e3);
-}
-
-/// Standard deviation over the take of marker `i`'s distance to its nearest marker at frame 0.
-fn neighbour_spread(frames: &[Vec<Option<[f64; 3]>>], i: usize) -> f64 {
-    let d = |a: [f64; 3], b: [f64; 3]| {
-        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-    };
-    let Some(p0) = frames[0][i] else { return 0.0 };
-    let Some(j) = (0..frames[0].len())
-        .filter(|&j| j != i)
-        .filter_map(|j| frames[0][j].map(|q| (j, d(p0, q))))
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(j, _)| j)
-    else {
-        return 0.0;
-    };
-    let ds: Vec<f64> = frames.iter().filter_map(|f| Some(d(f[i]?, f[j]?))).collect();
-    let mean = ds.iter().sum::<f64>() / ds.len() as f64;
-    (ds.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / ds.len() as f64).sqrt()
 }

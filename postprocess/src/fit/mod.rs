@@ -21,6 +21,7 @@ pub mod calibrate;
 pub mod joints;
 pub mod layout_fit;
 pub mod marker_model;
+pub mod residuals;
 pub mod sheet;
 pub mod solver;
 

@@ -24,6 +24,7 @@ use serde::Serialize;
 use sha2::{Digest, Sha256};
 
 use crate::cleanup::{CleanupConfig, CleanupStats};
+use crate::fit::residuals::{MarkerResidual, ResidualOutlier};
 use crate::frames::STORE_FPS;
 use crate::store::{StorePaths, remove_stale_staging, write_manifest};
 use crate::takes::list_takes;
@@ -130,6 +131,10 @@ pub struct TakeReport {
     pub fit_rms_mm_mean: Option<f64>,
     /// 95th percentile of per-frame marker RMS, millimetres.
     pub fit_rms_mm_p95: Option<f64>,
+    /// Per layout marker: frames seen, median, 95th percentile and RMS residual (mm).
+    pub marker_residuals: Vec<MarkerResidual>,
+    /// Markers fitted far worse than the others ([`crate::fit::residuals::OutlierRule`]); each is also a warning.
+    pub residual_outliers: Vec<ResidualOutlier>,
     /// Clips (originals).
     pub clips: usize,
     /// Notes.
@@ -151,6 +156,8 @@ impl TakeReport {
             cleanup: CleanupStats::default(),
             fit_rms_mm_mean: None,
             fit_rms_mm_p95: None,
+            marker_residuals: vec![],
+            residual_outliers: vec![],
             clips: 0,
             warnings: vec![],
             seconds: 0.0,
@@ -248,6 +255,9 @@ impl RunReport {
             ));
             if let Some(e) = &t.error {
                 s.push_str(&format!("    error: {e}\n"));
+            }
+            for o in &t.residual_outliers {
+                s.push_str(&format!("    warning: {}\n", o.message()));
             }
         }
         s.push_str(&format!(

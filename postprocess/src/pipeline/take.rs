@@ -15,6 +15,7 @@ use super::{BodyTrack, Pipeline, PipelineError, TakeReport, TakeStatus};
 use crate::cleanup::{LabelTrust, clean};
 use crate::clips::{Advance, Contact, cut_clips};
 use crate::events::{TakeEvents, take_events};
+use crate::fit::residuals::{OutlierRule, marker_residuals};
 use crate::fit::{FitConfig, FrameFit, MarkerObs};
 use crate::frames::{
     MarkerTrack, PosedJoints, STORE_FPS, WorldTransform, pose_joints, resample_markers,
@@ -102,6 +103,20 @@ fn rms_summary(body: &BodyTrack, report: &mut TakeReport) {
         report.fit_rms_mm_mean = Some(rms.iter().sum::<f64>() / rms.len() as f64);
         rms.sort_by(f64::total_cmp);
         report.fit_rms_mm_p95 = Some(rms[((rms.len() - 1) as f64 * 0.95).round() as usize]);
+    }
+}
+
+/// Per-marker residual summary of the fit, and a warning (report and log) for each marker
+/// fitted far worse than the others.
+fn residual_summary(layout: &MarkerLayout, body: &BodyTrack, report: &mut TakeReport) {
+    let names: Vec<String> = layout.markers.iter().map(|m| m.name.clone()).collect();
+    let rows = body.frames.iter().map(|f| f.marker_residual_m.as_slice());
+    report.marker_residuals = marker_residuals(&names, rows);
+    report.residual_outliers = OutlierRule::default().outliers(&report.marker_residuals);
+    for o in &report.residual_outliers {
+        let message = o.message();
+        tracing::warn!(take = %report.take_id, "{message}");
+        report.warnings.push(message);
     }
 }
 
@@ -352,6 +367,7 @@ impl Pipeline<'_> {
             }
         }
         rms_summary(&body, report);
+        residual_summary(layout, &body, report);
         Ok(body)
     }
 

@@ -154,3 +154,22 @@ pub fn read_csm(path: &Path) -> Result<Csm, String> {
 pub fn rms(v: &[f64]) -> f64 {
     if v.is_empty() { 0.0 } else { (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt() }
 }
+
+/// Standard deviation over the take of marker `i`'s distance to its nearest marker at frame 0.
+pub fn neighbour_spread(frames: &[Vec<Option<[f64; 3]>>], i: usize) -> f64 {
+    let d = |a: [f64; 3], b: [f64; 3]| {
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    };
+    let Some(p0) = frames[0][i] else { return 0.0 };
+    let Some(j) = (0..frames[0].len())
+        .filter(|&j| j != i)
+        .filter_map(|j| frames[0][j].map(|q| (j, d(p0, q))))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(j, _)| j)
+    else {
+        return 0.0;
+    };
+    let ds: Vec<f64> = frames.iter().filter_map(|f| Some(d(f[i]?, f[j]?))).collect();
+    let mean = ds.iter().sum::<f64>() / ds.len() as f64;
+    (ds.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / ds.len() as f64).sqrt()
+}
