@@ -63,12 +63,12 @@ fn forearm(f: &[Option<[f64; 3]>], idx: [usize; 3]) -> Option<([f64; 3], [[f64; 
 fn with_marker_on_forearm(names: &[String], frames: &Frames) -> Frames {
     let at = |n: &str| names.iter().position(|m| m == n).unwrap();
     let (idx, moved) = (FOREARM.map(at), at(MOVED));
-    let (local, _) = frames
+    let local: [f64; 3] = frames
         .iter()
         .find_map(|f| {
             let (o, r) = forearm(f, idx)?;
             let d = sub(f[moved]?, o);
-            Some((r.map(|axis| dot(axis, d)), ()))
+            Some(r.map(|axis| dot(axis, d)))
         })
         .expect("a frame that sees the forearm and the marker");
     let mut out = frames.clone();
