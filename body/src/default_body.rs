@@ -18,7 +18,7 @@ use std::sync::OnceLock;
 
 use nalgebra::{Matrix4, Vector4};
 
-use crate::isosurface::{Field, surface_nets};
+use crate::isosurface::{Field, NetMesh, surface_nets};
 use crate::joints::{MIRROR_JOINTS, NUM_JOINTS, SMPLX_PARENTS, is_left, is_right};
 use crate::model::{BodyModel, ModelSource, RawModel, SparseWeights};
 
@@ -273,11 +273,61 @@ fn smoothstep(t: f64) -> f64 {
     t * t * (3.0 - 2.0 * t)
 }
 
+/// Which vertex mirrors which across x = 0 on the symmetric grid, and which side is computed.
+struct Mirror {
+    /// The mirror vertex of each vertex, or `u32::MAX` where there is none.
+    partner: Vec<u32>,
+    /// Whether the vertex is on the computed (x >= 0) side of a mirrored pair.
+    primary: Vec<bool>,
+}
+
+impl Mirror {
+    /// Whether vertex `i` is derived from its partner rather than computed itself.
+    fn is_copy(&self, i: usize) -> bool {
+        !self.primary[i] && self.partner[i] != u32::MAX
+    }
+
+    /// The mirror vertex of `i`, if it has one.
+    fn of(&self, i: usize) -> Option<usize> {
+        (self.partner[i] != u32::MAX).then(|| self.partner[i] as usize)
+    }
+}
+
 /// Builds the built-in model.
 fn generate() -> BodyModel {
     let all = parts();
     let mesh_parts: Vec<Part> = all.iter().copied().filter(|p| p.mesh).collect();
-    // symmetric grid: x sample k sits at (k - m) h, so x = 0 is a sample
+    let (field, m) = sample_body_field(&mesh_parts);
+    let (net, mirror) = symmetric_net(&field, m);
+    let verts = net.vertices;
+    let joints = designed_joints();
+    let weights = skinning_weights(&all, &verts, &mirror);
+    let j_reg = joint_regressor(&verts, &joints, &mirror);
+    let sd = shape_directions(&all, &verts, &joints, &weights, &mirror);
+
+    let mut parents = [None; NUM_JOINTS];
+    for (k, p) in parents.iter_mut().enumerate() {
+        *p = usize::try_from(SMPLX_PARENTS[k]).ok();
+    }
+    let raw = RawModel {
+        v_template: verts,
+        faces: net.faces,
+        num_betas: BUILTIN_BETAS,
+        shapedirs: sd,
+        num_expression: 0,
+        exprdirs: Vec::new(),
+        posedirs: None,
+        j_regressor: j_reg,
+        parents,
+        weights,
+        hands: None,
+    };
+    BodyModel::from_raw(raw, ModelSource::Builtin)
+}
+
+/// Samples the body's signed distance on a grid symmetric about x = 0 (x sample k sits at
+/// (k - m) h, so x = 0 is a sample); computes the x >= 0 half and mirrors it. Returns m too.
+fn sample_body_field(mesh_parts: &[Part]) -> (Field, usize) {
     let m = (0.9 / H).ceil() as usize;
     let nx = 2 * m + 1;
     let (y0, y1, z0, z1) = (-1.37, 0.48, -0.17, 0.23);
@@ -290,17 +340,22 @@ fn generate() -> BodyModel {
             let py = y0 + y as f64 * H;
             for x in m..nx {
                 let px = (x as f64 - m as f64) * H;
-                let v = body_sdf(&mesh_parts, [px, py, pz]);
+                let v = body_sdf(mesh_parts, [px, py, pz]);
                 values[x + nx * (y + ny * z)] = v;
                 values[(2 * m - x) + nx * (y + ny * z)] = v;
             }
         }
     }
-    let field = Field { n: [nx, ny, nz], origin: [-(m as f64) * H, y0, z0], h: H, values };
-    let ncx = nx - 1;
+    (Field { n: [nx, ny, nz], origin: [-(m as f64) * H, y0, z0], h: H, values }, m)
+}
+
+/// Meshes the field and pairs each vertex with its mirror cell, moving every mirror vertex
+/// onto the exact reflection of its primary so that the mesh is exactly symmetric.
+fn symmetric_net(field: &Field, m: usize) -> (NetMesh, Mirror) {
+    let ncx = field.n[0] - 1;
     let mut partner: Vec<u32> = Vec::new();
     let mut primary: Vec<bool> = Vec::new();
-    let net = surface_nets(&field, |verts, cells| {
+    let net = surface_nets(field, |verts, cells| {
         let mut by_cell = std::collections::HashMap::with_capacity(cells.len());
         for (i, c) in cells.iter().enumerate() {
             by_cell.insert(*c, i as u32);
@@ -321,64 +376,75 @@ fn generate() -> BodyModel {
             }
         }
     });
-    let verts = net.vertices;
-    let nv = verts.len();
-    let joints = designed_joints();
+    (net, Mirror { partner, primary })
+}
 
-    // skinning weights on the primary side, mirrored to the other
+/// Skinning weights from the distance to each joint's parts, computed on the primary side
+/// and mirrored (with the mirrored joints) to the other.
+fn skinning_weights(all: &[Part], verts: &[[f64; 3]], mirror: &Mirror) -> SparseWeights {
+    let nv = verts.len();
     let mut dense_w = vec![0.0f64; nv * NUM_JOINTS];
-    let sigma = 0.02;
-    let mut row = [0.0f64; NUM_JOINTS];
     for i in 0..nv {
-        if !primary[i] && partner[i] != u32::MAX {
+        if mirror.is_copy(i) {
             continue;
         }
-        let p = verts[i];
-        let mut d = [f64::INFINITY; NUM_JOINTS];
-        for part in &all {
-            if let Some(k) = part.joint {
-                d[k] = d[k].min(part.shape.sdf(p));
-            }
-        }
-        let dmin = d.iter().copied().fold(f64::INFINITY, f64::min);
-        for k in 0..NUM_JOINTS {
-            let side = if is_left(k) {
-                smoothstep((p[0] + 0.02) / 0.04)
-            } else if is_right(k) {
-                smoothstep((-p[0] + 0.02) / 0.04)
-            } else {
-                1.0
-            };
-            row[k] = if d[k].is_finite() {
-                (-((d[k] - dmin) / sigma).powi(2)).exp() * side
-            } else {
-                0.0
-            };
-        }
-        let top = top4_normalised(&row);
+        let top = top4_normalised(&joint_affinity(all, verts[i]));
         for &(k, w) in &top {
             dense_w[i * NUM_JOINTS + k] = w;
         }
-        if partner[i] != u32::MAX {
-            let q = partner[i] as usize;
+        if let Some(q) = mirror.of(i) {
             for &(k, w) in &top {
                 dense_w[q * NUM_JOINTS + MIRROR_JOINTS[k]] = w;
             }
         }
     }
-    let weights = SparseWeights::from_dense(&dense_w, nv);
+    SparseWeights::from_dense(&dense_w, nv)
+}
 
-    // joint regressor
+/// Each joint's unnormalised weight at `p`: a Gaussian of how much farther its nearest part
+/// is than the nearest of all, faded out across the midline for sided joints.
+fn joint_affinity(all: &[Part], p: [f64; 3]) -> [f64; NUM_JOINTS] {
+    let sigma = 0.02;
+    let mut row = [0.0f64; NUM_JOINTS];
+    let mut d = [f64::INFINITY; NUM_JOINTS];
+    for part in all {
+        if let Some(k) = part.joint {
+            d[k] = d[k].min(part.shape.sdf(p));
+        }
+    }
+    let dmin = d.iter().copied().fold(f64::INFINITY, f64::min);
+    for k in 0..NUM_JOINTS {
+        let side = if is_left(k) {
+            smoothstep((p[0] + 0.02) / 0.04)
+        } else if is_right(k) {
+            smoothstep((-p[0] + 0.02) / 0.04)
+        } else {
+            1.0
+        };
+        row[k] =
+            if d[k].is_finite() { (-((d[k] - dmin) / sigma).powi(2)).exp() * side } else { 0.0 };
+    }
+    row
+}
+
+/// The joint regressor (joints x vertices), row by row for the left and midline joints and
+/// mirrored to the right, so that the regressed skeleton is exactly symmetric.
+fn joint_regressor(
+    verts: &[[f64; 3]],
+    joints: &[[f64; 3]; NUM_JOINTS],
+    mirror: &Mirror,
+) -> Vec<f64> {
+    let nv = verts.len();
     let mut j_reg = vec![0.0f64; NUM_JOINTS * nv];
     for k in 0..NUM_JOINTS {
         let mk = MIRROR_JOINTS[k];
         if is_right(k) {
             continue;
         }
-        let row = regress_row(&verts, joints[k]);
+        let row = regress_row(verts, joints[k]);
         for &(i, w) in &row {
             // every vertex has a partner on the exactly symmetric grid; guard anyway
-            let q = if partner[i] == u32::MAX { i } else { partner[i] as usize };
+            let q = mirror.of(i).unwrap_or(i);
             if mk == k {
                 // midline joint: average with the mirror to make the row exactly symmetric
                 j_reg[k * nv + i] += 0.5 * w;
@@ -389,13 +455,43 @@ fn generate() -> BodyModel {
             }
         }
     }
+    j_reg
+}
 
-    // shape directions
+/// The shape directions (vertex x 3 x betas): overall size, girth, shoulder width and leg
+/// length, computed on the primary side and mirrored.
+fn shape_directions(
+    all: &[Part],
+    verts: &[[f64; 3]],
+    joints: &[[f64; 3]; NUM_JOINTS],
+    weights: &SparseWeights,
+    mirror: &Mirror,
+) -> Vec<f32> {
     let nb = BUILTIN_BETAS;
-    let mut sd = vec![0.0f32; nv * 3 * nb];
-    let pelvis = joints[0];
-    let hip_y = joints[1][1] + 0.02;
-    let girth_part: Vec<Option<Shape>> = (0..NUM_JOINTS)
+    let mut sd = vec![0.0f32; verts.len() * 3 * nb];
+    let girth_part = girth_parts(all);
+    for i in 0..verts.len() {
+        if mirror.is_copy(i) {
+            continue;
+        }
+        let dirs = vertex_shape_dirs(verts[i], joints, weights, i, &girth_part);
+        for (b, dv) in dirs.iter().enumerate() {
+            for c in 0..3 {
+                sd[(i * 3 + c) * nb + b] = dv[c] as f32;
+            }
+            if let Some(q) = mirror.of(i) {
+                sd[(q * 3) * nb + b] = -(dv[0] as f32);
+                sd[(q * 3 + 1) * nb + b] = dv[1] as f32;
+                sd[(q * 3 + 2) * nb + b] = dv[2] as f32;
+            }
+        }
+    }
+    sd
+}
+
+/// For each joint whose flesh grows with girth, the mesh part it moves (none for the rest).
+fn girth_parts(all: &[Part]) -> Vec<Option<Shape>> {
+    (0..NUM_JOINTS)
         .map(|k| {
             let grows =
                 matches!(k, 0 | 1 | 2 | 3 | 4 | 5 | 6 | 9 | 12 | 13 | 14 | 16 | 17 | 18 | 19);
@@ -404,55 +500,33 @@ fn generate() -> BodyModel {
             }
             all.iter().find(|p| p.mesh && p.joint == Some(k)).map(|p| p.shape)
         })
-        .collect();
-    for i in 0..nv {
-        if !primary[i] && partner[i] != u32::MAX {
-            continue;
-        }
-        let p = verts[i];
-        let mut dirs = [[0.0f64; 3]; 4];
-        dirs[0] = [0.04 * (p[0] - pelvis[0]), 0.04 * (p[1] - pelvis[1]), 0.04 * (p[2] - pelvis[2])];
-        for (k, w) in weights.of(i) {
-            if let Some(shape) = girth_part[k] {
-                let c = shape.axis_point(p);
-                for a in 0..3 {
-                    dirs[1][a] += w * 0.08 * (p[a] - c[a]);
-                }
-            }
-        }
-        dirs[2][0] = 0.02 * p[0].signum() * smoothstep((p[0].abs() - 0.05) / 0.12);
-        dirs[3][1] = -0.06 * (hip_y - p[1]).max(0.0);
-        for (b, dv) in dirs.iter().enumerate() {
-            for c in 0..3 {
-                sd[(i * 3 + c) * nb + b] = dv[c] as f32;
-            }
-            if partner[i] != u32::MAX {
-                let q = partner[i] as usize;
-                sd[(q * 3) * nb + b] = -(dv[0] as f32);
-                sd[(q * 3 + 1) * nb + b] = dv[1] as f32;
-                sd[(q * 3 + 2) * nb + b] = dv[2] as f32;
-            }
-        }
-    }
+        .collect()
+}
 
-    let mut parents = [None; NUM_JOINTS];
-    for (k, p) in parents.iter_mut().enumerate() {
-        *p = usize::try_from(SMPLX_PARENTS[k]).ok();
+/// The four shape offsets of vertex `i` at `p`: scale about the pelvis, girth away from
+/// the axes of its parts, shoulder width, and leg length below the hips.
+fn vertex_shape_dirs(
+    p: [f64; 3],
+    joints: &[[f64; 3]; NUM_JOINTS],
+    weights: &SparseWeights,
+    i: usize,
+    girth_part: &[Option<Shape>],
+) -> [[f64; 3]; 4] {
+    let pelvis = joints[0];
+    let hip_y = joints[1][1] + 0.02;
+    let mut dirs = [[0.0f64; 3]; 4];
+    dirs[0] = [0.04 * (p[0] - pelvis[0]), 0.04 * (p[1] - pelvis[1]), 0.04 * (p[2] - pelvis[2])];
+    for (k, w) in weights.of(i) {
+        if let Some(shape) = girth_part[k] {
+            let c = shape.axis_point(p);
+            for a in 0..3 {
+                dirs[1][a] += w * 0.08 * (p[a] - c[a]);
+            }
+        }
     }
-    let raw = RawModel {
-        v_template: verts,
-        faces: net.faces,
-        num_betas: nb,
-        shapedirs: sd,
-        num_expression: 0,
-        exprdirs: Vec::new(),
-        posedirs: None,
-        j_regressor: j_reg,
-        parents,
-        weights,
-        hands: None,
-    };
-    BodyModel::from_raw(raw, ModelSource::Builtin)
+    dirs[2][0] = 0.02 * p[0].signum() * smoothstep((p[0].abs() - 0.05) / 0.12);
+    dirs[3][1] = -0.06 * (hip_y - p[1]).max(0.0);
+    dirs
 }
 
 /// Keeps the four largest weights, normalised, dropping any below 1 % of the total.
