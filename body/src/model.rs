@@ -509,36 +509,9 @@ impl BodyModel {
 
 fn read_raw<R: std::io::Read + std::io::Seek>(npz: &mut NpzIn<R>) -> Result<RawModel> {
     let file = npz.file().to_string();
-    let vt = npz.require_f64("v_template", "(V, 3)")?;
-    check_shape(&file, "v_template", &vt.shape, &[None, Some(3)], "(V, 3)")?;
-    check_finite(&file, "v_template", vt.data.iter().copied())?;
-    let nv = vt.shape[0] as usize;
-    if nv == 0 {
-        return Err(BodyError::BadShape {
-            file,
-            key: "v_template".into(),
-            expected: "(V, 3) with V > 0".into(),
-            found: vt.shape,
-        });
-    }
-    let v_template: Vec<[f64; 3]> = vt.data.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let (v_template, nv) = read_template(npz, &file)?;
     let nvu = nv as u64;
-
-    let f = npz.require_i64("f", "(F, 3)")?;
-    check_shape(&file, "f", &f.shape, &[None, Some(3)], "(F, 3)")?;
-    if let Some(i) = f.data.iter().position(|&x| x < 0 || x >= nv as i64) {
-        return Err(BodyError::BadValue {
-            file,
-            key: "f".into(),
-            reason: format!(
-                "face {} refers to vertex {}, but there are {nv} vertices",
-                i / 3,
-                f.data[i]
-            ),
-        });
-    }
-    let faces: Vec<[u32; 3]> =
-        f.data.chunks_exact(3).map(|c| [c[0] as u32, c[1] as u32, c[2] as u32]).collect();
+    let faces = read_faces(npz, &file, nv)?;
 
     let sd = npz.require_f32("shapedirs", "(V, 3, B)")?;
     check_shape(
@@ -552,57 +525,13 @@ fn read_raw<R: std::io::Read + std::io::Seek>(npz: &mut NpzIn<R>) -> Result<RawM
     let (num_betas, num_expression) = shape_expression_split(nv, sd.shape[2] as usize);
     let (shapedirs, exprdirs) = split_columns(&sd.data, num_betas, num_expression);
 
-    let pd = npz.require_f32("posedirs", "(V, 3, 486)")?;
-    let pd_words = format!("({nv}, 3, 486)");
-    let posedirs = if pd.shape.len() == 3 {
-        check_shape(&file, "posedirs", &pd.shape, &[Some(nvu), Some(3), Some(486)], &pd_words)?;
-        pd.data
-    } else if pd.shape.len() == 2 && pd.shape == [486, nvu * 3] {
-        // already transposed (486, V*3): bring back to [v][c][k]
-        let mut t = vec![0.0f32; pd.data.len()];
-        for k in 0..486 {
-            for vc in 0..nv * 3 {
-                t[vc * 486 + k] = pd.data[k * nv * 3 + vc];
-            }
-        }
-        t
-    } else {
-        return Err(BodyError::BadShape {
-            file,
-            key: "posedirs".into(),
-            expected: pd_words,
-            found: pd.shape,
-        });
-    };
-    check_finite(&file, "posedirs", posedirs.iter().map(|&x| f64::from(x)))?;
+    let posedirs = read_posedirs(npz, &file, nv)?;
 
     let jr = npz.require_f64("J_regressor", "(55, V)")?;
     check_shape(&file, "J_regressor", &jr.shape, &[Some(55), Some(nvu)], &format!("(55, {nv})"))?;
     check_finite(&file, "J_regressor", jr.data.iter().copied())?;
 
-    let kt = npz.require_i64("kintree_table", "(2, 55)")?;
-    check_shape(&file, "kintree_table", &kt.shape, &[Some(2), Some(55)], "(2, 55)")?;
-    let mut parents = [None; NUM_JOINTS];
-    for (j, p) in parents.iter_mut().enumerate() {
-        let raw = kt.data[j];
-        if j == 0 {
-            if raw != -1 && raw != i64::from(u32::MAX) {
-                return Err(BodyError::BadValue {
-                    file,
-                    key: "kintree_table".into(),
-                    reason: format!("root parent is {raw}, expected -1 or 4294967295"),
-                });
-            }
-        } else if raw < 0 || raw as usize >= j {
-            return Err(BodyError::BadValue {
-                file,
-                key: "kintree_table".into(),
-                reason: format!("joint {j} has parent {raw}; parents must precede their children"),
-            });
-        } else {
-            *p = Some(raw as usize);
-        }
-    }
+    let parents = read_parents(npz, &file)?;
 
     let w = npz.require_f64("weights", "(V, 55)")?;
     check_shape(&file, "weights", &w.shape, &[Some(nvu), Some(55)], &format!("({nv}, 55)"))?;
@@ -623,6 +552,113 @@ fn read_raw<R: std::io::Read + std::io::Seek>(npz: &mut NpzIn<R>) -> Result<RawM
         weights,
         hands,
     })
+}
+
+/// Reads `v_template`: finite (V, 3) with at least one vertex; returns it and V.
+fn read_template<R: std::io::Read + std::io::Seek>(
+    npz: &mut NpzIn<R>,
+    file: &str,
+) -> Result<(Vec<[f64; 3]>, usize)> {
+    let vt = npz.require_f64("v_template", "(V, 3)")?;
+    check_shape(file, "v_template", &vt.shape, &[None, Some(3)], "(V, 3)")?;
+    check_finite(file, "v_template", vt.data.iter().copied())?;
+    let nv = vt.shape[0] as usize;
+    if nv == 0 {
+        return Err(BodyError::BadShape {
+            file: file.to_string(),
+            key: "v_template".into(),
+            expected: "(V, 3) with V > 0".into(),
+            found: vt.shape,
+        });
+    }
+    Ok((vt.data.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(), nv))
+}
+
+/// Reads the triangles `f`, each index within the `nv` vertices.
+fn read_faces<R: std::io::Read + std::io::Seek>(
+    npz: &mut NpzIn<R>,
+    file: &str,
+    nv: usize,
+) -> Result<Vec<[u32; 3]>> {
+    let f = npz.require_i64("f", "(F, 3)")?;
+    check_shape(file, "f", &f.shape, &[None, Some(3)], "(F, 3)")?;
+    if let Some(i) = f.data.iter().position(|&x| x < 0 || x >= nv as i64) {
+        return Err(BodyError::BadValue {
+            file: file.to_string(),
+            key: "f".into(),
+            reason: format!(
+                "face {} refers to vertex {}, but there are {nv} vertices",
+                i / 3,
+                f.data[i]
+            ),
+        });
+    }
+    Ok(f.data.chunks_exact(3).map(|c| [c[0] as u32, c[1] as u32, c[2] as u32]).collect())
+}
+
+/// Reads `posedirs` as [v][c][k], from (V, 3, 486) or the transposed (486, V*3) layout.
+fn read_posedirs<R: std::io::Read + std::io::Seek>(
+    npz: &mut NpzIn<R>,
+    file: &str,
+    nv: usize,
+) -> Result<Vec<f32>> {
+    let nvu = nv as u64;
+    let pd = npz.require_f32("posedirs", "(V, 3, 486)")?;
+    let pd_words = format!("({nv}, 3, 486)");
+    let posedirs = if pd.shape.len() == 3 {
+        check_shape(file, "posedirs", &pd.shape, &[Some(nvu), Some(3), Some(486)], &pd_words)?;
+        pd.data
+    } else if pd.shape.len() == 2 && pd.shape == [486, nvu * 3] {
+        // already transposed (486, V*3): bring back to [v][c][k]
+        let mut t = vec![0.0f32; pd.data.len()];
+        for k in 0..486 {
+            for vc in 0..nv * 3 {
+                t[vc * 486 + k] = pd.data[k * nv * 3 + vc];
+            }
+        }
+        t
+    } else {
+        return Err(BodyError::BadShape {
+            file: file.to_string(),
+            key: "posedirs".into(),
+            expected: pd_words,
+            found: pd.shape,
+        });
+    };
+    check_finite(file, "posedirs", posedirs.iter().map(|&x| f64::from(x)))?;
+    Ok(posedirs)
+}
+
+/// Reads the parents from `kintree_table`: the root's is -1 (or its u32 form) and every
+/// other joint's precedes it.
+fn read_parents<R: std::io::Read + std::io::Seek>(
+    npz: &mut NpzIn<R>,
+    file: &str,
+) -> Result<[Option<usize>; NUM_JOINTS]> {
+    let kt = npz.require_i64("kintree_table", "(2, 55)")?;
+    check_shape(file, "kintree_table", &kt.shape, &[Some(2), Some(55)], "(2, 55)")?;
+    let mut parents = [None; NUM_JOINTS];
+    for (j, p) in parents.iter_mut().enumerate() {
+        let raw = kt.data[j];
+        if j == 0 {
+            if raw != -1 && raw != i64::from(u32::MAX) {
+                return Err(BodyError::BadValue {
+                    file: file.to_string(),
+                    key: "kintree_table".into(),
+                    reason: format!("root parent is {raw}, expected -1 or 4294967295"),
+                });
+            }
+        } else if raw < 0 || raw as usize >= j {
+            return Err(BodyError::BadValue {
+                file: file.to_string(),
+                key: "kintree_table".into(),
+                reason: format!("joint {j} has parent {raw}; parents must precede their children"),
+            });
+        } else {
+            *p = Some(raw as usize);
+        }
+    }
+    Ok(parents)
 }
 
 /// Vertex count of the official SMPL-X topology.
