@@ -162,10 +162,147 @@ pub fn retarget_named(
     let rest = model
         .shaped_joints(betas)
         .map_err(|e| BvhError::Body { file: file.clone(), source: Box::new(e) })?;
-    let rv = |i: usize| Vector3::from(rest[i]);
-    let parents = model.parents();
+    let rig = Rig::new(motion, &rest, model.parents(), &fail)?;
 
-    // resolve names once
+    let mut poses = Vec::with_capacity(motion.frames.len());
+    let mut trans = Vec::with_capacity(motion.frames.len());
+    for (f, row) in motion.frames.iter().enumerate() {
+        if row.len() != motion.names.len() {
+            return Err(fail(format!(
+                "frame {f} has {} positions for {} joints",
+                row.len(),
+                motion.names.len()
+            )));
+        }
+        let (pose, t) = rig.frame_pose(row, f, &fail)?;
+        poses.push(pose);
+        trans.push(t);
+    }
+    Ok(MotionClip { name: clip_name(&motion.name), fps: motion.fps, poses, trans })
+}
+
+/// One retargeted bone: the SMPL-X joint it turns, the body's rest direction of the bone,
+/// and the source joints (indices into the motion's names) it runs between.
+type RigBone = (usize, Unit<Vector3<f64>>, usize, usize);
+
+/// What [`retarget_named`] resolves once for all frames: the bones, the source's hip and
+/// chest joints, the body's rest skeleton and the source-to-body scale.
+struct Rig<'a> {
+    /// The bones in SMPL-X joint order.
+    bones: Vec<RigBone>,
+    /// Source joints for the left hip, right hip and chest.
+    lhip: usize,
+    rhip: usize,
+    chest: usize,
+    /// The body's rest joints.
+    rest: &'a [[f64; 3]],
+    /// The body's parents.
+    parents: &'a [Option<usize>; NUM_JOINTS],
+    /// Body leg length over source leg length.
+    scale: f64,
+    /// The body's rest mid-hip point and hips/spine frame.
+    rest_mid: Vector3<f64>,
+    rest_frame: Matrix3<f64>,
+}
+
+impl<'a> Rig<'a> {
+    /// Resolves the bones and hips by name and the scale from leg lengths; fails naming a
+    /// missing joint, a zero-length bone or a degenerate rest frame.
+    fn new(
+        motion: &NamedMotion,
+        rest: &'a [[f64; 3]],
+        parents: &'a [Option<usize>; NUM_JOINTS],
+        fail: &dyn Fn(String) -> BvhError,
+    ) -> Result<Self, BvhError> {
+        let rv = |i: usize| Vector3::from(rest[i]);
+        let find = |n: &str| {
+            motion
+                .names
+                .iter()
+                .position(|m| m == n)
+                .ok_or_else(|| fail(format!("no joint named {n}")))
+        };
+        let bones = resolve_bones(motion, &rv, fail)?;
+        let (lhip, rhip, chest) = (find("LeftUpLeg")?, find("RightUpLeg")?, find("Spine1")?);
+
+        // leg-length scale from the source's legs and the body's rest joints
+        let body_leg = 0.5
+            * ((rv(4) - rv(1)).norm()
+                + (rv(7) - rv(4)).norm()
+                + (rv(5) - rv(2)).norm()
+                + (rv(8) - rv(5)).norm());
+        if !motion.leg_length.is_finite() || motion.leg_length <= 1e-9 {
+            return Err(fail(format!("the legs have no length ({})", motion.leg_length)));
+        }
+        let scale = body_leg / motion.leg_length;
+        let rest_mid = 0.5 * (rv(1) + rv(2));
+        let rest_frame = frame(rv(1) - rv(2), rv(9) - rest_mid)
+            .ok_or_else(|| fail("body rest hips/spine frame is degenerate".into()))?;
+        Ok(Rig { bones, lhip, rhip, chest, rest, parents, scale, rest_mid, rest_frame })
+    }
+
+    /// The pose and `trans` of frame `f` whose joint positions are `row`.
+    fn frame_pose(
+        &self,
+        row: &[[f64; 3]],
+        f: usize,
+        fail: &dyn Fn(String) -> BvhError,
+    ) -> Result<(Vec<f64>, [f64; 3]), BvhError> {
+        let rv = |i: usize| Vector3::from(self.rest[i]);
+        let pv = |i: usize| Vector3::from(row[i]);
+        let mid = 0.5 * (pv(self.lhip) + pv(self.rhip));
+        let root = frame(pv(self.lhip) - pv(self.rhip), pv(self.chest) - mid)
+            .map(|fb| fb * self.rest_frame.transpose())
+            .ok_or_else(|| fail(format!("frame {f}: hips/spine frame is degenerate")))?;
+        let local = self.local_rotations(row, root);
+        let mut pose = vec![0.0; POSE_LEN];
+        for j in 0..NUM_JOINTS {
+            let q =
+                UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(local[j]));
+            let v = q.scaled_axis();
+            pose[3 * j..3 * j + 3].copy_from_slice(&[v.x, v.y, v.z]);
+        }
+        let t = mid * self.scale - rv(0) - root * (self.rest_mid - rv(0));
+        Ok((pose, [t.x, t.y, t.z]))
+    }
+
+    /// Each joint's local rotation: the root's is `root`, a bone's joint swings its rest
+    /// direction onto the source bone's, and the rest stay unrotated.
+    fn local_rotations(&self, row: &[[f64; 3]], root: Matrix3<f64>) -> [Matrix3<f64>; NUM_JOINTS] {
+        let pv = |i: usize| Vector3::from(row[i]);
+        let bones = &self.bones;
+        let mut world = [Matrix3::identity(); NUM_JOINTS];
+        let mut local = [Matrix3::identity(); NUM_JOINTS];
+        local[0] = root;
+        world[0] = root;
+        let mut next = 0;
+        for j in 1..NUM_JOINTS {
+            // parents precede children in the SMPL-X tree, so world[parent] is final
+            let gp = self.parents[j].map_or(Matrix3::identity(), |pi| world[pi]);
+            let mut r = Matrix3::identity();
+            while next < bones.len() && bones[next].0 < j {
+                next += 1;
+            }
+            if let Some(&(_, d0, from, to)) = bones.get(next).filter(|b| b.0 == j) {
+                let t = pv(to) - pv(from);
+                if let Some(t) = Unit::try_new(gp.transpose() * t, 1e-12) {
+                    r = swing(&d0, &t);
+                }
+            }
+            local[j] = r;
+            world[j] = gp * r;
+        }
+        local
+    }
+}
+
+/// Finds each bone of [`CMU_BONES`] in the motion by name (an end site by its `_end` name)
+/// with the body's rest direction for it.
+fn resolve_bones(
+    motion: &NamedMotion,
+    rv: &dyn Fn(usize) -> Vector3<f64>,
+    fail: &dyn Fn(String) -> BvhError,
+) -> Result<Vec<RigBone>, BvhError> {
     let find = |n: &str| {
         motion.names.iter().position(|m| m == n).ok_or_else(|| fail(format!("no joint named {n}")))
     };
@@ -186,70 +323,7 @@ pub fn retarget_named(
         })?;
         bones.push((b.joint, d0, from, to));
     }
-    let (lhip, rhip, chest) = (find("LeftUpLeg")?, find("RightUpLeg")?, find("Spine1")?);
-
-    // leg-length scale from the source's legs and the body's rest joints
-    let body_leg = 0.5
-        * ((rv(4) - rv(1)).norm()
-            + (rv(7) - rv(4)).norm()
-            + (rv(5) - rv(2)).norm()
-            + (rv(8) - rv(5)).norm());
-    if !motion.leg_length.is_finite() || motion.leg_length <= 1e-9 {
-        return Err(fail(format!("the legs have no length ({})", motion.leg_length)));
-    }
-    let scale = body_leg / motion.leg_length;
-    let rest_mid = 0.5 * (rv(1) + rv(2));
-    let rest_frame = frame(rv(1) - rv(2), rv(9) - rest_mid)
-        .ok_or_else(|| fail("body rest hips/spine frame is degenerate".into()))?;
-
-    let mut poses = Vec::with_capacity(motion.frames.len());
-    let mut trans = Vec::with_capacity(motion.frames.len());
-    for (f, row) in motion.frames.iter().enumerate() {
-        if row.len() != motion.names.len() {
-            return Err(fail(format!(
-                "frame {f} has {} positions for {} joints",
-                row.len(),
-                motion.names.len()
-            )));
-        }
-        let pv = |i: usize| Vector3::from(row[i]);
-        let mid = 0.5 * (pv(lhip) + pv(rhip));
-        let root = frame(pv(lhip) - pv(rhip), pv(chest) - mid)
-            .map(|fb| fb * rest_frame.transpose())
-            .ok_or_else(|| fail(format!("frame {f}: hips/spine frame is degenerate")))?;
-        let mut world = [Matrix3::identity(); NUM_JOINTS];
-        let mut local = [Matrix3::identity(); NUM_JOINTS];
-        local[0] = root;
-        world[0] = root;
-        let mut next = 0;
-        for j in 1..NUM_JOINTS {
-            // parents precede children in the SMPL-X tree, so world[parent] is final
-            let gp = parents[j].map_or(Matrix3::identity(), |pi| world[pi]);
-            let mut r = Matrix3::identity();
-            while next < bones.len() && bones[next].0 < j {
-                next += 1;
-            }
-            if let Some(&(_, d0, from, to)) = bones.get(next).filter(|b| b.0 == j) {
-                let t = pv(to) - pv(from);
-                if let Some(t) = Unit::try_new(gp.transpose() * t, 1e-12) {
-                    r = swing(&d0, &t);
-                }
-            }
-            local[j] = r;
-            world[j] = gp * r;
-        }
-        let mut pose = vec![0.0; POSE_LEN];
-        for j in 0..NUM_JOINTS {
-            let q =
-                UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(local[j]));
-            let v = q.scaled_axis();
-            pose[3 * j..3 * j + 3].copy_from_slice(&[v.x, v.y, v.z]);
-        }
-        let t = mid * scale - rv(0) - root * (rest_mid - rv(0));
-        poses.push(pose);
-        trans.push([t.x, t.y, t.z]);
-    }
-    Ok(MotionClip { name: clip_name(&motion.name), fps: motion.fps, poses, trans })
+    Ok(bones)
 }
 
 /// Orthonormal frame (columns x, y, z) with x along `lateral` and y along `up` made orthogonal.
