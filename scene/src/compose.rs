@@ -333,8 +333,38 @@ pub fn compose(
     layout: &Layout,
     label: &str,
 ) -> Result<(ColouredMeshes, InteractionSpec), ComposeError> {
-    let lerr =
-        |field: String, what: String| ComposeError::Layout { file: label.to_string(), field, what };
+    let bounds = room_bounds(layout, label)?;
+    let mut meshes = room_shell(layout, label)?;
+
+    let mut placed: Vec<Placed> = Vec::with_capacity(layout.items.len());
+    for (k, item) in layout.items.iter().enumerate() {
+        let p = place_item(catalog, layout, label, k, &placed, &mut meshes)?;
+        placed.push(p);
+        check_inside(&placed[placed.len() - 1], item, k, &bounds, label)?;
+    }
+
+    let mut objects = Vec::with_capacity(placed.len());
+    for (k, (p, item)) in placed.iter().zip(&layout.items).enumerate() {
+        objects.push(scene_object(p, item, k, &placed, &bounds, label)?);
+    }
+    let spec = InteractionSpec {
+        version: SPEC_VERSION,
+        scene: layout.scene.clone(),
+        bounds,
+        floor_y: 0.0,
+        objects,
+    };
+    Ok((meshes, spec))
+}
+
+/// A [`ComposeError::Layout`] for `field` of the layout named `label`.
+fn layout_error(label: &str, field: String, what: String) -> ComposeError {
+    ComposeError::Layout { file: label.to_string(), field, what }
+}
+
+/// Checks the room's size and wall thickness; returns the interior box (floor at y = 0).
+fn room_bounds(layout: &Layout, label: &str) -> Result<Aabb, ComposeError> {
+    let lerr = |field: String, what: String| layout_error(label, field, what);
     let [sx, sy, sz] = layout.room.size;
     if !(sx > 0.5 && sy > 0.5 && sz > 0.5 && sx.is_finite() && sy.is_finite() && sz.is_finite()) {
         return Err(lerr(
@@ -346,145 +376,191 @@ pub fn compose(
     if !(t > 0.0 && t.is_finite()) {
         return Err(lerr("room.wall_thickness".into(), format!("{t}, expected > 0")));
     }
-    let bounds = Aabb { min: [-sx / 2.0, 0.0, -sz / 2.0], max: [sx / 2.0, sy, sz / 2.0] };
-    let mut meshes = room_shell(layout, label)?;
+    Ok(Aabb { min: [-sx / 2.0, 0.0, -sz / 2.0], max: [sx / 2.0, sy, sz / 2.0] })
+}
 
-    let mut placed: Vec<Placed> = Vec::with_capacity(layout.items.len());
-    for (k, item) in layout.items.iter().enumerate() {
-        let field = |f: &str| format!("items[{k}].{f}");
-        if placed.iter().any(|p| p.id == item.id) || item.id.is_empty() {
-            return Err(lerr(field("id"), format!("'{}' is empty or not unique", item.id)));
+/// An item's model parts (mesh, colour, material name) in its model frame.
+type ItemParts = Vec<(TriMesh, [f32; 4], String)>;
+
+/// Places item `k` after the `placed` ones: checks its fields, loads its model, and appends
+/// its meshes, moved into the room, to `meshes`.
+fn place_item(
+    catalog: &Catalog,
+    layout: &Layout,
+    label: &str,
+    k: usize,
+    placed: &[Placed],
+    meshes: &mut ColouredMeshes,
+) -> Result<Placed, ComposeError> {
+    let item = &layout.items[k];
+    let lerr = |field: String, what: String| layout_error(label, field, what);
+    let field = |f: &str| format!("items[{k}].{f}");
+    if placed.iter().any(|p| p.id == item.id) || item.id.is_empty() {
+        return Err(lerr(field("id"), format!("'{}' is empty or not unique", item.id)));
+    }
+    if !item.heading_deg.is_finite() || item.position.iter().any(|c| !c.is_finite()) {
+        return Err(lerr(field("position"), "expected finite position and heading".into()));
+    }
+    let (parts, size, drop_on_top) = item_parts(catalog, item, k, label)?;
+    let (on, base_y) = match &item.on {
+        Some(other) => {
+            let i = placed
+                .iter()
+                .position(|p| &p.id == other)
+                .ok_or_else(|| lerr(field("on"), format!("'{other}' is not an earlier item id")))?;
+            (Some(i), placed[i].aabb.max[1])
         }
-        if !item.heading_deg.is_finite() || item.position.iter().any(|c| !c.is_finite()) {
-            return Err(lerr(field("position"), "expected finite position and heading".into()));
-        }
-        let (parts, size, drop_on_top) = match (&item.procedural_box, item.catalog.is_empty()) {
-            (Some(b), true) => {
-                let [w, h, d] = b.size;
-                if !b.size.iter().all(|c| c.is_finite() && *c > 0.0) {
-                    return Err(lerr(
-                        field("box.size"),
-                        format!("{:?}, expected three sizes > 0", b.size),
-                    ));
-                }
-                let mesh = TriMesh::cuboid("box", [-w / 2.0, 0.0, -d / 2.0], [w / 2.0, h, d / 2.0]);
-                (vec![(mesh, b.rgba, String::from("box"))], b.size, None)
-            }
-            (None, false) => {
-                let entry = catalog.find(&item.catalog)?;
-                let model = catalog.load_model(entry)?;
-                let parts = model.parts.into_iter().map(|p| (p.mesh, p.rgba, p.material)).collect();
-                (parts, entry.size_m(), entry.drop_on_top_elevation_cm)
-            }
-            _ => {
+        None => (None, item.elevation.unwrap_or(0.0)),
+    };
+    if let Some(w) = &item.with
+        && !layout.items.iter().any(|o| &o.id == w)
+    {
+        return Err(lerr(field("with"), format!("'{w}' is no item id")));
+    }
+    let seat_height =
+        item.seat_height.or_else(|| drop_on_top.filter(|&e| e > 0.0).map(|e| e / 100.0));
+    let h = item.heading_deg.to_radians();
+    let m = Matrix4::new_translation(&Vector3::new(item.position[0], base_y, item.position[1]))
+        * Matrix4::from_axis_angle(&Vector3::y_axis(), h);
+    let (aabb, mesh_names) = push_item_meshes(item, parts, &m, meshes);
+    Ok(Placed {
+        id: item.id.clone(),
+        category: item.category.clone(),
+        mobility: item.mobility,
+        heading_deg: item.heading_deg,
+        origin: [item.position[0], base_y, item.position[1]],
+        size,
+        seat_height,
+        aabb,
+        mesh_names,
+        on,
+    })
+}
+
+/// Item `k`'s parts, size and catalogue drop-on-top elevation (cm), from its procedural
+/// box or its catalogue model (exactly one of the two).
+fn item_parts(
+    catalog: &Catalog,
+    item: &ItemLayout,
+    k: usize,
+    label: &str,
+) -> Result<(ItemParts, [f32; 3], Option<f32>), ComposeError> {
+    let lerr = |field: String, what: String| layout_error(label, field, what);
+    let field = |f: &str| format!("items[{k}].{f}");
+    match (&item.procedural_box, item.catalog.is_empty()) {
+        (Some(b), true) => {
+            let [w, h, d] = b.size;
+            if !b.size.iter().all(|c| c.is_finite() && *c > 0.0) {
                 return Err(lerr(
-                    field("catalog"),
-                    "expected exactly one of a catalogue id and a procedural box".into(),
+                    field("box.size"),
+                    format!("{:?}, expected three sizes > 0", b.size),
                 ));
             }
-        };
-        let (on, base_y) = match &item.on {
-            Some(other) => {
-                let i = placed.iter().position(|p| &p.id == other).ok_or_else(|| {
-                    lerr(field("on"), format!("'{other}' is not an earlier item id"))
-                })?;
-                (Some(i), placed[i].aabb.max[1])
-            }
-            None => (None, item.elevation.unwrap_or(0.0)),
-        };
-        if let Some(w) = &item.with
-            && !layout.items.iter().any(|o| &o.id == w)
-        {
-            return Err(lerr(field("with"), format!("'{w}' is no item id")));
+            let mesh = TriMesh::cuboid("box", [-w / 2.0, 0.0, -d / 2.0], [w / 2.0, h, d / 2.0]);
+            Ok((vec![(mesh, b.rgba, String::from("box"))], b.size, None))
         }
-        let seat_height =
-            item.seat_height.or_else(|| drop_on_top.filter(|&e| e > 0.0).map(|e| e / 100.0));
-        let h = item.heading_deg.to_radians();
-        let m = Matrix4::new_translation(&Vector3::new(item.position[0], base_y, item.position[1]))
-            * Matrix4::from_axis_angle(&Vector3::y_axis(), h);
-        let mut aabb = Aabb::EMPTY;
-        let mut mesh_names = Vec::new();
-        let single = parts.len() == 1;
-        for (pi, (part_mesh, rgba, material)) in parts.into_iter().enumerate() {
-            let name = if single {
-                item.id.clone()
-            } else {
-                format!("{}/{pi}_{}", item.id, sanitize(&material))
-            };
-            let mut mesh = part_mesh.transformed(&m);
-            mesh.name = name.clone();
-            aabb = aabb.union(&mesh.aabb());
-            mesh_names.push(name);
-            meshes.push((mesh, rgba));
+        (None, false) => {
+            let entry = catalog.find(&item.catalog)?;
+            let model = catalog.load_model(entry)?;
+            let parts = model.parts.into_iter().map(|p| (p.mesh, p.rgba, p.material)).collect();
+            Ok((parts, entry.size_m(), entry.drop_on_top_elevation_cm))
         }
-        placed.push(Placed {
-            id: item.id.clone(),
-            category: item.category.clone(),
-            mobility: item.mobility,
-            heading_deg: item.heading_deg,
-            origin: [item.position[0], base_y, item.position[1]],
-            size,
-            seat_height,
-            aabb,
-            mesh_names,
-            on,
-        });
-        let b = &placed[placed.len() - 1].aabb;
-        let inside_xz = b.min[0] >= bounds.min[0] - 1e-4
-            && b.max[0] <= bounds.max[0] + 1e-4
-            && b.min[2] >= bounds.min[2] - 1e-4
-            && b.max[2] <= bounds.max[2] + 1e-4
-            && b.max[1] <= bounds.max[1];
-        if !inside_xz {
-            return Err(lerr(
-                field("position"),
-                format!("'{}' box {:?}..{:?} leaves the room interior", item.id, b.min, b.max),
-            ));
-        }
+        _ => Err(lerr(
+            field("catalog"),
+            "expected exactly one of a catalogue id and a procedural box".into(),
+        )),
     }
+}
 
-    let mut objects = Vec::with_capacity(placed.len());
-    for (k, (p, item)) in placed.iter().zip(&layout.items).enumerate() {
-        let mut interactions = Vec::new();
-        for (ai, &aff) in item.interactions.iter().enumerate() {
-            let anchors = anchors_for(p, item, aff, &placed, k, &bounds);
-            if anchors.iter().all(|a| a.kind == AnchorKind::Stand) && !anchors.is_empty() {
-                // Only approach points survived; fine for `watch`, which needs nothing else.
-                if aff != Affordance::Watch {
-                    return Err(lerr(
-                        format!("items[{k}].interactions[{ai}]"),
-                        format!("'{}': no usable anchor for {aff:?}", p.id),
-                    ));
-                }
-            }
-            if anchors.is_empty() {
+/// Moves the item's parts by `m`, names them (the item id, or `id/<i>_<material>` for
+/// several parts) and appends them to `meshes`; returns their box and names.
+fn push_item_meshes(
+    item: &ItemLayout,
+    parts: ItemParts,
+    m: &Matrix4<f32>,
+    meshes: &mut ColouredMeshes,
+) -> (Aabb, Vec<String>) {
+    let mut aabb = Aabb::EMPTY;
+    let mut mesh_names = Vec::new();
+    let single = parts.len() == 1;
+    for (pi, (part_mesh, rgba, material)) in parts.into_iter().enumerate() {
+        let name = if single {
+            item.id.clone()
+        } else {
+            format!("{}/{pi}_{}", item.id, sanitize(&material))
+        };
+        let mut mesh = part_mesh.transformed(m);
+        mesh.name = name.clone();
+        aabb = aabb.union(&mesh.aabb());
+        mesh_names.push(name);
+        meshes.push((mesh, rgba));
+    }
+    (aabb, mesh_names)
+}
+
+/// Fails unless the placed item's box lies inside the room (walls and ceiling).
+fn check_inside(
+    p: &Placed,
+    item: &ItemLayout,
+    k: usize,
+    bounds: &Aabb,
+    label: &str,
+) -> Result<(), ComposeError> {
+    let b = &p.aabb;
+    let inside_xz = b.min[0] >= bounds.min[0] - 1e-4
+        && b.max[0] <= bounds.max[0] + 1e-4
+        && b.min[2] >= bounds.min[2] - 1e-4
+        && b.max[2] <= bounds.max[2] + 1e-4
+        && b.max[1] <= bounds.max[1];
+    if !inside_xz {
+        return Err(layout_error(
+            label,
+            format!("items[{k}].position"),
+            format!("'{}' box {:?}..{:?} leaves the room interior", item.id, b.min, b.max),
+        ));
+    }
+    Ok(())
+}
+
+/// The spec object of placed item `k`, with the anchors of each of its interactions; fails
+/// where walls or furniture leave an interaction no usable anchor.
+fn scene_object(
+    p: &Placed,
+    item: &ItemLayout,
+    k: usize,
+    placed: &[Placed],
+    bounds: &Aabb,
+    label: &str,
+) -> Result<SceneObject, ComposeError> {
+    let lerr = |field: String, what: String| layout_error(label, field, what);
+    let mut interactions = Vec::new();
+    for (ai, &aff) in item.interactions.iter().enumerate() {
+        let anchors = anchors_for(p, item, aff, placed, k, bounds);
+        if anchors.iter().all(|a| a.kind == AnchorKind::Stand) && !anchors.is_empty() {
+            // Only approach points survived; fine for `watch`, which needs nothing else.
+            if aff != Affordance::Watch {
                 return Err(lerr(
                     format!("items[{k}].interactions[{ai}]"),
-                    format!(
-                        "'{}': every anchor for {aff:?} is blocked by walls or furniture",
-                        p.id
-                    ),
+                    format!("'{}': no usable anchor for {aff:?}", p.id),
                 ));
             }
-            interactions.push(Interaction { affordance: aff, anchors });
         }
-        objects.push(SceneObject {
-            id: p.id.clone(),
-            category: p.category.clone(),
-            meshes: p.mesh_names.clone(),
-            mobility: p.mobility,
-            aabb: p.aabb,
-            interactions,
-        });
+        if anchors.is_empty() {
+            return Err(lerr(
+                format!("items[{k}].interactions[{ai}]"),
+                format!("'{}': every anchor for {aff:?} is blocked by walls or furniture", p.id),
+            ));
+        }
+        interactions.push(Interaction { affordance: aff, anchors });
     }
-    let spec = InteractionSpec {
-        version: SPEC_VERSION,
-        scene: layout.scene.clone(),
-        bounds,
-        floor_y: 0.0,
-        objects,
-    };
-    Ok((meshes, spec))
+    Ok(SceneObject {
+        id: p.id.clone(),
+        category: p.category.clone(),
+        meshes: p.mesh_names.clone(),
+        mobility: p.mobility,
+        aabb: p.aabb,
+        interactions,
+    })
 }
 
 /// Mesh-name-safe form of a material name.
@@ -569,6 +645,8 @@ fn stand_is_free(p: [f32; 3], placed: &[Placed], bounds: &Aabb) -> bool {
         )
 }
 
+/// The anchors for affordance `aff` of placed item `p` (index `self_index`), leaving out
+/// stand anchors that walls or other objects block.
 fn anchors_for(
     p: &Placed,
     item: &ItemLayout,
@@ -577,109 +655,131 @@ fn anchors_for(
     self_index: usize,
     bounds: &Aabb,
 ) -> Vec<Anchor> {
-    let [w, _, d] = p.size;
-    let top = p.aabb.max[1] - p.origin[1];
+    let d = p.size[2];
     let free = |a: &Anchor| stand_is_free(a.position, placed, bounds);
     let hand_at_centre =
         || Anchor { kind: AnchorKind::Hand, position: p.aabb.center(), heading_deg: None };
-    let mut out = Vec::new();
     match aff {
-        Affordance::Sit if p.category == "bed" => {
-            let seat = p.seat_height.unwrap_or(0.5 * top) + PELVIS_ABOVE_SEAT;
-            for (side, facing) in [(1.0f32, 90.0f32), (-1.0, 270.0)] {
-                let stand = p.stand(side * (w / 2.0 + STAND_GAP), d * 0.15, facing + 180.0);
-                if free(&stand) {
-                    out.push(Anchor {
-                        kind: AnchorKind::Pelvis,
-                        position: p.world([side * (w / 2.0 - 0.25), seat, d * 0.15]),
-                        heading_deg: Some(p.heading(facing)),
-                    });
-                    out.push(stand);
-                }
-            }
-        }
-        Affordance::Sit => {
-            let seat = p.seat_height.unwrap_or(0.45) + PELVIS_ABOVE_SEAT;
-            let n = item.seats.unwrap_or(((w / 0.55).floor() as u32).max(1)).max(1);
-            let back = 0.25f32.min(0.45 * d);
-            for i in 0..n {
-                let x = -w / 2.0 + w * (i as f32 + 0.5) / n as f32;
-                // Approach from the front; a chair at a table is approached from its sides.
-                let candidates = [
-                    p.stand(x, d / 2.0 + STAND_GAP, 180.0),
-                    p.stand(w / 2.0 + STAND_GAP, 0.0, 270.0),
-                    p.stand(-w / 2.0 - STAND_GAP, 0.0, 90.0),
-                ];
-                let stand = if n == 1 {
-                    candidates.iter().find(|a| free(a)).copied()
-                } else {
-                    Some(candidates[0]).filter(|a| free(a))
-                };
-                if let Some(stand) = stand {
-                    out.push(Anchor {
-                        kind: AnchorKind::Pelvis,
-                        position: p.world([x, seat, d / 2.0 - back]),
-                        heading_deg: Some(p.heading(0.0)),
-                    });
-                    out.push(stand);
-                }
-            }
-        }
-        Affordance::Lie => {
-            let y = p.seat_height.unwrap_or(0.5 * top) + PELVIS_ABOVE_SEAT;
-            let z = (-d / 2.0 + 1.0).min(d / 2.0 - 0.3);
-            out.push(Anchor {
-                kind: AnchorKind::Pelvis,
-                position: p.world([0.0, y, z]),
-                heading_deg: Some(p.heading(180.0)),
-            });
-            for (side, facing) in [(1.0f32, 270.0f32), (-1.0, 90.0)] {
-                let stand = p.stand(side * (w / 2.0 + STAND_GAP), z, facing);
-                if free(&stand) {
-                    out.push(stand);
-                }
-            }
-        }
-        Affordance::PutDown => {
-            let y = p.aabb.max[1] + 0.02;
-            let c = p.aabb.center();
-            out.push(Anchor {
-                kind: AnchorKind::Hand,
-                position: [c[0], y, c[2]],
-                heading_deg: None,
-            });
-            if w > 0.6 && d > 0.6 {
-                for (qx, qz) in [(1.0f32, 1.0f32), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0)] {
-                    let mut q = p.world([qx * w / 4.0, 0.0, qz * d / 4.0]);
-                    q[1] = y;
-                    out.push(Anchor { kind: AnchorKind::Hand, position: q, heading_deg: None });
-                }
-            }
-            out.extend(p.stands_around().into_iter().filter(|a| free(a)));
-        }
+        Affordance::Sit if p.category == "bed" => bed_sit_anchors(p, &free),
+        Affordance::Sit => seat_anchors(p, item, &free),
+        Affordance::Lie => lie_anchors(p, &free),
+        Affordance::PutDown => put_down_anchors(p, &free),
         Affordance::Watch => {
             let dist = item.watch_distance.unwrap_or(1.5);
             let stand = p.stand(0.0, d / 2.0 + dist, 180.0);
-            if free(&stand) {
-                out.push(stand);
-            }
+            if free(&stand) { vec![stand] } else { Vec::new() }
         }
         _ if p.mobility == Mobility::HandHeld => {
-            out.push(hand_at_centre());
+            let mut out = vec![hand_at_centre()];
             if aff == Affordance::PickUp {
                 out.extend(hand_held_stands(p, placed, self_index, bounds));
             }
+            out
         }
         _ => {
             let c = p.aabb.center();
-            out.push(Anchor {
+            let mut out = vec![Anchor {
                 kind: AnchorKind::Hand,
                 position: [c[0], p.aabb.max[1], c[2]],
                 heading_deg: None,
-            });
+            }];
             out.extend(p.stands_around().into_iter().filter(|a| free(a)));
+            out
         }
     }
+}
+
+/// Sitting on a bed: a pelvis anchor near each long edge with its stand beside the bed,
+/// for each side whose stand is free.
+fn bed_sit_anchors(p: &Placed, free: &dyn Fn(&Anchor) -> bool) -> Vec<Anchor> {
+    let [w, _, d] = p.size;
+    let top = p.aabb.max[1] - p.origin[1];
+    let mut out = Vec::new();
+    let seat = p.seat_height.unwrap_or(0.5 * top) + PELVIS_ABOVE_SEAT;
+    for (side, facing) in [(1.0f32, 90.0f32), (-1.0, 270.0)] {
+        let stand = p.stand(side * (w / 2.0 + STAND_GAP), d * 0.15, facing + 180.0);
+        if free(&stand) {
+            out.push(Anchor {
+                kind: AnchorKind::Pelvis,
+                position: p.world([side * (w / 2.0 - 0.25), seat, d * 0.15]),
+                heading_deg: Some(p.heading(facing)),
+            });
+            out.push(stand);
+        }
+    }
+    out
+}
+
+/// Sitting on a chair or sofa: one pelvis anchor per seat along the width, each with the
+/// first free approach (front, or a single seat's sides); seats with none are left out.
+fn seat_anchors(p: &Placed, item: &ItemLayout, free: &dyn Fn(&Anchor) -> bool) -> Vec<Anchor> {
+    let [w, _, d] = p.size;
+    let mut out = Vec::new();
+    let seat = p.seat_height.unwrap_or(0.45) + PELVIS_ABOVE_SEAT;
+    let n = item.seats.unwrap_or(((w / 0.55).floor() as u32).max(1)).max(1);
+    let back = 0.25f32.min(0.45 * d);
+    for i in 0..n {
+        let x = -w / 2.0 + w * (i as f32 + 0.5) / n as f32;
+        // Approach from the front; a chair at a table is approached from its sides.
+        let candidates = [
+            p.stand(x, d / 2.0 + STAND_GAP, 180.0),
+            p.stand(w / 2.0 + STAND_GAP, 0.0, 270.0),
+            p.stand(-w / 2.0 - STAND_GAP, 0.0, 90.0),
+        ];
+        let stand = if n == 1 {
+            candidates.iter().find(|a| free(a)).copied()
+        } else {
+            Some(candidates[0]).filter(|a| free(a))
+        };
+        if let Some(stand) = stand {
+            out.push(Anchor {
+                kind: AnchorKind::Pelvis,
+                position: p.world([x, seat, d / 2.0 - back]),
+                heading_deg: Some(p.heading(0.0)),
+            });
+            out.push(stand);
+        }
+    }
+    out
+}
+
+/// Lying down: a pelvis anchor along the bed's axis and the free stands at either side.
+fn lie_anchors(p: &Placed, free: &dyn Fn(&Anchor) -> bool) -> Vec<Anchor> {
+    let [w, _, d] = p.size;
+    let top = p.aabb.max[1] - p.origin[1];
+    let mut out = Vec::new();
+    let y = p.seat_height.unwrap_or(0.5 * top) + PELVIS_ABOVE_SEAT;
+    let z = (-d / 2.0 + 1.0).min(d / 2.0 - 0.3);
+    out.push(Anchor {
+        kind: AnchorKind::Pelvis,
+        position: p.world([0.0, y, z]),
+        heading_deg: Some(p.heading(180.0)),
+    });
+    for (side, facing) in [(1.0f32, 270.0f32), (-1.0, 90.0)] {
+        let stand = p.stand(side * (w / 2.0 + STAND_GAP), z, facing);
+        if free(&stand) {
+            out.push(stand);
+        }
+    }
+    out
+}
+
+/// Putting down: a hand anchor just above the top's centre (and its quarter points on a
+/// large top), with the free stands around the object.
+fn put_down_anchors(p: &Placed, free: &dyn Fn(&Anchor) -> bool) -> Vec<Anchor> {
+    let [w, _, d] = p.size;
+    let mut out = Vec::new();
+    let y = p.aabb.max[1] + 0.02;
+    let c = p.aabb.center();
+    out.push(Anchor { kind: AnchorKind::Hand, position: [c[0], y, c[2]], heading_deg: None });
+    if w > 0.6 && d > 0.6 {
+        for (qx, qz) in [(1.0f32, 1.0f32), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0)] {
+            let mut q = p.world([qx * w / 4.0, 0.0, qz * d / 4.0]);
+            q[1] = y;
+            out.push(Anchor { kind: AnchorKind::Hand, position: q, heading_deg: None });
+        }
+    }
+    out.extend(p.stands_around().into_iter().filter(|a| free(a)));
     out
 }
 
