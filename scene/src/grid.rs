@@ -296,11 +296,28 @@ impl OccupancyGrid {
     /// Voxelises one mesh into the grid (surface cells, then interior by parity votes with a
     /// winding-number fallback).
     fn add_mesh(&mut self, m: &TriMesh, stats: &mut BuildStats) {
+        let ab = m.aabb();
+        let Some(win) = self.mesh_window(m, &ab) else {
+            return;
+        };
+        // 1. Surface cells.
+        self.mark_surface(m, &win, stats);
+        if crate::query::is_room_shell(&ab, &self.bounds, self.cell) {
+            stats.shells += 1;
+            return;
+        }
+        // 2. Parity votes along x, y and z.
+        let votes = parity_votes(m, &win);
+        // 3. Decide each remaining cell.
+        self.decide_interior(m, &win, &votes, stats);
+    }
+
+    /// The mesh's vertices in f64 and its cell range (its box, one cell of margin, clamped
+    /// to the grid); `None` where the range is empty.
+    fn mesh_window(&self, m: &TriMesh, ab: &Aabb) -> Option<MeshWindow> {
         let h = self.cell as f64;
         let o = self.origin.map(|v| v as f64);
         let verts: Vec<[f64; 3]> = m.vertices.iter().map(|v| v.map(|c| c as f64)).collect();
-        let ab = m.aabb();
-        // Cell range of the mesh box, one cell of margin, clamped to the grid.
         let mut lo = [0usize; 3];
         let mut hi = [0usize; 3];
         for i in 0..3 {
@@ -309,33 +326,22 @@ impl OccupancyGrid {
             lo[i] = a.clamp(0.0, self.dims[i] as f64) as usize;
             hi[i] = b.clamp(0.0, self.dims[i] as f64) as usize;
             if lo[i] >= hi[i] {
-                return;
+                return None;
             }
         }
         let s = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
+        Some(MeshWindow { verts, o, h, lo, hi, s })
+    }
 
-        // 1. Surface cells.
+    /// Sets every cell of the window that a triangle of `m` overlaps.
+    fn mark_surface(&mut self, m: &TriMesh, win: &MeshWindow, stats: &mut BuildStats) {
+        let (o, h) = (win.o, win.h);
         let half = 0.5 * h - 0.01 * h;
         for t in &m.triangles {
-            let tri = [verts[t[0] as usize], verts[t[1] as usize], verts[t[2] as usize]];
-            let mut clo = [0usize; 3];
-            let mut chi = [0usize; 3];
-            let mut empty = false;
-            for i in 0..3 {
-                let mn = tri[0][i].min(tri[1][i]).min(tri[2][i]);
-                let mx = tri[0][i].max(tri[1][i]).max(tri[2][i]);
-                let a = ((mn - o[i]) / h).floor().max(lo[i] as f64);
-                let b = ((mx - o[i]) / h).floor().min(hi[i] as f64 - 1.0);
-                if a > b {
-                    empty = true;
-                    break;
-                }
-                clo[i] = a as usize;
-                chi[i] = b as usize;
-            }
-            if empty {
+            let tri = win.triangle(t);
+            let Some((clo, chi)) = win.triangle_cells(&tri) else {
                 continue;
-            }
+            };
             for iy in clo[1]..=chi[1] {
                 for iz in clo[2]..=chi[2] {
                     for ix in clo[0]..=chi[0] {
@@ -352,69 +358,18 @@ impl OccupancyGrid {
                 }
             }
         }
+    }
 
-        if crate::query::is_room_shell(&ab, &self.bounds, self.cell) {
-            stats.shells += 1;
-            return;
-        }
-
-        // 2. Parity votes along x, y and z. Per cell: bit 2a = axis a voted, bit 2a+1 = inside.
-        let n_sub = s[0] * s[1] * s[2];
-        let sub_index = |c: [usize; 3]| (c[1] * s[2] + c[2]) * s[0] + c[0];
-        let mut votes = vec![0u8; n_sub];
-        let mut crossings: Vec<(u32, f64)> = Vec::new();
-        for axis in 0..3 {
-            let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
-            crossings.clear();
-            for t in &m.triangles {
-                let tri = [verts[t[0] as usize], verts[t[1] as usize], verts[t[2] as usize]];
-                ray_crossings(&tri, axis, u, v, o, h, lo, s, &mut crossings);
-            }
-            crossings.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
-            // Rays without crossings vote "outside" for all their cells.
-            let mut has_crossing = vec![false; s[u] * s[v]];
-            let mut k = 0;
-            while k < crossings.len() {
-                let ray = crossings[k].0;
-                let mut e = k;
-                while e < crossings.len() && crossings[e].0 == ray {
-                    e += 1;
-                }
-                has_crossing[ray as usize] = true;
-                let (iu, iv) = (ray as usize % s[u], ray as usize / s[u]);
-                if (e - k) % 2 == 0 {
-                    let ts = &crossings[k..e];
-                    for ia in 0..s[axis] {
-                        let ca = o[axis] + ((lo[axis] + ia) as f64 + 0.5) * h;
-                        // Inside when an odd number of crossings lie before the centre.
-                        let before = ts.partition_point(|c| c.1 < ca);
-                        let mut c = [0usize; 3];
-                        c[axis] = ia;
-                        c[u] = iu;
-                        c[v] = iv;
-                        let idx = sub_index(c);
-                        votes[idx] |= 1 << (2 * axis);
-                        if before % 2 == 1 {
-                            votes[idx] |= 1 << (2 * axis + 1);
-                        }
-                    }
-                }
-                k = e;
-            }
-            for (ray, _) in has_crossing.iter().enumerate().filter(|(_, h)| !**h) {
-                let (iu, iv) = (ray % s[u], ray / s[u]);
-                for ia in 0..s[axis] {
-                    let mut c = [0usize; 3];
-                    c[axis] = ia;
-                    c[u] = iu;
-                    c[v] = iv;
-                    votes[sub_index(c)] |= 1 << (2 * axis);
-                }
-            }
-        }
-
-        // 3. Decide each cell (cells already occupied, by the surface pass or an earlier mesh,
-        // need no decision). The fast winding evaluator is built on first need.
+    /// Decides each window cell not yet occupied (by the surface pass or an earlier mesh):
+    /// by agreeing parity votes, else by the winding number (its evaluator built on first need).
+    fn decide_interior(
+        &mut self,
+        m: &TriMesh,
+        win: &MeshWindow,
+        votes: &[u8],
+        stats: &mut BuildStats,
+    ) {
+        let (o, h, lo, s) = (win.o, win.h, win.lo, win.s);
         let mut winding: Option<FastWinding> = None;
         for iy in 0..s[1] {
             for iz in 0..s[2] {
@@ -422,7 +377,7 @@ impl OccupancyGrid {
                     if self.is_set([lo[0] + ix, lo[1] + iy, lo[2] + iz]) {
                         continue;
                     }
-                    let vote = votes[sub_index([ix, iy, iz])];
+                    let vote = votes[win.sub_index([ix, iy, iz])];
                     let voted = (0..3).filter(|a| vote & (1 << (2 * a)) != 0).count();
                     let inside = (0..3).filter(|a| vote & (1 << (2 * a + 1)) != 0).count();
                     let is_in = if voted >= 2 && (inside == 0 || inside == voted) {
@@ -435,7 +390,9 @@ impl OccupancyGrid {
                         ];
                         stats.winding_evaluations += 1;
                         winding
-                            .get_or_insert_with(|| FastWinding::new(verts.clone(), &m.triangles))
+                            .get_or_insert_with(|| {
+                                FastWinding::new(win.verts.clone(), &m.triangles)
+                            })
                             .eval(c)
                             .abs()
                             >= crate::query::WINDING_INSIDE
@@ -564,6 +521,114 @@ impl OccupancyGrid {
 fn edge_canon(p: [f64; 2], q: [f64; 2], x: [f64; 2]) -> (f64, f64) {
     let (s, t, sign) = if (p[0], p[1]) <= (q[0], q[1]) { (p, q, 1.0) } else { (q, p, -1.0) };
     ((t[0] - s[0]) * (x[1] - s[1]) - (t[1] - s[1]) * (x[0] - s[0]), sign)
+}
+
+/// One mesh's part of the grid while it is voxelised: its vertices in f64 and the cell
+/// range `lo..hi` (size `s`) of its box, with the grid origin `o` and cell size `h`.
+struct MeshWindow {
+    verts: Vec<[f64; 3]>,
+    o: [f64; 3],
+    h: f64,
+    lo: [usize; 3],
+    hi: [usize; 3],
+    s: [usize; 3],
+}
+
+impl MeshWindow {
+    /// The corners of triangle `t`.
+    fn triangle(&self, t: &[u32; 3]) -> [[f64; 3]; 3] {
+        [self.verts[t[0] as usize], self.verts[t[1] as usize], self.verts[t[2] as usize]]
+    }
+
+    /// The inclusive cell range of the triangle's box within the window, if any.
+    fn triangle_cells(&self, tri: &[[f64; 3]; 3]) -> Option<([usize; 3], [usize; 3])> {
+        let (o, h) = (self.o, self.h);
+        let mut clo = [0usize; 3];
+        let mut chi = [0usize; 3];
+        for i in 0..3 {
+            let mn = tri[0][i].min(tri[1][i]).min(tri[2][i]);
+            let mx = tri[0][i].max(tri[1][i]).max(tri[2][i]);
+            let a = ((mn - o[i]) / h).floor().max(self.lo[i] as f64);
+            let b = ((mx - o[i]) / h).floor().min(self.hi[i] as f64 - 1.0);
+            if a > b {
+                return None;
+            }
+            clo[i] = a as usize;
+            chi[i] = b as usize;
+        }
+        Some((clo, chi))
+    }
+
+    /// Index of window cell `c` (window coordinates) in the vote array.
+    fn sub_index(&self, c: [usize; 3]) -> usize {
+        let s = self.s;
+        (c[1] * s[2] + c[2]) * s[0] + c[0]
+    }
+}
+
+/// Parity votes of every window cell along x, y and z: per cell, bit 2a = axis a voted,
+/// bit 2a+1 = it voted inside.
+fn parity_votes(m: &TriMesh, win: &MeshWindow) -> Vec<u8> {
+    let s = win.s;
+    let mut votes = vec![0u8; s[0] * s[1] * s[2]];
+    let mut crossings: Vec<(u32, f64)> = Vec::new();
+    for axis in 0..3 {
+        let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+        crossings.clear();
+        for t in &m.triangles {
+            let tri = win.triangle(t);
+            ray_crossings(&tri, axis, u, v, win.o, win.h, win.lo, s, &mut crossings);
+        }
+        crossings.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        vote_axis(win, axis, &crossings, &mut votes);
+    }
+    votes
+}
+
+/// Records the votes along `axis` from the sorted ray `crossings`: a ray with an even count
+/// votes inside where an odd number lie before the cell centre; a ray with none votes outside.
+fn vote_axis(win: &MeshWindow, axis: usize, crossings: &[(u32, f64)], votes: &mut [u8]) {
+    let (o, h, lo, s) = (win.o, win.h, win.lo, win.s);
+    let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+    let cell = |ia: usize, iu: usize, iv: usize| {
+        let mut c = [0usize; 3];
+        c[axis] = ia;
+        c[u] = iu;
+        c[v] = iv;
+        win.sub_index(c)
+    };
+    // Rays without crossings vote "outside" for all their cells.
+    let mut has_crossing = vec![false; s[u] * s[v]];
+    let mut k = 0;
+    while k < crossings.len() {
+        let ray = crossings[k].0;
+        let mut e = k;
+        while e < crossings.len() && crossings[e].0 == ray {
+            e += 1;
+        }
+        has_crossing[ray as usize] = true;
+        let (iu, iv) = (ray as usize % s[u], ray as usize / s[u]);
+        if (e - k) % 2 == 0 {
+            let ts = &crossings[k..e];
+            for ia in 0..s[axis] {
+                let ca = o[axis] + ((lo[axis] + ia) as f64 + 0.5) * h;
+                // Inside when an odd number of crossings lie before the centre.
+                let before = ts.partition_point(|c| c.1 < ca);
+                let idx = cell(ia, iu, iv);
+                votes[idx] |= 1 << (2 * axis);
+                if before % 2 == 1 {
+                    votes[idx] |= 1 << (2 * axis + 1);
+                }
+            }
+        }
+        k = e;
+    }
+    for (ray, _) in has_crossing.iter().enumerate().filter(|(_, h)| !**h) {
+        let (iu, iv) = (ray % s[u], ray / s[u]);
+        for ia in 0..s[axis] {
+            votes[cell(ia, iu, iv)] |= 1 << (2 * axis);
+        }
+    }
 }
 
 /// Pushes `(ray id, coordinate along axis)` for every cell-centre ray along `axis` that passes
