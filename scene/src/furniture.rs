@@ -315,13 +315,14 @@ pub fn mean_jpeg_colour(bytes: &[u8]) -> Option<[f32; 3]> {
     Some(sum.map(|s| (s / n) as f32))
 }
 
+/// Builds a catalogue model from its OBJ objects: one part per material, scaled to the
+/// catalogue size.
 fn build_model(
     entry: &CatalogEntry,
     models: &[tobj::Model],
     materials: &[tobj::Material],
     tints: &[Option<[f32; 3]>],
 ) -> Result<FurnitureModel, String> {
-    let rot = entry.model_rotation;
     let mut groups: Vec<(Option<usize>, Group)> = Vec::new();
     for m in models {
         let mesh = &m.mesh;
@@ -331,26 +332,13 @@ fn build_model(
                 m.name
             ));
         }
-        let n = mesh.positions.len() / 3;
         if mesh.indices.is_empty() {
             continue;
         }
         let gi = match groups.iter().position(|(id, _)| *id == mesh.material_id) {
             Some(i) => i,
             None => {
-                let (material, rgba) = match mesh.material_id.and_then(|i| materials.get(i)) {
-                    Some(mat) => {
-                        let mut kd = mat.diffuse.unwrap_or([0.8, 0.8, 0.8]);
-                        if let Some(Some(t)) =
-                            mesh.material_id.map(|i| tints.get(i).copied().flatten())
-                        {
-                            kd = [kd[0] * t[0], kd[1] * t[1], kd[2] * t[2]];
-                        }
-                        let a = mat.dissolve.unwrap_or(1.0).clamp(0.0, 1.0);
-                        (mat.name.clone(), [kd[0], kd[1], kd[2], a])
-                    }
-                    None => ("default".to_string(), [0.8, 0.8, 0.8, 1.0]),
-                };
+                let (material, rgba) = material_colour(mesh.material_id, materials, tints);
                 groups.push((
                     mesh.material_id,
                     Group { material, rgba, vertices: Vec::new(), triangles: Vec::new() },
@@ -358,26 +346,64 @@ fn build_model(
                 groups.len() - 1
             }
         };
-        let g = &mut groups[gi].1;
-        let base = u32::try_from(g.vertices.len()).map_err(|_| "more than 2^32 vertices")?;
-        for p in mesh.positions.chunks_exact(3) {
-            let v = [p[0], p[1], p[2]];
-            g.vertices.push(match rot {
-                Some(r) => [
-                    r[0][0] * v[0] + r[0][1] * v[1] + r[0][2] * v[2],
-                    r[1][0] * v[0] + r[1][1] * v[1] + r[1][2] * v[2],
-                    r[2][0] * v[0] + r[2][1] * v[1] + r[2][2] * v[2],
-                ],
-                None => v,
-            });
-        }
-        for t in mesh.indices.chunks_exact(3) {
-            if t.iter().any(|&i| i as usize >= n) {
-                return Err(format!("object '{}': face index out of range ({n} vertices)", m.name));
-            }
-            g.triangles.push([base + t[0], base + t[1], base + t[2]]);
-        }
+        append_object(&mut groups[gi].1, m, entry.model_rotation)?;
     }
+    let parts = fit_to_size(entry, groups)?;
+    Ok(FurnitureModel { entry: entry.clone(), parts })
+}
+
+/// The name and linear RGBA of material `id`: its diffuse colour times its tint, with its
+/// opacity; a light grey `default` where the object has no material.
+fn material_colour(
+    id: Option<usize>,
+    materials: &[tobj::Material],
+    tints: &[Option<[f32; 3]>],
+) -> (String, [f32; 4]) {
+    match id.and_then(|i| materials.get(i)) {
+        Some(mat) => {
+            let mut kd = mat.diffuse.unwrap_or([0.8, 0.8, 0.8]);
+            if let Some(Some(t)) = id.map(|i| tints.get(i).copied().flatten()) {
+                kd = [kd[0] * t[0], kd[1] * t[1], kd[2] * t[2]];
+            }
+            let a = mat.dissolve.unwrap_or(1.0).clamp(0.0, 1.0);
+            (mat.name.clone(), [kd[0], kd[1], kd[2], a])
+        }
+        None => ("default".to_string(), [0.8, 0.8, 0.8, 1.0]),
+    }
+}
+
+/// Appends object `m`'s vertices (turned by the catalogue's model rotation) and triangles
+/// to its material group; fails on a face index past the object's vertices.
+fn append_object(g: &mut Group, m: &tobj::Model, rot: Option<[[f32; 3]; 3]>) -> Result<(), String> {
+    let mesh = &m.mesh;
+    let n = mesh.positions.len() / 3;
+    let base = u32::try_from(g.vertices.len()).map_err(|_| "more than 2^32 vertices")?;
+    for p in mesh.positions.chunks_exact(3) {
+        let v = [p[0], p[1], p[2]];
+        g.vertices.push(match rot {
+            Some(r) => [
+                r[0][0] * v[0] + r[0][1] * v[1] + r[0][2] * v[2],
+                r[1][0] * v[0] + r[1][1] * v[1] + r[1][2] * v[2],
+                r[2][0] * v[0] + r[2][1] * v[1] + r[2][2] * v[2],
+            ],
+            None => v,
+        });
+    }
+    for t in mesh.indices.chunks_exact(3) {
+        if t.iter().any(|&i| i as usize >= n) {
+            return Err(format!("object '{}': face index out of range ({n} vertices)", m.name));
+        }
+        g.triangles.push([base + t[0], base + t[1], base + t[2]]);
+    }
+    Ok(())
+}
+
+/// Scales the groups to the catalogue size with the bottom centre at the origin, one part
+/// per group; fails where there are no vertices at all.
+fn fit_to_size(
+    entry: &CatalogEntry,
+    groups: Vec<(Option<usize>, Group)>,
+) -> Result<Vec<ModelPart>, String> {
     let mut bb = Aabb::EMPTY;
     for (_, g) in &groups {
         for v in &g.vertices {
@@ -419,7 +445,7 @@ fn build_model(
             }
         })
         .collect();
-    Ok(FurnitureModel { entry: entry.clone(), parts })
+    Ok(parts)
 }
 
 /// Parses Java properties text (`key=value`, `key: value` or `key value`; `#`/`!` comments;
