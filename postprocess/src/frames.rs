@@ -3,6 +3,8 @@
 //! canonical world (Y up, metres) with the take's calibration; resampling to the store rate
 //! (30 fps); and the 28 feature joints of a fitted body.
 
+use std::collections::HashMap;
+
 use lingo_body::{BodyModel, BodyParams, MarkerLayout, SkinWorkspace, select_motion_joints};
 use lingo_schemas::{Calibration, ViconFrame};
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
@@ -122,7 +124,7 @@ impl MarkerTrack {
     ) -> Result<MarkerTrack, FramesError> {
         let names: Vec<String> = layout.markers.iter().map(|m| m.name.clone()).collect();
         // Keyed by `label_key`; the first of two layout names with one key wins.
-        let mut index = std::collections::HashMap::new();
+        let mut index = HashMap::new();
         for (i, n) in names.iter().enumerate() {
             index.entry(label_key(n)).or_insert(i);
         }
@@ -141,31 +143,10 @@ impl MarkerTrack {
         if !(rate.is_finite() && rate > 0.0) {
             return Err(FramesError::BadRate { frame_number: first.frame_number, rate });
         }
-        // The subject with the most layout markers (over the first frames that have any).
-        let mut best: Option<(usize, String)> = None;
-        let mut subjects_seen: Vec<String> = Vec::new();
-        for f in frames.iter().take(600) {
-            for s in &f.subjects {
-                if !subjects_seen.contains(&s.name) {
-                    subjects_seen.push(s.name.clone());
-                }
-                let n =
-                    s.markers.iter().filter(|m| index.contains_key(&label_key(&m.name))).count();
-                if n > 0 && best.as_ref().is_none_or(|(b, _)| n > *b) {
-                    best = Some((n, s.name.clone()));
-                }
-            }
-        }
-        let Some((_, subject)) = best else {
-            return Err(FramesError::NoSubject {
-                layout: layout.name.clone(),
-                subjects: subjects_seen,
-            });
-        };
-        if subjects_seen.len() > 1 {
+        let (subject, subjects) = pick_subject(frames, &index, layout)?;
+        if subjects > 1 {
             warnings.push(format!(
-                "{} subjects in the take; using '{subject}' (most layout markers)",
-                subjects_seen.len()
+                "{subjects} subjects in the take; using '{subject}' (most layout markers)"
             ));
         }
         let base = first.frame_number;
@@ -176,59 +157,16 @@ impl MarkerTrack {
         if span > max {
             return Err(FramesError::TooLong { span, max });
         }
-        let n = span as usize;
-        let mut grid: Vec<MarkerObs> = vec![vec![None; names.len()]; n];
-        let mut capture_ns = vec![None; n];
-        let mut seen = vec![false; names.len()];
-        let (mut duplicates, mut backwards, mut rate_changes) = (0usize, 0usize, 0usize);
+        let mut fill = GridFill::new(span as usize, names.len());
         for f in frames {
-            if f.frame_number < base {
-                backwards += 1;
-                continue;
-            }
-            if f.frame_rate_hz != rate {
-                rate_changes += 1;
-            }
-            let k = (f.frame_number - base) as usize;
-            if capture_ns[k].is_some() {
-                duplicates += 1;
-                continue;
-            }
-            capture_ns[k] = Some(f.est_capture_ns);
-            let Some(s) = f.subjects.iter().find(|s| s.name == subject) else { continue };
-            for m in &s.markers {
-                let Some(&i) = index.get(&label_key(&m.name)) else { continue };
-                let zero = m.xyz == [0.0; 3];
-                if m.occluded || zero || !m.xyz.iter().all(|v| v.is_finite()) {
-                    continue;
-                }
-                grid[k][i] = Some(world.apply(m.xyz));
-                seen[i] = true;
-            }
+            fill.add_frame(f, first, &subject, &index, world);
         }
-        let never: Vec<&str> =
-            names.iter().zip(&seen).filter(|(_, s)| !**s).map(|(n, _)| n.as_str()).collect();
-        if !never.is_empty() {
-            warnings.push(format!("layout markers never seen: {}", never.join(", ")));
-        }
-        let dropped = capture_ns.iter().filter(|c| c.is_none()).count();
-        if dropped > 0 {
-            warnings.push(format!("{dropped} source frames missing from the frame numbering"));
-        }
-        for (count, what) in [
-            (duplicates, "duplicate frame numbers ignored"),
-            (backwards, "frames numbered before the first frame ignored"),
-            (rate_changes, "frames report another frame rate than the first (first kept)"),
-        ] {
-            if count > 0 {
-                warnings.push(format!("{count} {what}"));
-            }
-        }
+        fill.warn(&names, &mut warnings);
         Ok(MarkerTrack {
             rate_hz: rate,
             first_frame_number: base,
-            frames: grid,
-            capture_ns,
+            frames: fill.grid,
+            capture_ns: fill.capture_ns,
             names,
             warnings,
         })
@@ -262,6 +200,120 @@ impl MarkerTrack {
         }
         let w = (host_ns - a.1) as f64 / (b.1 - a.1) as f64;
         a.0 + w * (b.0 - a.0)
+    }
+}
+
+/// The subject with the most layout markers over the first frames that have any, and how
+/// many subjects those frames name; fails where none carries a layout marker.
+fn pick_subject(
+    frames: &[ViconFrame],
+    index: &HashMap<String, usize>,
+    layout: &MarkerLayout,
+) -> Result<(String, usize), FramesError> {
+    let mut best: Option<(usize, String)> = None;
+    let mut subjects_seen: Vec<String> = Vec::new();
+    for f in frames.iter().take(600) {
+        for s in &f.subjects {
+            if !subjects_seen.contains(&s.name) {
+                subjects_seen.push(s.name.clone());
+            }
+            let n = s.markers.iter().filter(|m| index.contains_key(&label_key(&m.name))).count();
+            if n > 0 && best.as_ref().is_none_or(|(b, _)| n > *b) {
+                best = Some((n, s.name.clone()));
+            }
+        }
+    }
+    let Some((_, subject)) = best else {
+        return Err(FramesError::NoSubject {
+            layout: layout.name.clone(),
+            subjects: subjects_seen,
+        });
+    };
+    Ok((subject, subjects_seen.len()))
+}
+
+/// The marker grid of [`MarkerTrack::from_frames`] as frames are added, with counts of the
+/// frames it ignored or doubted.
+struct GridFill {
+    /// Per grid frame, the markers in layout order.
+    grid: Vec<MarkerObs>,
+    /// Per grid frame, the capture time of the frame placed there.
+    capture_ns: Vec<Option<i64>>,
+    /// Per layout marker, whether any frame saw it.
+    seen: Vec<bool>,
+    duplicates: usize,
+    backwards: usize,
+    rate_changes: usize,
+}
+
+impl GridFill {
+    /// An empty grid of `n` frames of `markers` markers.
+    fn new(n: usize, markers: usize) -> Self {
+        GridFill {
+            grid: vec![vec![None; markers]; n],
+            capture_ns: vec![None; n],
+            seen: vec![false; markers],
+            duplicates: 0,
+            backwards: 0,
+            rate_changes: 0,
+        }
+    }
+
+    /// Places frame `f` at its number relative to `first`, keeping the first of duplicates
+    /// and the subject's visible, finite, non-zero layout markers in canonical world.
+    fn add_frame(
+        &mut self,
+        f: &ViconFrame,
+        first: &ViconFrame,
+        subject: &str,
+        index: &HashMap<String, usize>,
+        world: &WorldTransform,
+    ) {
+        if f.frame_number < first.frame_number {
+            self.backwards += 1;
+            return;
+        }
+        if f.frame_rate_hz != first.frame_rate_hz {
+            self.rate_changes += 1;
+        }
+        let k = (f.frame_number - first.frame_number) as usize;
+        if self.capture_ns[k].is_some() {
+            self.duplicates += 1;
+            return;
+        }
+        self.capture_ns[k] = Some(f.est_capture_ns);
+        let Some(s) = f.subjects.iter().find(|s| s.name == subject) else { return };
+        for m in &s.markers {
+            let Some(&i) = index.get(&label_key(&m.name)) else { continue };
+            let zero = m.xyz == [0.0; 3];
+            if m.occluded || zero || !m.xyz.iter().all(|v| v.is_finite()) {
+                continue;
+            }
+            self.grid[k][i] = Some(world.apply(m.xyz));
+            self.seen[i] = true;
+        }
+    }
+
+    /// Appends the warnings on markers never seen, missing frames and ignored frames.
+    fn warn(&self, names: &[String], warnings: &mut Vec<String>) {
+        let never: Vec<&str> =
+            names.iter().zip(&self.seen).filter(|(_, s)| !**s).map(|(n, _)| n.as_str()).collect();
+        if !never.is_empty() {
+            warnings.push(format!("layout markers never seen: {}", never.join(", ")));
+        }
+        let dropped = self.capture_ns.iter().filter(|c| c.is_none()).count();
+        if dropped > 0 {
+            warnings.push(format!("{dropped} source frames missing from the frame numbering"));
+        }
+        for (count, what) in [
+            (self.duplicates, "duplicate frame numbers ignored"),
+            (self.backwards, "frames numbered before the first frame ignored"),
+            (self.rate_changes, "frames report another frame rate than the first (first kept)"),
+        ] {
+            if count > 0 {
+                warnings.push(format!("{count} {what}"));
+            }
+        }
     }
 }
 
