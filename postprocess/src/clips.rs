@@ -76,65 +76,11 @@ pub fn cut_clips(
                 ins.motion_type
             ));
         }
-        let within = |f: usize| (start..end).contains(&f);
-        let mut hand: Option<Hand> = None;
-        let mut contact: Option<u32> = None;
-        let mut object = ins.target_object.clone();
-        match stage {
-            Stage::Grasp => {
-                if let Some(c) = contacts.iter().find(|c| within(c.binding.grasp_frame)) {
-                    hand = Some(c.binding.hand);
-                    object = Some(c.binding.object_id.clone());
-                    // the closest approach may fall before the clip (an early reach): the
-                    // contact frame is then the clip's nearest frame
-                    if let Some(f) = c.contact_frame {
-                        if !within(f) {
-                            warnings.push(format!(
-                                "clip {k}: closest approach at frame {f} lies outside the clip [{start}, {end}); clamped"
-                            ));
-                        }
-                        contact = Some(f.clamp(start, end - 1) as u32);
-                    }
-                }
-            }
-            Stage::Release => {
-                if let Some(c) =
-                    contacts.iter().find(|c| c.binding.release_frame.is_some_and(within))
-                {
-                    hand = Some(c.binding.hand);
-                    object = Some(c.binding.object_id.clone());
-                    contact = c.binding.release_frame.map(|f| f as u32);
-                }
-            }
-            _ => {
-                // a hand-held interaction uses the object held at the clip's start
-                if let Some(c) = contacts.iter().find(|c| {
-                    c.contact_frame.is_some_and(|f| f <= start)
-                        && c.binding.release_frame.is_none_or(|r| r > start)
-                }) && goal_kind == GoalKind::None
-                {
-                    hand = Some(c.binding.hand);
-                    object = Some(c.binding.object_id.clone());
-                }
-            }
-        }
-        let goal = match goal_kind {
-            GoalKind::None => None,
-            GoalKind::Pelvis => bodies.get(end - 1).and_then(|b| b.joints.first().copied()),
-            GoalKind::Hand => {
-                let h = hand.unwrap_or(Hand::Right);
-                if hand.is_none() {
-                    warnings.push(format!(
-                        "clip {k} ('{}') has no grasp/release mark; goal is the right index finger at its last frame",
-                        ins.text
-                    ));
-                }
-                let f = contact.map_or(end - 1, |c| c as usize);
-                let (_, index) = hand_joints(h);
-                bodies.get(f).and_then(|b| b.joints.get(index).copied())
-            }
-        };
+        let span = Span { k, start, end };
+        let used = hand_use(stage, goal_kind, contacts, span, ins, &mut warnings);
+        let goal = clip_goal(goal_kind, &used, bodies, span, ins, &mut warnings);
         let goal_kind = if goal.is_none() { GoalKind::None } else { goal_kind };
+        let HandUse { hand, contact, object } = used;
         clips.push(ClipRow {
             clip_id: format!("{take_id}-{:03}", clips.len()),
             scene_id: scene_id.to_string(),
@@ -155,6 +101,109 @@ pub fn cut_clips(
         });
     }
     (clips, warnings)
+}
+
+/// Clip `k`'s store frames, `start..end`.
+#[derive(Debug, Clone, Copy)]
+struct Span {
+    k: usize,
+    start: usize,
+    end: usize,
+}
+
+impl Span {
+    /// Whether frame `f` lies in the clip.
+    fn within(&self, f: usize) -> bool {
+        (self.start..self.end).contains(&f)
+    }
+}
+
+/// The acting hand of a clip, its hand-contact frame, and the object it acts on.
+struct HandUse {
+    hand: Option<Hand>,
+    contact: Option<u32>,
+    object: Option<String>,
+}
+
+/// Finds the clip's acting hand from the contacts: the grasp or release inside the clip,
+/// or for a hand-held interaction the object held at the clip's start.
+fn hand_use(
+    stage: Stage,
+    goal_kind: GoalKind,
+    contacts: &[Contact],
+    span: Span,
+    ins: &Instruction,
+    warnings: &mut Vec<String>,
+) -> HandUse {
+    let Span { k, start, end } = span;
+    let within = |f: usize| span.within(f);
+    let mut used = HandUse { hand: None, contact: None, object: ins.target_object.clone() };
+    match stage {
+        Stage::Grasp => {
+            if let Some(c) = contacts.iter().find(|c| within(c.binding.grasp_frame)) {
+                used.hand = Some(c.binding.hand);
+                used.object = Some(c.binding.object_id.clone());
+                // the closest approach may fall before the clip (an early reach): the
+                // contact frame is then the clip's nearest frame
+                if let Some(f) = c.contact_frame {
+                    if !within(f) {
+                        warnings.push(format!(
+                            "clip {k}: closest approach at frame {f} lies outside the clip [{start}, {end}); clamped"
+                        ));
+                    }
+                    used.contact = Some(f.clamp(start, end - 1) as u32);
+                }
+            }
+        }
+        Stage::Release => {
+            if let Some(c) = contacts.iter().find(|c| c.binding.release_frame.is_some_and(within)) {
+                used.hand = Some(c.binding.hand);
+                used.object = Some(c.binding.object_id.clone());
+                used.contact = c.binding.release_frame.map(|f| f as u32);
+            }
+        }
+        _ => {
+            // a hand-held interaction uses the object held at the clip's start
+            if let Some(c) = contacts.iter().find(|c| {
+                c.contact_frame.is_some_and(|f| f <= start)
+                    && c.binding.release_frame.is_none_or(|r| r > start)
+            }) && goal_kind == GoalKind::None
+            {
+                used.hand = Some(c.binding.hand);
+                used.object = Some(c.binding.object_id.clone());
+            }
+        }
+    }
+    used
+}
+
+/// The clip's goal: the pelvis at its last frame, or the acting (else the right) index
+/// finger at the contact (else the last) frame; `None` where the body lacks it.
+fn clip_goal(
+    goal_kind: GoalKind,
+    used: &HandUse,
+    bodies: &[PosedJoints],
+    span: Span,
+    ins: &Instruction,
+    warnings: &mut Vec<String>,
+) -> Option<[f64; 3]> {
+    let (k, end) = (span.k, span.end);
+    match goal_kind {
+        GoalKind::None => None,
+        GoalKind::Pelvis => bodies.get(end - 1).and_then(|b| b.joints.first().copied()),
+        GoalKind::Hand => {
+            let h = used.hand.unwrap_or(Hand::Right);
+            if used.hand.is_none() {
+                warnings.push(format!(
+                    "clip {k} ('{}') has no grasp/release mark; goal is the right index finger at its last frame",
+                    ins.text
+                ));
+            }
+            let f = used.contact.map_or(end - 1, |c| c as usize);
+            let (_, index) = hand_joints(h);
+            bodies.get(f).and_then(|b| b.joints.get(index).copied())
+        }
+    }
 }
 
 #[cfg(test)]
