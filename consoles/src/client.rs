@@ -21,10 +21,12 @@ use std::time::Duration;
 
 use futures_util::{SinkExt, StreamExt};
 use lingo_schemas::{ClientBody, ClientMessage, Role, ServerMessage};
+use tokio::net::TcpStream;
 use tokio::sync::mpsc;
-use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::http::HeaderValue;
+use tokio_tungstenite::tungstenite::{Error as WsError, Message};
+use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 
 /// Where the client finds its token.
 #[derive(Debug, Clone)]
@@ -346,39 +348,7 @@ async fn connect_and_serve(
     wake: &mut mpsc::UnboundedReceiver<()>,
     stop: &AtomicBool,
 ) -> Result<String, Connection> {
-    let lost = |reason: String| Connection::Lost { reason };
-    let mut request = cfg.url.as_str().into_client_request().map_err(|e| Connection::Refused {
-        reason: format!("bad server address '{}': {e} (expected ws://HOST:PORT)", cfg.url),
-    })?;
-    let header = HeaderValue::from_str(&format!("Bearer {token}")).map_err(|_| {
-        Connection::Refused { reason: "the token holds characters a header cannot carry".into() }
-    })?;
-    request.headers_mut().insert("authorization", header);
-    let connect = tokio_tungstenite::connect_async(request);
-    let ws = match tokio::time::timeout(Duration::from_secs(3), connect).await {
-        Err(_) => return Err(lost(format!("no answer from {} within 3 s", cfg.url))),
-        Ok(Err(tokio_tungstenite::tungstenite::Error::Http(resp))) => {
-            let body = resp
-                .body()
-                .as_ref()
-                .map(|b| String::from_utf8_lossy(b).into_owned())
-                .unwrap_or_default();
-            return Err(if resp.status().as_u16() == 401 {
-                Connection::Refused {
-                    reason: format!(
-                        "the daemon refused the {} token ({}): check --token-file points at this daemon's {}.token",
-                        cfg.role.as_str(),
-                        if body.is_empty() { "no reason given".into() } else { body },
-                        cfg.role.as_str(),
-                    ),
-                }
-            } else {
-                lost(format!("server answered HTTP {} {body}", resp.status()))
-            });
-        }
-        Ok(Err(e)) => return Err(lost(format!("cannot connect to {}: {e}", cfg.url))),
-        Ok(Ok((ws, _))) => ws,
-    };
+    let ws = open_socket(cfg, token).await?;
     let (mut tx, mut rx) = ws.split();
     lock(shared).stats.connections += 1;
     // Highest id written on this connection; everything queued above it still has to go.
@@ -389,29 +359,8 @@ async fn connect_and_serve(
             let _ = tx.send(Message::Close(None)).await;
             return Ok("console closed".into());
         }
-        if welcomed {
-            let outgoing: Vec<ClientMessage> =
-                lock(shared).pending.iter().filter(|m| m.id > sent_upto).cloned().collect();
-            for m in outgoing {
-                let text = match serde_json::to_string(&m) {
-                    Ok(t) => t,
-                    Err(e) => {
-                        tracing::error!("cannot encode message {}: {e}", m.id);
-                        continue;
-                    }
-                };
-                if let Err(e) = tx.send(Message::text(text)).await {
-                    return Ok(format!("send failed: {e}"));
-                }
-                sent_upto = m.id;
-                let mut s = lock(shared);
-                s.stats.sent += 1;
-                if m.id <= s.highest_sent {
-                    s.stats.resent += 1;
-                } else {
-                    s.highest_sent = m.id;
-                }
-            }
+        if welcomed && let Err(reason) = send_pending(&mut tx, shared, &mut sent_upto).await {
+            return Ok(reason);
         }
         tokio::select! {
             _ = wake.recv() => {}
@@ -426,48 +375,136 @@ async fn connect_and_serve(
                     Ok(Some(Err(e))) => return Ok(format!("connection broke: {e}")),
                     Ok(Some(Ok(m))) => m,
                 };
-                let text = match msg {
-                    Message::Text(t) => t.as_str().to_string(),
-                    Message::Close(_) => return Ok("server closed the connection".into()),
-                    _ => continue,
-                };
-                let parsed: ServerMessage = match serde_json::from_str(&text) {
-                    Ok(m) => m,
-                    Err(e) => {
-                        tracing::warn!("unreadable server message ({e}): {text:.200}");
-                        continue;
-                    }
-                };
-                match &parsed {
-                    ServerMessage::Welcome { role, .. } => {
-                        if *role != cfg.role {
-                            let _ = tx.send(Message::Close(None)).await;
-                            return Err(Connection::Refused {
-                                reason: format!(
-                                    "the token is the {} token; this is the {} console",
-                                    role.as_str(),
-                                    cfg.role.as_str()
-                                ),
-                            });
-                        }
-                        welcomed = true;
-                        set_state(shared, Connection::Connected);
-                    }
-                    ServerMessage::Ack { id, duplicate, .. } => {
-                        let mut s = lock(shared);
-                        s.pending.retain(|m| m.id != *id);
-                        s.stats.duplicate_acks += u64::from(*duplicate);
-                    }
-                    ServerMessage::Error { id: Some(id), .. } => {
-                        lock(shared).pending.retain(|m| m.id != *id);
-                    }
-                    _ => {}
+                if let Some(end) = receive(msg, cfg, shared, &mut tx, &mut welcomed).await {
+                    return end;
                 }
-                lock(shared).inbox.push_back(parsed);
-                notify(shared);
             }
         }
     }
+}
+
+/// Opens the WebSocket to the daemon with the role's token; a bad address, a token a header
+/// cannot carry, or the daemon's 401 are refusals, the rest a lost connection.
+async fn open_socket(
+    cfg: &ClientConfig,
+    token: &str,
+) -> Result<WebSocketStream<MaybeTlsStream<TcpStream>>, Connection> {
+    let lost = |reason: String| Connection::Lost { reason };
+    let mut request = cfg.url.as_str().into_client_request().map_err(|e| Connection::Refused {
+        reason: format!("bad server address '{}': {e} (expected ws://HOST:PORT)", cfg.url),
+    })?;
+    let header = HeaderValue::from_str(&format!("Bearer {token}")).map_err(|_| {
+        Connection::Refused { reason: "the token holds characters a header cannot carry".into() }
+    })?;
+    request.headers_mut().insert("authorization", header);
+    let connect = tokio_tungstenite::connect_async(request);
+    match tokio::time::timeout(Duration::from_secs(3), connect).await {
+        Err(_) => Err(lost(format!("no answer from {} within 3 s", cfg.url))),
+        Ok(Err(tokio_tungstenite::tungstenite::Error::Http(resp))) => {
+            let body = resp
+                .body()
+                .as_ref()
+                .map(|b| String::from_utf8_lossy(b).into_owned())
+                .unwrap_or_default();
+            Err(if resp.status().as_u16() == 401 {
+                Connection::Refused {
+                    reason: format!(
+                        "the daemon refused the {} token ({}): check --token-file points at this daemon's {}.token",
+                        cfg.role.as_str(),
+                        if body.is_empty() { "no reason given".into() } else { body },
+                        cfg.role.as_str(),
+                    ),
+                }
+            } else {
+                lost(format!("server answered HTTP {} {body}", resp.status()))
+            })
+        }
+        Ok(Err(e)) => Err(lost(format!("cannot connect to {}: {e}", cfg.url))),
+        Ok(Ok((ws, _))) => Ok(ws),
+    }
+}
+
+/// Writes the queued messages above `sent_upto`, counting resends; `Err(reason)` when the
+/// socket fails (the connection is then over).
+async fn send_pending(
+    tx: &mut (impl futures_util::Sink<Message, Error = WsError> + Unpin),
+    shared: &Mutex<Shared>,
+    sent_upto: &mut u64,
+) -> Result<(), String> {
+    let outgoing: Vec<ClientMessage> =
+        lock(shared).pending.iter().filter(|m| m.id > *sent_upto).cloned().collect();
+    for m in outgoing {
+        let text = match serde_json::to_string(&m) {
+            Ok(t) => t,
+            Err(e) => {
+                tracing::error!("cannot encode message {}: {e}", m.id);
+                continue;
+            }
+        };
+        if let Err(e) = tx.send(Message::text(text)).await {
+            return Err(format!("send failed: {e}"));
+        }
+        *sent_upto = m.id;
+        let mut s = lock(shared);
+        s.stats.sent += 1;
+        if m.id <= s.highest_sent {
+            s.stats.resent += 1;
+        } else {
+            s.highest_sent = m.id;
+        }
+    }
+    Ok(())
+}
+
+/// Handles one frame from the server: checks the welcome's role, drops acknowledged
+/// messages from the queue and hands the message to the console. `Some` ends the connection.
+async fn receive(
+    msg: Message,
+    cfg: &ClientConfig,
+    shared: &Mutex<Shared>,
+    tx: &mut (impl futures_util::Sink<Message, Error = WsError> + Unpin),
+    welcomed: &mut bool,
+) -> Option<Result<String, Connection>> {
+    let text = match msg {
+        Message::Text(t) => t.as_str().to_string(),
+        Message::Close(_) => return Some(Ok("server closed the connection".into())),
+        _ => return None,
+    };
+    let parsed: ServerMessage = match serde_json::from_str(&text) {
+        Ok(m) => m,
+        Err(e) => {
+            tracing::warn!("unreadable server message ({e}): {text:.200}");
+            return None;
+        }
+    };
+    match &parsed {
+        ServerMessage::Welcome { role, .. } => {
+            if *role != cfg.role {
+                let _ = tx.send(Message::Close(None)).await;
+                return Some(Err(Connection::Refused {
+                    reason: format!(
+                        "the token is the {} token; this is the {} console",
+                        role.as_str(),
+                        cfg.role.as_str()
+                    ),
+                }));
+            }
+            *welcomed = true;
+            set_state(shared, Connection::Connected);
+        }
+        ServerMessage::Ack { id, duplicate, .. } => {
+            let mut s = lock(shared);
+            s.pending.retain(|m| m.id != *id);
+            s.stats.duplicate_acks += u64::from(*duplicate);
+        }
+        ServerMessage::Error { id: Some(id), .. } => {
+            lock(shared).pending.retain(|m| m.id != *id);
+        }
+        _ => {}
+    }
+    lock(shared).inbox.push_back(parsed);
+    notify(shared);
+    None
 }
 
 #[cfg(test)]
