@@ -665,6 +665,161 @@ fn sink_for(
     }
 }
 
+/// Binds the control server's listener, returning it with the address it got.
+async fn bind_control(
+    bind: SocketAddr,
+) -> Result<(tokio::net::TcpListener, SocketAddr), DaemonError> {
+    let listener = tokio::net::TcpListener::bind(bind)
+        .await
+        .map_err(|source| DaemonError::Bind { addr: bind, source })?;
+    let addr = listener.local_addr().map_err(|source| DaemonError::Bind { addr: bind, source })?;
+    Ok((listener, addr))
+}
+
+/// The planner a daemon hands its session: the configured script, else the simulated
+/// actor's own plan, else an empty script.
+fn choose_planner(
+    cfg: &DaemonConfig,
+    sim: Option<&Arc<crate::sim::SimActor>>,
+) -> Result<Box<dyn Planner>, DaemonError> {
+    Ok(match (&cfg.planner, sim) {
+        (Some(path), _) => Box::new(ScriptedPlanner::from_json_file(path)?),
+        // The simulated actor performs its own plan: advances hand out its instructions.
+        (None, Some(actor)) => Box::new(crate::sim::SimPlanner::new(actor)),
+        (None, None) => Box::new(ScriptedPlanner::new(Vec::new())),
+    })
+}
+
+/// The session's settings from the daemon's, with the simulated actor's scene, layout and
+/// seed when a `sim` source runs.
+fn session_config(
+    cfg: &DaemonConfig,
+    sim: Option<&Arc<crate::sim::SimActor>>,
+    sources: Vec<SourceInfo>,
+) -> SessionConfig {
+    SessionConfig {
+        takes_dir: cfg.takes_dir.clone(),
+        scene_id: sim.map_or_else(|| cfg.scene_id.clone(), |a| a.scene_id().into()),
+        actor_id: cfg.actor_id.clone(),
+        // The simulated actor wears the built-in layout, whatever the default says.
+        marker_layout: if sim.is_some()
+            && cfg.marker_layout == DaemonConfig::default().marker_layout
+        {
+            lingo_body::MarkerLayout::builtin().name.clone()
+        } else {
+            cfg.marker_layout.clone()
+        },
+        sources,
+        planner_seed: if sim.is_some() { cfg.sim_seed } else { 0 },
+        recorder: cfg.recorder.to_recorder_config(),
+        take_id_unix_ns: cfg.take_id_unix_ns,
+    }
+}
+
+/// The daemon's session, with the answers a crashed predecessor gave (from its take's event
+/// log) recovered, so that a console resending an unacknowledged mark does not record it
+/// twice, and the automatic take started, if configured.
+fn open_session(
+    cfg: &DaemonConfig,
+    session_cfg: SessionConfig,
+    clock: &HostClock,
+    planner: Box<dyn Planner>,
+    route: &TakeRoute,
+    broadcast: &broadcast::Sender<ServerMessage>,
+) -> Result<Arc<Mutex<Session>>, DaemonError> {
+    let session = Arc::new(Mutex::new(Session::new(
+        session_cfg,
+        clock.clone(),
+        planner,
+        route.clone(),
+        broadcast.clone(),
+    )));
+    lock(&session).recover_answered();
+    if let Some(name) = &cfg.auto_take {
+        lock(&session).start_take(name, crate::session::DAEMON_ORIGIN)?;
+    }
+    Ok(session)
+}
+
+/// Starts the VR-to-VICON calibration, re-estimated continuously while a headset and markers
+/// run; each estimate becomes the daemon's calibration (status, take manifests) and is
+/// recorded in the running take as a `calibration_estimated` event.
+fn start_live_calibration(session: &Mutex<Session>, route: &TakeRoute, marker_units: &str) {
+    let frames =
+        crate::live::spawn_live_aligner(lock(session).route().hub().subscribe(), 25_000_000, 1024);
+    let vicon_to_m = if marker_units == "m" { 1.0 } else { 1e-3 };
+    let route = route.clone();
+    let spawned = crate::calibrate::spawn_live_calibration(
+        frames,
+        None,
+        vicon_to_m,
+        crate::calibrate::CalibratorConfig::default(),
+        move |est| {
+            route.accept_calibration(est);
+        },
+    );
+    if let Err(err) = spawned {
+        tracing::warn!(%err, "live calibration not started");
+    }
+}
+
+/// Starts copying a replayed take's own events (instructions, marks) along its replayed
+/// frames; `None` when the markers are not a replay.
+fn start_event_replay(
+    cfg: &DaemonConfig,
+    marker_spec: &MarkerSpec,
+    clock: &HostClock,
+    session: &Mutex<Session>,
+) -> Result<Option<tokio::task::JoinHandle<()>>, DaemonError> {
+    let MarkerSpec::Replay(take) = marker_spec else {
+        return Ok(None);
+    };
+    let replay = crate::replay_events::EventReplay::open(take, clock.now_ns()).map_err(|e| {
+        DaemonError::Source { what: "markers", spec: cfg.markers.clone(), message: e.to_string() }
+    })?;
+    let route = lock(session).route().clone();
+    let frames = route.hub().subscribe();
+    Ok(Some(crate::replay_events::spawn_event_replay(replay, frames, route)))
+}
+
+/// Starts the marker source's runner thread and the headset's (if any), each counting what
+/// it publishes into `route`; returns them with the flag that stops them.
+fn start_sources(
+    cfg: &DaemonConfig,
+    markers: Box<dyn MarkerSource>,
+    headset: Option<Box<dyn HeadsetSource>>,
+    clock: &HostClock,
+    route: &TakeRoute,
+) -> (Vec<RunningSource>, Arc<AtomicBool>) {
+    let stop_sources = Arc::new(AtomicBool::new(false));
+    let runner_cfg = RunnerConfig {
+        backoff_initial: Duration::from_millis(cfg.reconnect_initial_ms.max(1)),
+        ..RunnerConfig::default()
+    };
+    let mut sources = Vec::new();
+    let counters = Arc::new(SourceCounters::new(&markers.info().name));
+    let thread = spawn_marker_source(
+        markers,
+        clock.clone(),
+        sink_for(counters.clone(), route.clone()),
+        runner_cfg.clone(),
+        stop_sources.clone(),
+    );
+    sources.push(RunningSource { counters, thread });
+    if let Some(h) = headset {
+        let counters = Arc::new(SourceCounters::new(&h.info().name));
+        let thread = spawn_headset_source(
+            h,
+            clock.clone(),
+            sink_for(counters.clone(), route.clone()),
+            runner_cfg,
+            stop_sources.clone(),
+        );
+        sources.push(RunningSource { counters, thread });
+    }
+    (sources, stop_sources)
+}
+
 impl Daemon {
     /// Binds the server, writes the tokens file, opens and starts the sources (and the
     /// automatic take, if configured, before them).
@@ -680,139 +835,34 @@ impl Daemon {
         let replay_start = clock.now_ns() + REPLAY_LEAD_NS;
         let markers = open_marker_source(&cfg, &marker_spec, sim.as_ref(), replay_start)?;
         let headset = open_headset_source(&cfg, &headset_spec, sim.as_ref(), replay_start)?;
-        let planner: Box<dyn Planner> = match (&cfg.planner, &sim) {
-            (Some(path), _) => Box::new(ScriptedPlanner::from_json_file(path)?),
-            // The simulated actor performs its own plan: advances hand out its instructions.
-            (None, Some(actor)) => Box::new(crate::sim::SimPlanner::new(actor)),
-            (None, None) => Box::new(ScriptedPlanner::new(Vec::new())),
-        };
+        let planner = choose_planner(&cfg, sim.as_ref())?;
 
-        let listener = tokio::net::TcpListener::bind(cfg.bind)
-            .await
-            .map_err(|source| DaemonError::Bind { addr: cfg.bind, source })?;
-        let addr =
-            listener.local_addr().map_err(|source| DaemonError::Bind { addr: cfg.bind, source })?;
+        let (listener, addr) = bind_control(cfg.bind).await?;
         let tokens = Tokens::generate()?;
         let token_dir = cfg.token_path();
         tokens.write_dir(&token_dir)?;
 
         let marker_frame = markers.info().frame;
         let marker_units = markers.info().units;
-        let mut infos: Vec<SourceInfo> = vec![markers.info()];
-        if let Some(h) = &headset {
-            infos.push(h.info());
-        }
+        let infos: Vec<SourceInfo> =
+            std::iter::once(markers.info()).chain(headset.as_ref().map(|h| h.info())).collect();
         let (broadcast, _) = broadcast::channel(BROADCAST_CAPACITY);
         let route = TakeRoute::new(clock.clone(), Hub::new(LIVE_CAPACITY), broadcast.clone());
-        let session_cfg = SessionConfig {
-            takes_dir: cfg.takes_dir.clone(),
-            scene_id: sim.as_ref().map_or_else(|| cfg.scene_id.clone(), |a| a.scene_id().into()),
-            actor_id: cfg.actor_id.clone(),
-            // The simulated actor wears the built-in layout, whatever the default says.
-            marker_layout: if sim.is_some()
-                && cfg.marker_layout == DaemonConfig::default().marker_layout
-            {
-                lingo_body::MarkerLayout::builtin().name.clone()
-            } else {
-                cfg.marker_layout.clone()
-            },
-            sources: infos,
-            planner_seed: if sim.is_some() { cfg.sim_seed } else { 0 },
-            recorder: cfg.recorder.to_recorder_config(),
-            take_id_unix_ns: cfg.take_id_unix_ns,
-        };
-        let session = Arc::new(Mutex::new(Session::new(
-            session_cfg,
-            clock.clone(),
-            planner,
-            route.clone(),
-            broadcast.clone(),
-        )));
-        // Answers a crashed predecessor gave (from its take's event log), so that a console
-        // resending an unacknowledged mark does not record it twice.
-        lock(&session).recover_answered();
-        if let Some(name) = &cfg.auto_take {
-            lock(&session).start_take(name, crate::session::DAEMON_ORIGIN)?;
-        }
-
-        // VR-to-VICON calibration, re-estimated continuously while a headset and markers run;
-        // each estimate becomes the daemon's calibration (status, take manifests) and is
-        // recorded in the running take as a `calibration_estimated` event.
+        let session_cfg = session_config(&cfg, sim.as_ref(), infos);
+        let session = open_session(&cfg, session_cfg, &clock, planner, &route, &broadcast)?;
         if headset.is_some() {
-            let frames = crate::live::spawn_live_aligner(
-                lock(&session).route().hub().subscribe(),
-                25_000_000,
-                1024,
-            );
-            let vicon_to_m = if marker_units == "m" { 1.0 } else { 1e-3 };
-            let route = route.clone();
-            let spawned = crate::calibrate::spawn_live_calibration(
-                frames,
-                None,
-                vicon_to_m,
-                crate::calibrate::CalibratorConfig::default(),
-                move |est| {
-                    route.accept_calibration(est);
-                },
-            );
-            if let Err(err) = spawned {
-                tracing::warn!(%err, "live calibration not started");
-            }
+            start_live_calibration(&session, &route, &marker_units);
         }
 
         // The simulated actor's controller (before the sources start, so it sees frame 1).
         if cfg.sim_auto_advance
             && let Some(actor) = &sim
         {
-            spawn_sim_controller(
-                actor.clone(),
-                lock(&session).route().hub().subscribe(),
-                session.clone(),
-            );
+            let frames = lock(&session).route().hub().subscribe();
+            spawn_sim_controller(actor.clone(), frames, session.clone());
         }
-
-        // A replayed take's own events (instructions, marks), along its replayed frames.
-        let event_replay = match &marker_spec {
-            MarkerSpec::Replay(take) => {
-                let replay = crate::replay_events::EventReplay::open(take, clock.now_ns())
-                    .map_err(|e| DaemonError::Source {
-                        what: "markers",
-                        spec: cfg.markers.clone(),
-                        message: e.to_string(),
-                    })?;
-                let route = lock(&session).route().clone();
-                let frames = route.hub().subscribe();
-                Some(crate::replay_events::spawn_event_replay(replay, frames, route))
-            }
-            _ => None,
-        };
-
-        let stop_sources = Arc::new(AtomicBool::new(false));
-        let runner_cfg = RunnerConfig {
-            backoff_initial: Duration::from_millis(cfg.reconnect_initial_ms.max(1)),
-            ..RunnerConfig::default()
-        };
-        let mut sources = Vec::new();
-        let counters = Arc::new(SourceCounters::new(&markers.info().name));
-        let thread = spawn_marker_source(
-            markers,
-            clock.clone(),
-            sink_for(counters.clone(), route.clone()),
-            runner_cfg.clone(),
-            stop_sources.clone(),
-        );
-        sources.push(RunningSource { counters, thread });
-        if let Some(h) = headset {
-            let counters = Arc::new(SourceCounters::new(&h.info().name));
-            let thread = spawn_headset_source(
-                h,
-                clock.clone(),
-                sink_for(counters.clone(), route.clone()),
-                runner_cfg,
-                stop_sources.clone(),
-            );
-            sources.push(RunningSource { counters, thread });
-        }
+        let event_replay = start_event_replay(&cfg, &marker_spec, &clock, &session)?;
+        let (sources, stop_sources) = start_sources(&cfg, markers, headset, &clock, &route);
 
         let shared = Arc::new(ServerShared {
             tokens: tokens.clone(),
