@@ -390,6 +390,70 @@ fn root_orientation(p: Posture, heading: f64) -> UnitQuaternion<f64> {
     }
 }
 
+/// The captured walk cycle retargeted onto `model`: CMU's when `cfg.motion_dir` has it, else
+/// DeepMimic's; `None` (the procedural gait) when neither loads or the cycle does not move.
+fn captured_walk_cycle(
+    cfg: &SimConfig,
+    model: &'static BodyModel,
+) -> Option<lingo_body::retarget::WalkCycle> {
+    let usable = |w: lingo_body::retarget::WalkCycle| {
+        (w.speed_m_s > 0.2 && w.clip.duration_s() > 0.0).then_some(w)
+    };
+    let cmu = cfg.motion_dir.as_ref().and_then(|dir| {
+        match lingo_body::retarget::cmu_walk_cycle(dir, model, &[]) {
+            Ok(w) => usable(w),
+            Err(e) => {
+                tracing::warn!(error = %e, "no CMU walk cycle; trying the DeepMimic walk");
+                None
+            }
+        }
+    });
+    cmu.or_else(|| {
+        let dir = cfg.deepmimic_dir.as_ref()?;
+        match lingo_body::retarget::deepmimic_walk_cycle(dir, model, &[]) {
+            Ok(w) => usable(w),
+            Err(e) => {
+                tracing::warn!(error = %e, "no captured walk cycle; using the procedural gait");
+                None
+            }
+        }
+    })
+}
+
+/// Every third template vertex below the rest pelvis: the leg vertices that keep the body
+/// on the floor.
+fn floor_vertices(model: &BodyModel) -> Vec<u32> {
+    let pelvis_y = model.rest_joints()[joint::PELVIS][1];
+    (0..model.num_vertices())
+        .filter(|&v| v % 3 == 0 && model.v_template()[v][1] < pelvis_y)
+        .map(|v| v as u32)
+        .collect()
+}
+
+/// A root position (x, z) and heading, with the distance walked and whether backwards while
+/// walking.
+type Stride = ([f64; 2], f64, Option<(f64, bool)>);
+
+/// Root position (x, z) and heading `u` s into in-place step `p`. Onto a seat the pelvis
+/// moves over it first and then sinks (the height follows the slower posture blend); off a
+/// seat it rises first and then moves away.
+fn root_in_place(p: &Performed, u: f64, span: f64) -> Stride {
+    let (b, a) = (&p.step.before, &p.step.after);
+    let h0 = f64::from(b.heading_deg).to_radians();
+    let h1 = f64::from(a.heading_deg).to_radians();
+    let onto = matches!(a.location, Location::Seat { .. });
+    let off = matches!(b.location, Location::Seat { .. });
+    let x = u / span;
+    let w = match (onto, off) {
+        (true, false) => smooth(1.6 * x),
+        (false, true) => smooth(1.6 * x - 0.6),
+        _ => smooth(x),
+    };
+    let x = f64::from(b.pos[0]) + (f64::from(a.pos[0]) - f64::from(b.pos[0])) * w;
+    let z = f64::from(b.pos[1]) + (f64::from(a.pos[1]) - f64::from(b.pos[1])) * w;
+    ([x, z], lerp_angle(h0, h1, w), None)
+}
+
 impl SimActor {
     /// Plans `cfg.duration_s` of performance in `scene` with the built-in body and marker
     /// layout (see the module docs).
@@ -404,30 +468,7 @@ impl SimActor {
         let marker_names = layout.names().iter().map(|s| s.to_string()).collect();
         let mut planner = MarkovPlanner::new(ctx.clone(), &PlanConfig::with_seed(cfg.seed))
             .map_err(|e| fail(e.to_string()))?;
-
-        let usable = |w: lingo_body::retarget::WalkCycle| {
-            (w.speed_m_s > 0.2 && w.clip.duration_s() > 0.0).then_some(w)
-        };
-        let cmu =
-            cfg.motion_dir.as_ref().and_then(|dir| {
-                match lingo_body::retarget::cmu_walk_cycle(dir, model, &[]) {
-                    Ok(w) => usable(w),
-                    Err(e) => {
-                        tracing::warn!(error = %e, "no CMU walk cycle; trying the DeepMimic walk");
-                        None
-                    }
-                }
-            });
-        let walk = cmu.or_else(|| {
-            let dir = cfg.deepmimic_dir.as_ref()?;
-            match lingo_body::retarget::deepmimic_walk_cycle(dir, model, &[]) {
-                Ok(w) => usable(w),
-                Err(e) => {
-                    tracing::warn!(error = %e, "no captured walk cycle; using the procedural gait");
-                    None
-                }
-            }
-        });
+        let walk = captured_walk_cycle(&cfg, model);
         let walk_speed = walk.as_ref().map_or(cfg.walk_speed_mps.max(0.1), |w| w.speed_m_s);
         let mut actor = SimActor {
             walk,
@@ -439,24 +480,29 @@ impl SimActor {
             marker_names,
             steps: Vec::new(),
             object_ids: ctx.spec.objects.iter().map(|o| o.id.clone()).collect(),
-            floor_vertices: {
-                let pelvis_y = model.rest_joints()[joint::PELVIS][1];
-                (0..model.num_vertices())
-                    .filter(|&v| v % 3 == 0 && model.v_template()[v][1] < pelvis_y)
-                    .map(|v| v as u32)
-                    .collect()
-            },
+            floor_vertices: floor_vertices(model),
             query,
         };
-        let mut ws = model.workspace();
+        actor.perform_plan(&ctx, &mut planner)?;
+        Ok(actor)
+    }
+
+    /// Takes the planner's steps until `cfg.duration_s` is filled, timing each (walk, turn,
+    /// posture change) and clearing it of furniture.
+    fn perform_plan(
+        &mut self,
+        ctx: &PlanContext,
+        planner: &mut MarkovPlanner,
+    ) -> Result<(), SimError> {
+        let mut ws = self.model.workspace();
         let mut t = 0.0;
         let mut prev_lift = 0.0;
         let mut prev_shift = [0.0; 2];
         // A bound on the steps, in case the chain ever stalls on zero-length steps.
-        let max_steps = (actor.cfg.duration_s.max(0.0) * 4.0) as usize + 16;
-        while t < actor.cfg.duration_s && actor.steps.len() < max_steps {
+        let max_steps = (self.cfg.duration_s.max(0.0) * 4.0) as usize + 16;
+        while t < self.cfg.duration_s && self.steps.len() < max_steps {
             let Some(step) = planner.step() else { break };
-            let (mut path, mut cum) = walk_path(&ctx, &step);
+            let (mut path, mut cum) = walk_path(ctx, &step);
             if let Some(first) = path.first_mut() {
                 // Walk off from where the last step's clearance shift left the body.
                 first[0] += prev_shift[0];
@@ -464,7 +510,7 @@ impl SimActor {
                 cum = cumulative(&path);
             }
             let length = cum.last().copied().unwrap_or(0.0);
-            let walk_s = length / actor.walk_speed;
+            let walk_s = length / self.walk_speed;
             let turn_s = 0.6;
             let is_walk = path_is_walk(&path);
             let dur = f64::from(step.duration_s).max(0.5).max(if path.is_empty() {
@@ -483,17 +529,17 @@ impl SimActor {
                 shift: if is_walk { [[0.0; 2]; 2] } else { [prev_shift; 2] },
                 bump: [[0.0; 3]; BUMP_KNOTS],
             };
-            p.lift[1] = actor.seat_lift(&p, &mut ws)?;
+            p.lift[1] = self.seat_lift(&p, &mut ws)?;
             prev_lift = p.lift[1];
             t += dur;
-            actor.steps.push(p);
+            self.steps.push(p);
             if !is_walk {
-                actor.clear_furniture(&mut ws)?;
+                self.clear_furniture(&mut ws)?;
             }
-            actor.clear_transition(&mut ws)?;
-            prev_shift = actor.steps.last().map_or([0.0; 2], |p| p.shift[1]);
+            self.clear_transition(&mut ws)?;
+            prev_shift = self.steps.last().map_or([0.0; 2], |p| p.shift[1]);
         }
-        Ok(actor)
+        Ok(())
     }
 
     /// The settings.
@@ -584,58 +630,10 @@ impl SimActor {
         let (b, a) = (&p.step.before, &p.step.after);
         let span = (p.end - p.start).max(1e-9);
         let u = (t - p.start).clamp(0.0, span);
-        let walking = !p.path.is_empty() && u < p.walk_s;
-        let h0 = f64::from(b.heading_deg).to_radians();
-        let h1 = f64::from(a.heading_deg).to_radians();
 
         // Root position over the floor and heading.
-        let (xz, heading, stride) = if p.path.is_empty() {
-            // Onto a seat the pelvis moves over it first and then sinks (the height follows
-            // the slower posture blend); off a seat it rises first and then moves away.
-            let onto = matches!(a.location, Location::Seat { .. });
-            let off = matches!(b.location, Location::Seat { .. });
-            let x = u / span;
-            let w = match (onto, off) {
-                (true, false) => smooth(1.6 * x),
-                (false, true) => smooth(1.6 * x - 0.6),
-                _ => smooth(x),
-            };
-            let x = f64::from(b.pos[0]) + (f64::from(a.pos[0]) - f64::from(b.pos[0])) * w;
-            let z = f64::from(b.pos[1]) + (f64::from(a.pos[1]) - f64::from(b.pos[1])) * w;
-            ([x, z], lerp_angle(h0, h1, w), None)
-        } else {
-            let s = (u * self.walk_speed).min(*p.cum.last().unwrap_or(&0.0));
-            let here = along(&p.path, &p.cum, s);
-            let total = *p.cum.last().unwrap_or(&0.0);
-            let ahead = along(&p.path, &p.cum, (s + 0.3).min(total));
-            let back = along(&p.path, &p.cum, (s - 0.3).max(0.0));
-            let d = [ahead[0] - back[0], ahead[1] - back[1]];
-            let mut path_heading = d[0].atan2(d[1]);
-            // Walk backwards (facing away from the path) when the path leads behind the actor,
-            // as "walk back" asks, instead of spinning round on the spot.
-            let start_dir = {
-                let d = [p.path[1][0] - p.path[0][0], p.path[1][1] - p.path[0][1]];
-                d[0].atan2(d[1])
-            };
-            let backwards = wrap_angle(start_dir - h0).abs() > 2.0 * std::f64::consts::FRAC_PI_3;
-            if backwards {
-                path_heading = wrap_angle(path_heading + std::f64::consts::PI);
-            }
-            let turn_s = 0.3 + 0.35 * wrap_angle(path_heading - h0).abs();
-            let heading = if walking {
-                lerp_angle(h0, path_heading, smooth(u / turn_s))
-            } else {
-                let end_heading = {
-                    let n = p.path.len();
-                    let d =
-                        [p.path[n - 1][0] - p.path[n - 2][0], p.path[n - 1][1] - p.path[n - 2][1]];
-                    let h = d[0].atan2(d[1]);
-                    if backwards { wrap_angle(h + std::f64::consts::PI) } else { h }
-                };
-                lerp_angle(end_heading, h1, smooth((u - p.walk_s) / (span - p.walk_s).max(1e-9)))
-            };
-            (here, heading, walking.then_some((s, backwards)))
-        };
+        let (xz, heading, stride) =
+            if p.path.is_empty() { root_in_place(p, u, span) } else { self.root_on_path(p, u) };
 
         // Clearance shift: blended over a step in place (walks start from the shifted spot).
         let ws_ = smooth(u / span);
@@ -653,49 +651,8 @@ impl SimActor {
         let s = qr.scaled_axis();
         set(&mut pose, joint::PELVIS, [s.x, s.y, s.z]);
 
-        // Gait: the captured walk cycle sampled by distance walked (so the feet keep pace), or,
-        // without clips, a procedural stand-in (hips, knees and arms swinging with the stride
-        // phase); either blends in and out over the first and last 0.3 m of the walk.
         if let Some((dist, backwards)) = stride {
-            let total = *p.cum.last().unwrap_or(&0.0);
-            let amp = smooth(dist / 0.3).min(smooth((total - dist) / 0.3));
-            if let Some(walk) = &self.walk {
-                let cycle = walk.clip.duration_s();
-                let phase = (dist / walk.speed_m_s) % cycle;
-                // Walking backwards plays the cycle in reverse.
-                let phase = if backwards { cycle - phase } else { phase };
-                let (mut gait, _) = walk.clip.sample(phase);
-                // The cycle faces +Z; keep its root tilt and sway under the path heading.
-                let root = quat(&pose[0..3]) * quat(&gait[0..3]);
-                let r = root.scaled_axis();
-                gait[0..3].copy_from_slice(&[r.x, r.y, r.z]);
-                // Arms stay at the sides (the clip's swing reaches past the body radius the
-                // walkable map keeps from walls and furniture).
-                for j in [
-                    joint::L_COLLAR,
-                    joint::R_COLLAR,
-                    joint::L_SHOULDER,
-                    joint::R_SHOULDER,
-                    joint::L_ELBOW,
-                    joint::R_ELBOW,
-                    joint::L_WRIST,
-                    joint::R_WRIST,
-                ] {
-                    gait[3 * j..3 * j + 3].copy_from_slice(&pose[3 * j..3 * j + 3]);
-                }
-                let base = pose.clone();
-                blend_pose(&base, &gait, amp, &mut pose);
-            } else {
-                let phase = std::f64::consts::TAU * dist / 1.3;
-                let sw = if backwards { -phase.sin() } else { phase.sin() } * amp;
-                let add = |pose: &mut [f64], j: usize, ax: usize, v: f64| pose[3 * j + ax] += v;
-                add(&mut pose, joint::L_HIP, 0, -0.35 * sw);
-                add(&mut pose, joint::R_HIP, 0, 0.35 * sw);
-                add(&mut pose, joint::L_KNEE, 0, 0.5 * (phase.cos().max(0.0)) * amp);
-                add(&mut pose, joint::R_KNEE, 0, 0.5 * ((-phase.cos()).max(0.0)) * amp);
-                add(&mut pose, joint::L_SHOULDER, 1, 0.3 * sw);
-                add(&mut pose, joint::R_SHOULDER, 1, 0.3 * sw);
-            }
+            self.add_gait(p, dist, backwards, &mut pose);
         }
 
         // Pelvis height: on the floor, the height that keeps this very pose's lowest leg
@@ -719,6 +676,91 @@ impl SimActor {
             reach(self.model, &mut pose, trans, hand, goal, r, ws);
         }
         (pose, trans)
+    }
+
+    /// Root position (x, z) and heading `u` s into walking step `p`, with the distance walked
+    /// and whether backwards while still walking (`None` once arrived and turning).
+    fn root_on_path(&self, p: &Performed, u: f64) -> Stride {
+        let (b, a) = (&p.step.before, &p.step.after);
+        let span = (p.end - p.start).max(1e-9);
+        let walking = u < p.walk_s;
+        let h0 = f64::from(b.heading_deg).to_radians();
+        let h1 = f64::from(a.heading_deg).to_radians();
+        let s = (u * self.walk_speed).min(*p.cum.last().unwrap_or(&0.0));
+        let here = along(&p.path, &p.cum, s);
+        let total = *p.cum.last().unwrap_or(&0.0);
+        let ahead = along(&p.path, &p.cum, (s + 0.3).min(total));
+        let back = along(&p.path, &p.cum, (s - 0.3).max(0.0));
+        let d = [ahead[0] - back[0], ahead[1] - back[1]];
+        let mut path_heading = d[0].atan2(d[1]);
+        // Walk backwards (facing away from the path) when the path leads behind the actor,
+        // as "walk back" asks, instead of spinning round on the spot.
+        let start_dir = {
+            let d = [p.path[1][0] - p.path[0][0], p.path[1][1] - p.path[0][1]];
+            d[0].atan2(d[1])
+        };
+        let backwards = wrap_angle(start_dir - h0).abs() > 2.0 * std::f64::consts::FRAC_PI_3;
+        if backwards {
+            path_heading = wrap_angle(path_heading + std::f64::consts::PI);
+        }
+        let turn_s = 0.3 + 0.35 * wrap_angle(path_heading - h0).abs();
+        let heading = if walking {
+            lerp_angle(h0, path_heading, smooth(u / turn_s))
+        } else {
+            let end_heading = {
+                let n = p.path.len();
+                let d = [p.path[n - 1][0] - p.path[n - 2][0], p.path[n - 1][1] - p.path[n - 2][1]];
+                let h = d[0].atan2(d[1]);
+                if backwards { wrap_angle(h + std::f64::consts::PI) } else { h }
+            };
+            lerp_angle(end_heading, h1, smooth((u - p.walk_s) / (span - p.walk_s).max(1e-9)))
+        };
+        (here, heading, walking.then_some((s, backwards)))
+    }
+
+    /// Gait: the captured walk cycle sampled by distance walked (so the feet keep pace), or,
+    /// without clips, a procedural stand-in (hips, knees and arms swinging with the stride
+    /// phase); either blends in and out over the first and last 0.3 m of the walk.
+    fn add_gait(&self, p: &Performed, dist: f64, backwards: bool, pose: &mut [f64]) {
+        let total = *p.cum.last().unwrap_or(&0.0);
+        let amp = smooth(dist / 0.3).min(smooth((total - dist) / 0.3));
+        let Some(walk) = &self.walk else {
+            let phase = std::f64::consts::TAU * dist / 1.3;
+            let sw = if backwards { -phase.sin() } else { phase.sin() } * amp;
+            let add = |pose: &mut [f64], j: usize, ax: usize, v: f64| pose[3 * j + ax] += v;
+            add(pose, joint::L_HIP, 0, -0.35 * sw);
+            add(pose, joint::R_HIP, 0, 0.35 * sw);
+            add(pose, joint::L_KNEE, 0, 0.5 * (phase.cos().max(0.0)) * amp);
+            add(pose, joint::R_KNEE, 0, 0.5 * ((-phase.cos()).max(0.0)) * amp);
+            add(pose, joint::L_SHOULDER, 1, 0.3 * sw);
+            add(pose, joint::R_SHOULDER, 1, 0.3 * sw);
+            return;
+        };
+        let cycle = walk.clip.duration_s();
+        let phase = (dist / walk.speed_m_s) % cycle;
+        // Walking backwards plays the cycle in reverse.
+        let phase = if backwards { cycle - phase } else { phase };
+        let (mut gait, _) = walk.clip.sample(phase);
+        // The cycle faces +Z; keep its root tilt and sway under the path heading.
+        let root = quat(&pose[0..3]) * quat(&gait[0..3]);
+        let r = root.scaled_axis();
+        gait[0..3].copy_from_slice(&[r.x, r.y, r.z]);
+        // Arms stay at the sides (the clip's swing reaches past the body radius the
+        // walkable map keeps from walls and furniture).
+        for j in [
+            joint::L_COLLAR,
+            joint::R_COLLAR,
+            joint::L_SHOULDER,
+            joint::R_SHOULDER,
+            joint::L_ELBOW,
+            joint::R_ELBOW,
+            joint::L_WRIST,
+            joint::R_WRIST,
+        ] {
+            gait[3 * j..3 * j + 3].copy_from_slice(&pose[3 * j..3 * j + 3]);
+        }
+        let base = pose.to_vec();
+        blend_pose(&base, &gait, amp, pose);
     }
 
     /// Pelvis height on a seat or bed (the anchor plus `lift`); `None` on the floor.
