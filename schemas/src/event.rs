@@ -15,7 +15,7 @@ use arrow_schema::{ArrowError, DataType, Field, SchemaRef};
 use serde::{Deserialize, Serialize};
 
 use crate::EVENTS_TABLE as TABLE;
-use crate::columns::{At, Reader, fixed_array, fixed_type, prim, table_schema};
+use crate::columns::{At, Fixed, Reader, fixed_array, fixed_type, prim, table_schema};
 use crate::error::SchemaError;
 use crate::hand::Hand;
 use crate::manifest::CalibrationEstimate;
@@ -540,107 +540,197 @@ type I64s = PrimitiveArray<Int64Type>;
 /// row's kind needs must be non-null there; columns the kind does not use are ignored.
 pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<SessionEvent>, SchemaError> {
     let r = Reader::new(TABLE, batch, schema())?;
-    let id = r.column::<U64s>("id")?;
-    let host = r.column::<I64s>("host_ns")?;
-    let origin = r.column::<Strs>("origin")?;
-    let kind = r.column::<Strs>("kind")?;
-    let index = r.column::<PrimitiveArray<UInt32Type>>("index")?;
-    let text = r.column::<Strs>("text")?;
-    let motion_type = r.column::<Strs>("motion_type")?;
-    let object_id = r.column::<Strs>("object_id")?;
-    let goal = r.fixed::<Float64Type>("goal")?;
-    let hand = r.column::<Strs>("hand")?;
-    let direction = r.column::<Strs>("direction")?;
-    let take_id = r.column::<Strs>("take_id")?;
-    let take_name = r.column::<Strs>("take_name")?;
-    let source = r.column::<Strs>("source")?;
-    let reason = r.column::<Strs>("reason")?;
-    let first_frame = r.column::<U64s>("first_frame")?;
-    let last_frame = r.column::<U64s>("last_frame")?;
-    let frame_count = r.column::<U64s>("frame_count")?;
-    let frame = r.column::<U64s>("frame")?;
-    let duration = r.column::<I64s>("duration_ns")?;
-    let path = r.column::<Strs>("path")?;
-    let corrects = r.column::<U64s>("corrects")?;
-    let correction = r.column::<Strs>("correction")?;
-    let corrected_host = r.column::<I64s>("corrected_host_ns")?;
+    let columns = EventColumns::read(&r)?;
+    (0..r.rows()).map(|row| columns.event(At { table: TABLE, row })).collect()
+}
 
-    let mut out = Vec::with_capacity(r.rows());
-    for row in 0..r.rows() {
-        let at = At { table: TABLE, row };
-        let name = |n: &'static str| move || n.to_string();
-        let s = |a: &Strs, n: &'static str| at.string(a, row, &name(n));
-        let os = |a: &Strs, n: &'static str| at.opt_string(a, row, &name(n));
-        let u = |a: &U64s, n: &'static str| at.req(a, row, &name(n));
-        let i = |a: &I64s, n: &'static str| at.req(a, row, &name(n));
-        let hand_of = || at.parsed(hand, row, &name("hand"), Hand::parse, "left|right");
-        let instruction = || -> Result<Instruction, SchemaError> {
-            Ok(Instruction {
-                index: at.req(index, row, &name("index"))?,
-                text: s(text, "text")?,
-                motion_type: s(motion_type, "motion_type")?,
-                target_object: os(object_id, "object_id")?,
-                goal: goal.get::<3>(at, row, &name("goal"))?,
-            })
+/// The events table's columns, looked up (and type-checked) once per batch.
+struct EventColumns<'a> {
+    id: &'a U64s,
+    host: &'a I64s,
+    origin: &'a Strs,
+    kind: &'a Strs,
+    index: &'a PrimitiveArray<UInt32Type>,
+    text: &'a Strs,
+    motion_type: &'a Strs,
+    object_id: &'a Strs,
+    goal: Fixed<'a, Float64Type>,
+    hand: &'a Strs,
+    direction: &'a Strs,
+    take_id: &'a Strs,
+    take_name: &'a Strs,
+    source: &'a Strs,
+    reason: &'a Strs,
+    first_frame: &'a U64s,
+    last_frame: &'a U64s,
+    frame_count: &'a U64s,
+    frame: &'a U64s,
+    duration: &'a I64s,
+    path: &'a Strs,
+    corrects: &'a U64s,
+    correction: &'a Strs,
+    corrected_host: &'a I64s,
+}
+
+/// The error-message name of a column, as the readers of [`At`] take it.
+fn column_name(n: &'static str) -> impl Fn() -> String {
+    move || n.to_string()
+}
+
+/// A required string in column `a` (named `n`) at `at`.
+fn req_str(at: At, a: &Strs, n: &'static str) -> Result<String, SchemaError> {
+    at.string(a, at.row, &column_name(n))
+}
+
+/// An optional string in column `a` (named `n`) at `at`.
+fn opt_str(at: At, a: &Strs, n: &'static str) -> Result<Option<String>, SchemaError> {
+    at.opt_string(a, at.row, &column_name(n))
+}
+
+/// A required unsigned value in column `a` (named `n`) at `at`.
+fn req_u64(at: At, a: &U64s, n: &'static str) -> Result<u64, SchemaError> {
+    at.req(a, at.row, &column_name(n))
+}
+
+/// A required signed value in column `a` (named `n`) at `at`.
+fn req_i64(at: At, a: &I64s, n: &'static str) -> Result<i64, SchemaError> {
+    at.req(a, at.row, &column_name(n))
+}
+
+impl<'a> EventColumns<'a> {
+    /// Looks up every column of the events schema in `r`.
+    fn read(r: &Reader<'a>) -> Result<EventColumns<'a>, SchemaError> {
+        Ok(EventColumns {
+            id: r.column::<U64s>("id")?,
+            host: r.column::<I64s>("host_ns")?,
+            origin: r.column::<Strs>("origin")?,
+            kind: r.column::<Strs>("kind")?,
+            index: r.column::<PrimitiveArray<UInt32Type>>("index")?,
+            text: r.column::<Strs>("text")?,
+            motion_type: r.column::<Strs>("motion_type")?,
+            object_id: r.column::<Strs>("object_id")?,
+            goal: r.fixed::<Float64Type>("goal")?,
+            hand: r.column::<Strs>("hand")?,
+            direction: r.column::<Strs>("direction")?,
+            take_id: r.column::<Strs>("take_id")?,
+            take_name: r.column::<Strs>("take_name")?,
+            source: r.column::<Strs>("source")?,
+            reason: r.column::<Strs>("reason")?,
+            first_frame: r.column::<U64s>("first_frame")?,
+            last_frame: r.column::<U64s>("last_frame")?,
+            frame_count: r.column::<U64s>("frame_count")?,
+            frame: r.column::<U64s>("frame")?,
+            duration: r.column::<I64s>("duration_ns")?,
+            path: r.column::<Strs>("path")?,
+            corrects: r.column::<U64s>("corrects")?,
+            correction: r.column::<Strs>("correction")?,
+            corrected_host: r.column::<I64s>("corrected_host_ns")?,
+        })
+    }
+
+    /// The event at row `at`: its kind first, then the id, time and origin.
+    fn event(&self, at: At) -> Result<SessionEvent, SchemaError> {
+        let kind_text = req_str(at, self.kind, "kind")?;
+        let kind = match self.planned_kind(at, &kind_text)? {
+            Some(kind) => kind,
+            None => self.recorded_kind(at, &kind_text)?,
         };
-        let kind_text = s(kind, "kind")?;
-        let kind = match kind_text.as_str() {
-            "instruction_shown" => EventKind::InstructionShown(instruction()?),
-            "instruction_advanced" => EventKind::InstructionAdvanced(instruction()?),
-            "grasp" => EventKind::Grasp { hand: hand_of()?, object_id: s(object_id, "object_id")? },
-            "release" => {
-                EventKind::Release { hand: hand_of()?, object_id: s(object_id, "object_id")? }
-            }
+        Ok(SessionEvent {
+            id: req_u64(at, self.id, "id")?,
+            host_ns: req_i64(at, self.host, "host_ns")?,
+            origin: req_str(at, self.origin, "origin")?,
+            kind,
+        })
+    }
+
+    /// The hand column at `at`.
+    fn hand_of(&self, at: At) -> Result<Hand, SchemaError> {
+        at.parsed(self.hand, at.row, &column_name("hand"), Hand::parse, "left|right")
+    }
+
+    /// The instruction columns at `at`.
+    fn instruction(&self, at: At) -> Result<Instruction, SchemaError> {
+        Ok(Instruction {
+            index: at.req(self.index, at.row, &column_name("index"))?,
+            text: req_str(at, self.text, "text")?,
+            motion_type: req_str(at, self.motion_type, "motion_type")?,
+            target_object: opt_str(at, self.object_id, "object_id")?,
+            goal: self.goal.get::<3>(at, at.row, &column_name("goal"))?,
+        })
+    }
+
+    /// The kinds of the plan, the marks and the takes; `None` for another kind.
+    fn planned_kind(&self, at: At, kind: &str) -> Result<Option<EventKind>, SchemaError> {
+        Ok(Some(match kind {
+            "instruction_shown" => EventKind::InstructionShown(self.instruction(at)?),
+            "instruction_advanced" => EventKind::InstructionAdvanced(self.instruction(at)?),
+            "grasp" => EventKind::Grasp {
+                hand: self.hand_of(at)?,
+                object_id: req_str(at, self.object_id, "object_id")?,
+            },
+            "release" => EventKind::Release {
+                hand: self.hand_of(at)?,
+                object_id: req_str(at, self.object_id, "object_id")?,
+            },
             "locomotion_hint" => EventKind::LocomotionHint {
                 direction: at.parsed(
-                    direction,
-                    row,
-                    &name("direction"),
+                    self.direction,
+                    at.row,
+                    &column_name("direction"),
                     LocomotionDirection::parse,
                     "forward|backward|left|right|turn_left|turn_right|stop",
                 )?,
             },
             "take_start" => EventKind::TakeStart {
-                take_id: s(take_id, "take_id")?,
-                name: s(take_name, "take_name")?,
+                take_id: req_str(at, self.take_id, "take_id")?,
+                name: req_str(at, self.take_name, "take_name")?,
             },
             "take_stop" => EventKind::TakeStop {
-                take_id: s(take_id, "take_id")?,
-                name: s(take_name, "take_name")?,
+                take_id: req_str(at, self.take_id, "take_id")?,
+                name: req_str(at, self.take_name, "take_name")?,
             },
-            "source_up" => EventKind::SourceUp { source: s(source, "source")? },
+            "note" => EventKind::Note { text: req_str(at, self.text, "text")? },
+            "correction" => self.correction_kind(at)?,
+            _ => return Ok(None),
+        }))
+    }
+
+    /// The kinds the sources, the recorder and the calibration give; an unknown kind fails.
+    fn recorded_kind(&self, at: At, kind: &str) -> Result<EventKind, SchemaError> {
+        Ok(match kind {
+            "source_up" => EventKind::SourceUp { source: req_str(at, self.source, "source")? },
             "source_down" => EventKind::SourceDown {
-                source: s(source, "source")?,
-                reason: os(reason, "reason")?,
+                source: req_str(at, self.source, "source")?,
+                reason: opt_str(at, self.reason, "reason")?,
             },
             "source_gap" => EventKind::SourceGap {
-                source: s(source, "source")?,
-                first_missing: u(first_frame, "first_frame")?,
-                last_missing: u(last_frame, "last_frame")?,
-                count: u(frame_count, "frame_count")?,
-                reason: os(reason, "reason")?,
+                source: req_str(at, self.source, "source")?,
+                first_missing: req_u64(at, self.first_frame, "first_frame")?,
+                last_missing: req_u64(at, self.last_frame, "last_frame")?,
+                count: req_u64(at, self.frame_count, "frame_count")?,
+                reason: opt_str(at, self.reason, "reason")?,
             },
             "late_frame" => EventKind::LateFrame {
-                source: s(source, "source")?,
-                frame: u(frame, "frame")?,
-                late_ns: i(duration, "duration_ns")?,
+                source: req_str(at, self.source, "source")?,
+                frame: req_u64(at, self.frame, "frame")?,
+                late_ns: req_i64(at, self.duration, "duration_ns")?,
             },
             "disk_stall" => EventKind::DiskStall {
-                stall_ns: i(duration, "duration_ns")?,
-                path: os(path, "path")?,
+                stall_ns: req_i64(at, self.duration, "duration_ns")?,
+                path: opt_str(at, self.path, "path")?,
             },
             "recorder_failed" => EventKind::RecorderFailed {
-                reason: s(reason, "reason")?,
-                since_durable_ns: i(duration, "duration_ns")?,
+                reason: req_str(at, self.reason, "reason")?,
+                since_durable_ns: req_i64(at, self.duration, "duration_ns")?,
             },
             "segment_retried" => EventKind::SegmentRetried {
-                path: s(path, "path")?,
-                reason: s(reason, "reason")?,
-                attempts: u(frame_count, "frame_count")?,
-                waited_ns: i(duration, "duration_ns")?,
+                path: req_str(at, self.path, "path")?,
+                reason: req_str(at, self.reason, "reason")?,
+                attempts: req_u64(at, self.frame_count, "frame_count")?,
+                waited_ns: req_i64(at, self.duration, "duration_ns")?,
             },
             "calibration_estimated" => {
-                let json = s(text, "text")?;
+                let json = req_str(at, self.text, "text")?;
                 let estimate = serde_json::from_str(&json).map_err(|e| {
                     at.invalid(
                         "text".into(),
@@ -650,37 +740,31 @@ pub fn from_record_batch(batch: &RecordBatch) -> Result<Vec<SessionEvent>, Schem
                 })?;
                 EventKind::CalibrationEstimated { estimate }
             }
-            "note" => EventKind::Note { text: s(text, "text")? },
-            "correction" => {
-                let action = match s(correction, "correction")?.as_str() {
-                    "undo" => CorrectionAction::Undo,
-                    "retime" => CorrectionAction::Retime {
-                        host_ns: i(corrected_host, "corrected_host_ns")?,
-                    },
-                    "set_hand" => CorrectionAction::SetHand { hand: hand_of()? },
-                    "set_object" => {
-                        CorrectionAction::SetObject { object_id: s(object_id, "object_id")? }
-                    }
-                    other => {
-                        return Err(at.invalid(
-                            "correction".into(),
-                            other,
-                            "undo|retime|set_hand|set_object",
-                        ));
-                    }
-                };
-                EventKind::Correction { corrects: u(corrects, "corrects")?, action }
-            }
             other => return Err(at.invalid("kind".into(), other, KIND_NAMES)),
-        };
-        out.push(SessionEvent {
-            id: u(id, "id")?,
-            host_ns: i(host, "host_ns")?,
-            origin: s(origin, "origin")?,
-            kind,
-        });
+        })
     }
-    Ok(out)
+
+    /// A correction event at `at`: its action, then the event it corrects.
+    fn correction_kind(&self, at: At) -> Result<EventKind, SchemaError> {
+        let action = match req_str(at, self.correction, "correction")?.as_str() {
+            "undo" => CorrectionAction::Undo,
+            "retime" => CorrectionAction::Retime {
+                host_ns: req_i64(at, self.corrected_host, "corrected_host_ns")?,
+            },
+            "set_hand" => CorrectionAction::SetHand { hand: self.hand_of(at)? },
+            "set_object" => {
+                CorrectionAction::SetObject { object_id: req_str(at, self.object_id, "object_id")? }
+            }
+            other => {
+                return Err(at.invalid(
+                    "correction".into(),
+                    other,
+                    "undo|retime|set_hand|set_object",
+                ));
+            }
+        };
+        Ok(EventKind::Correction { corrects: req_u64(at, self.corrects, "corrects")?, action })
+    }
 }
 
 /// Checks events: unique ids, host times non-decreasing, finite goals, a correction pointing
