@@ -7,6 +7,7 @@
 //! messages, oversize messages and wrong versions each get an `error` reply.
 
 use std::net::SocketAddr;
+use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -116,14 +117,41 @@ fn refused(status: StatusCode, reason: &str) -> ErrorResponse {
     resp
 }
 
+/// The WebSocket a console upgraded to, over the guard that cuts oversize messages.
+type ConsoleSocket = tokio_tungstenite::WebSocketStream<OversizeGuard<TcpStream>>;
+
+/// Serves one console: the authenticated upgrade, the hello messages, then its messages and
+/// the broadcasts until either side closes or the server shuts down.
 async fn connection(
     stream: TcpStream,
     peer: SocketAddr,
     mut admitted: Admitted,
     shared: Arc<ServerShared>,
-    mut shutdown: watch::Receiver<bool>,
+    shutdown: watch::Receiver<bool>,
 ) {
     let _ = stream.set_nodelay(true);
+    let oversize = OversizeLog::default();
+    let Some((ws, role)) = handshake(stream, peer, &mut admitted, &shared, &oversize).await else {
+        return;
+    };
+    admitted.handshake_done();
+    let Some(role) = role else { return };
+    tracing::info!(%peer, role = role.as_str(), "console connected");
+    shared.clients.fetch_add(1, Ordering::Relaxed);
+    serve_console(ws, peer, role, &shared, &oversize, shutdown).await;
+    shared.clients.fetch_sub(1, Ordering::Relaxed);
+    tracing::info!(%peer, role = role.as_str(), "console disconnected");
+}
+
+/// The WebSocket upgrade within the handshake deadline, with the role its token claimed
+/// (`None` when refused); `None` when the handshake failed or timed out.
+async fn handshake(
+    stream: TcpStream,
+    peer: SocketAddr,
+    admitted: &mut Admitted,
+    shared: &ServerShared,
+    oversize: &OversizeLog,
+) -> Option<(ConsoleSocket, Option<Role>)> {
     let mut role = None;
     let callback = |req: &Request, resp: Response| -> Result<Response, ErrorResponse> {
         match authenticate(&shared.tokens, req) {
@@ -148,7 +176,6 @@ async fn connection(
     };
     // The guard hands the WebSocket layer at most MAX_WS_MESSAGE_BYTES of any message, so
     // these limits are never reached by a client; they stay as a second bound.
-    let oversize = OversizeLog::default();
     let stream = OversizeGuard::new(stream, MAX_WS_MESSAGE_BYTES, oversize.clone());
     let config = WebSocketConfig::default()
         .max_message_size(Some(2 * MAX_WS_MESSAGE_BYTES))
@@ -159,17 +186,26 @@ async fn connection(
         Ok(Ok(ws)) => ws,
         Ok(Err(e)) => {
             tracing::debug!(%peer, "handshake failed: {e}");
-            return;
+            return None;
         }
         Err(_) => {
             tracing::debug!(%peer, ?deadline, "no handshake within the deadline: closed");
-            return;
+            return None;
         }
     };
-    admitted.handshake_done();
-    let Some(role) = role else { return };
-    tracing::info!(%peer, role = role.as_str(), "console connected");
-    shared.clients.fetch_add(1, Ordering::Relaxed);
+    Some((ws, role))
+}
+
+/// Sends the welcome and the current instruction, then answers the console's messages and
+/// forwards the broadcasts until the console closes, a send fails or the server shuts down.
+async fn serve_console(
+    ws: ConsoleSocket,
+    peer: SocketAddr,
+    role: Role,
+    shared: &ServerShared,
+    oversize: &OversizeLog,
+    mut shutdown: watch::Receiver<bool>,
+) {
     let mut rx = shared.broadcast.subscribe();
     let (mut tx, mut incoming) = ws.split();
     let instruction = lock(&shared.session).instruction_message();
@@ -182,39 +218,9 @@ async fn connection(
         tokio::select! {
             msg = incoming.next() => {
                 let Some(msg) = msg else { break };
-                let cut = match &msg {
-                    Ok(Message::Text(_) | Message::Binary(_)) => oversize.take_if_oversize(),
-                    _ => None,
-                };
-                let reply = match msg {
-                    Ok(Message::Text(_) | Message::Binary(_)) if cut.is_some() => {
-                        let size = cut.unwrap_or_default();
-                        Some(ProtocolError {
-                            id: None,
-                            code: ErrorCode::TooLarge,
-                            message: format!(
-                                "message of {size} bytes, at most {MAX_CLIENT_MESSAGE_BYTES}"
-                            ),
-                        }
-                        .to_reply())
-                    }
-                    Ok(Message::Text(text)) => Some(answer(&shared, role, text.as_str()).await),
-                    // Text frames arrive as binary (see `oversize`): UTF-8 is checked here.
-                    Ok(Message::Binary(bytes)) => Some(match std::str::from_utf8(&bytes) {
-                        Ok(text) => answer(&shared, role, text).await,
-                        Err(_) => ProtocolError {
-                            id: None,
-                            code: ErrorCode::BadJson,
-                            message: "message is not UTF-8 JSON".into(),
-                        }
-                        .to_reply(),
-                    }),
-                    Ok(Message::Close(_)) => break,
-                    Ok(_) => None,
-                    Err(e) => {
-                        tracing::debug!(%peer, "read failed: {e}");
-                        break;
-                    }
+                let ControlFlow::Continue(reply) = reply_to(msg, peer, role, shared, oversize).await
+                else {
+                    break;
                 };
                 if let Some(reply) = reply {
                     ok = send(&mut tx, &reply).await;
@@ -235,8 +241,51 @@ async fn connection(
             }
         }
     }
-    shared.clients.fetch_sub(1, Ordering::Relaxed);
-    tracing::info!(%peer, role = role.as_str(), "console disconnected");
+}
+
+/// The reply to one WebSocket message from the console (`None`: nothing to send), or
+/// `Break` when it closed the connection or the read failed.
+async fn reply_to(
+    msg: Result<Message, tokio_tungstenite::tungstenite::Error>,
+    peer: SocketAddr,
+    role: Role,
+    shared: &ServerShared,
+    oversize: &OversizeLog,
+) -> ControlFlow<(), Option<ServerMessage>> {
+    let cut = match &msg {
+        Ok(Message::Text(_) | Message::Binary(_)) => oversize.take_if_oversize(),
+        _ => None,
+    };
+    ControlFlow::Continue(match msg {
+        Ok(Message::Text(_) | Message::Binary(_)) if cut.is_some() => {
+            let size = cut.unwrap_or_default();
+            Some(
+                ProtocolError {
+                    id: None,
+                    code: ErrorCode::TooLarge,
+                    message: format!("message of {size} bytes, at most {MAX_CLIENT_MESSAGE_BYTES}"),
+                }
+                .to_reply(),
+            )
+        }
+        Ok(Message::Text(text)) => Some(answer(shared, role, text.as_str()).await),
+        // Text frames arrive as binary (see `oversize`): UTF-8 is checked here.
+        Ok(Message::Binary(bytes)) => Some(match std::str::from_utf8(&bytes) {
+            Ok(text) => answer(shared, role, text).await,
+            Err(_) => ProtocolError {
+                id: None,
+                code: ErrorCode::BadJson,
+                message: "message is not UTF-8 JSON".into(),
+            }
+            .to_reply(),
+        }),
+        Ok(Message::Close(_)) => return ControlFlow::Break(()),
+        Ok(_) => None,
+        Err(e) => {
+            tracing::debug!(%peer, "read failed: {e}");
+            return ControlFlow::Break(());
+        }
+    })
 }
 
 fn lock(session: &Mutex<Session>) -> std::sync::MutexGuard<'_, Session> {
