@@ -14,7 +14,7 @@ use std::path::Path;
 
 use lingo_schemas::{
     EventKind, HeadsetSample, Record, RecorderFailure, RepairCut, SessionEvent, SourceKind,
-    ViconFrame,
+    TakeManifest, ViconFrame,
 };
 use serde::Serialize;
 
@@ -168,72 +168,15 @@ pub fn validate_take(dir: &Path) -> Result<ValidationReport, TakeError> {
     let samples: Vec<HeadsetSample> = reader.headset_samples()?;
     let events: Vec<SessionEvent> = reader.events()?;
 
-    let count_segments = |s: Stream| reader.segments().filter(|i| i.stream == s).count();
-    let streams = vec![
-        StreamSummary {
-            stream: Stream::Markers,
-            segments: count_segments(Stream::Markers),
-            rows: frames.len() as u64,
-            schema_error: schema_check(&frames),
-        },
-        StreamSummary {
-            stream: Stream::Headset,
-            segments: count_segments(Stream::Headset),
-            rows: samples.len() as u64,
-            schema_error: schema_check(&samples),
-        },
-        StreamSummary {
-            stream: Stream::Events,
-            segments: count_segments(Stream::Events),
-            rows: events.len() as u64,
-            schema_error: schema_check(&events),
-        },
-    ];
-
-    let source = manifest
-        .sources
-        .iter()
-        .find(|s| matches!(s.kind, SourceKind::Vicon | SourceKind::Simulated | SourceKind::Replay))
-        .map_or_else(|| Stream::Markers.name().to_string(), |s| s.name.clone());
-    let mut gaps = frame_gaps(&source, &frames);
-    let recorded: Vec<(u64, u64)> = events
-        .iter()
-        .filter_map(|e| match &e.kind {
-            EventKind::SourceGap { first_missing, last_missing, .. } => {
-                Some((*first_missing, *last_missing))
-            }
-            _ => None,
-        })
-        .collect();
-    let mut sorted = recorded.clone();
-    sorted.extend(manifest.repairs.iter().flat_map(|r| r.frames_cut.iter().map(|c| (c[0], c[1]))));
-    sorted.sort_unstable();
-    for gap in &mut gaps {
-        gap.explained = covered(gap.first_missing, gap.last_missing, &sorted);
-    }
+    let streams = stream_summaries(&reader, &frames, &samples, &events);
+    let (gaps, gap_events) = explained_gaps(manifest, &frames, &events);
     let events_out_of_order: Vec<usize> = events
         .windows(2)
         .enumerate()
         .filter(|(_, w)| w[1].host_ns < w[0].host_ns)
         .map(|(k, _)| k + 1)
         .collect();
-
-    // Only a cleanly stopped take's manifest lists final row counts (the start manifest
-    // lists the first segments with 0 rows).
-    let mut manifest_mismatches = Vec::new();
-    let listed_segments =
-        if manifest.stop_unix_ns.is_some() { &manifest.segments[..] } else { &[] };
-    for listed in listed_segments {
-        for file in &listed.files {
-            if let Some(info) = reader
-                .segments()
-                .find(|i| i.path.file_name().and_then(|n| n.to_str()) == Some(file.file.as_str()))
-                && info.rows != file.rows
-            {
-                manifest_mismatches.push((file.file.clone(), file.rows, info.rows));
-            }
-        }
-    }
+    let manifest_mismatches = manifest_mismatches(&reader);
     // Every file the manifest lists must be on disk, also in a take that did not stop cleanly.
     let missing_segments: Vec<String> = manifest
         .segments
@@ -262,7 +205,7 @@ pub fn validate_take(dir: &Path) -> Result<ValidationReport, TakeError> {
             .zip(frames.last())
             .map(|(a, b)| (a.frame_number, b.frame_number)),
         frame_gaps: gaps,
-        gap_events: recorded.len() as u64,
+        gap_events,
         events_out_of_order,
         manifest_mismatches,
         missing_segments,
@@ -274,6 +217,89 @@ pub fn validate_take(dir: &Path) -> Result<ValidationReport, TakeError> {
         repairs: manifest.repairs.clone(),
         ok,
     })
+}
+
+/// The segment count, row count and schema check of each stream, decoded rows in hand.
+fn stream_summaries(
+    reader: &TakeReader,
+    frames: &[ViconFrame],
+    samples: &[HeadsetSample],
+    events: &[SessionEvent],
+) -> Vec<StreamSummary> {
+    let count_segments = |s: Stream| reader.segments().filter(|i| i.stream == s).count();
+    vec![
+        StreamSummary {
+            stream: Stream::Markers,
+            segments: count_segments(Stream::Markers),
+            rows: frames.len() as u64,
+            schema_error: schema_check(frames),
+        },
+        StreamSummary {
+            stream: Stream::Headset,
+            segments: count_segments(Stream::Headset),
+            rows: samples.len() as u64,
+            schema_error: schema_check(samples),
+        },
+        StreamSummary {
+            stream: Stream::Events,
+            segments: count_segments(Stream::Events),
+            rows: events.len() as u64,
+            schema_error: schema_check(events),
+        },
+    ]
+}
+
+/// The marker source's frame gaps, each marked explained when `source_gap` events or repair
+/// cuts cover it, with the number of `source_gap` events.
+fn explained_gaps(
+    manifest: &TakeManifest,
+    frames: &[ViconFrame],
+    events: &[SessionEvent],
+) -> (Vec<FrameGap>, u64) {
+    let source = manifest
+        .sources
+        .iter()
+        .find(|s| matches!(s.kind, SourceKind::Vicon | SourceKind::Simulated | SourceKind::Replay))
+        .map_or_else(|| Stream::Markers.name().to_string(), |s| s.name.clone());
+    let mut gaps = frame_gaps(&source, frames);
+    let recorded: Vec<(u64, u64)> = events
+        .iter()
+        .filter_map(|e| match &e.kind {
+            EventKind::SourceGap { first_missing, last_missing, .. } => {
+                Some((*first_missing, *last_missing))
+            }
+            _ => None,
+        })
+        .collect();
+    let mut sorted = recorded.clone();
+    sorted.extend(manifest.repairs.iter().flat_map(|r| r.frames_cut.iter().map(|c| (c[0], c[1]))));
+    sorted.sort_unstable();
+    for gap in &mut gaps {
+        gap.explained = covered(gap.first_missing, gap.last_missing, &sorted);
+    }
+    (gaps, recorded.len() as u64)
+}
+
+/// Segment files whose rows differ from the manifest's count: (file, listed, on disk). Only
+/// a cleanly stopped take's manifest lists final row counts (the start manifest lists the
+/// first segments with 0 rows).
+fn manifest_mismatches(reader: &TakeReader) -> Vec<(String, u64, u64)> {
+    let manifest = reader.manifest();
+    let mut manifest_mismatches = Vec::new();
+    let listed_segments =
+        if manifest.stop_unix_ns.is_some() { &manifest.segments[..] } else { &[] };
+    for listed in listed_segments {
+        for file in &listed.files {
+            if let Some(info) = reader
+                .segments()
+                .find(|i| i.path.file_name().and_then(|n| n.to_str()) == Some(file.file.as_str()))
+                && info.rows != file.rows
+            {
+                manifest_mismatches.push((file.file.clone(), file.rows, info.rows));
+            }
+        }
+    }
+    manifest_mismatches
 }
 
 /// Marker observations not flagged occluded, over all frames.
