@@ -352,6 +352,37 @@ pub fn calibrate(
     if n < needed {
         return Err(CalibrationError::TooFewPairs { needed, got: n });
     }
+    let best = ransac_consensus(pairs, cfg, needed)?;
+    // Closed form on the consensus, then robust (Cauchy) reweighted refinement on all pairs.
+    let (x, y) = closed_form(pairs, &best)?;
+    let all: Vec<usize> = (0..n).collect();
+    let lever = cfg.rotation_weight_m_per_rad;
+    let (x, y) = reweighted_refine(pairs, &best, x, y, lever);
+    // Inliers within a few robust sigmas; a final plain least squares on them.
+    let r: Vec<f64> = all.iter().map(|&i| stacked(&x, &y, &pairs[i], lever).norm()).collect();
+    let mut tmp = r.clone();
+    let sigma = (1.4826 * median(&mut tmp)).max(1e-6);
+    let inliers: Vec<usize> = (0..n).filter(|&i| r[i] <= cfg.outlier_sigmas * sigma).collect();
+    if inliers.len() < needed {
+        return Err(CalibrationError::NoConsensus(format!(
+            "only {} of {n} pairs within {} robust sigmas after refinement",
+            inliers.len(),
+            cfg.outlier_sigmas
+        )));
+    }
+    let ones = vec![1.0; inliers.len()];
+    let (x, y) = refine(pairs, &inliers, &ones, x, y, lever);
+    Ok(fitted_estimate(pairs, &inliers, &x, &y))
+}
+
+/// RANSAC over minimal sets of four pairs: the largest set of pairs one closed-form
+/// hypothesis explains within the thresholds (sorted), or why none reaches `needed`.
+fn ransac_consensus(
+    pairs: &[PosePair],
+    cfg: &CalibrationConfig,
+    needed: usize,
+) -> Result<Vec<usize>, CalibrationError> {
+    let n = pairs.len();
     let angle_thr = cfg.ransac_angle_deg.to_radians();
     let supports = |x: &Pose, y: &Pose| -> Vec<usize> {
         (0..n)
@@ -361,21 +392,11 @@ pub fn calibrate(
             })
             .collect()
     };
-    // RANSAC over minimal sets of four pairs.
     let mut rng = lingo_planner::rng::SplitMix64(cfg.seed);
     let mut best: Vec<usize> = Vec::new();
     let mut last_err: Option<CalibrationError> = None;
     for _ in 0..cfg.ransac_iterations.max(1) {
-        let mut set = [0usize; 4];
-        for k in 0..4 {
-            loop {
-                let c = (rng.next_u64() % n.max(1) as u64) as usize;
-                if !set[..k].contains(&c) {
-                    set[k] = c;
-                    break;
-                }
-            }
-        }
+        let set = minimal_set(&mut rng, n);
         match closed_form(pairs, &set) {
             Ok((x, y)) => {
                 let s = supports(&x, &y);
@@ -401,10 +422,36 @@ pub fn calibrate(
             )),
         });
     }
-    // Closed form on the consensus, then robust (Cauchy) reweighted refinement on all pairs.
-    let (mut x, mut y) = closed_form(pairs, &best)?;
+    Ok(best)
+}
+
+/// Four distinct pair indices below `n`, drawn from `rng`.
+fn minimal_set(rng: &mut lingo_planner::rng::SplitMix64, n: usize) -> [usize; 4] {
+    let mut set = [0usize; 4];
+    for k in 0..4 {
+        loop {
+            let c = (rng.next_u64() % n.max(1) as u64) as usize;
+            if !set[..k].contains(&c) {
+                set[k] = c;
+                break;
+            }
+        }
+    }
+    set
+}
+
+/// Three rounds of least squares on all pairs, weighted first by the consensus `best`
+/// (sorted) and then by a Cauchy weight of each pair's residual over a robust sigma.
+fn reweighted_refine(
+    pairs: &[PosePair],
+    best: &[usize],
+    x: Pose,
+    y: Pose,
+    lever: f64,
+) -> (Pose, Pose) {
+    let n = pairs.len();
     let all: Vec<usize> = (0..n).collect();
-    let lever = cfg.rotation_weight_m_per_rad;
+    let (mut x, mut y) = (x, y);
     let norms = |x: &Pose, y: &Pose| -> Vec<f64> {
         all.iter().map(|&i| stacked(x, y, &pairs[i], lever).norm()).collect()
     };
@@ -418,28 +465,24 @@ pub fn calibrate(
         let c = 2.385 * sigma;
         weights = r.iter().map(|&e| 1.0 / (1.0 + (e / c).powi(2))).collect();
     }
-    // Inliers within a few robust sigmas; a final plain least squares on them.
-    let r = norms(&x, &y);
-    let mut tmp = r.clone();
-    let sigma = (1.4826 * median(&mut tmp)).max(1e-6);
-    let inliers: Vec<usize> = (0..n).filter(|&i| r[i] <= cfg.outlier_sigmas * sigma).collect();
-    if inliers.len() < needed {
-        return Err(CalibrationError::NoConsensus(format!(
-            "only {} of {n} pairs within {} robust sigmas after refinement",
-            inliers.len(),
-            cfg.outlier_sigmas
-        )));
-    }
-    let ones = vec![1.0; inliers.len()];
-    (x, y) = refine(pairs, &inliers, &ones, x, y, lever);
+    (x, y)
+}
+
+/// The estimate `x`, `y` with its RMS position and angle residuals over `inliers`.
+fn fitted_estimate(
+    pairs: &[PosePair],
+    inliers: &[usize],
+    x: &Pose,
+    y: &Pose,
+) -> CalibrationEstimate {
     let (mut sp, mut sr) = (0.0, 0.0);
-    for &i in &inliers {
-        let (dp, dr) = residual(&x, &y, &pairs[i]);
+    for &i in inliers {
+        let (dp, dr) = residual(x, y, &pairs[i]);
         sp += dp.norm_squared();
         sr += dr.norm_squared();
     }
     let m = inliers.len() as f64;
-    Ok(CalibrationEstimate {
+    CalibrationEstimate {
         stage_to_vicon_rotation_xyzw: xyzw(&x.rotation),
         stage_to_vicon_translation_m: x.translation.vector.into(),
         body_in_headset_rotation_xyzw: xyzw(&y.rotation),
@@ -447,9 +490,9 @@ pub fn calibrate(
         rms_position_m: (sp / m).sqrt(),
         rms_angle_deg: (sr / m).sqrt().to_degrees(),
         inliers: inliers.len(),
-        pairs: n,
+        pairs: pairs.len(),
         host_ns: pairs.iter().map(|p| p.host_ns).max().unwrap_or(0),
-    })
+    }
 }
 
 /// How [`Calibrator`] windows and paces its estimates.
