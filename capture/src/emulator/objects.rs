@@ -153,23 +153,7 @@ pub struct WireFrame {
 pub fn write_frame(w: &mut Writer, wanted: &BTreeSet<u32>, f: &WireFrame, pacing_s: f64) {
     let has = |t: u32| wanted.contains(&t);
     if has(ids::CONTENTS) {
-        let mut table = BTreeMap::new();
-        for t in [ids::FRAME_INFO, ids::LABELED_RECONS, ids::UNLABELED_RECONS, ids::LATENCY_INFO] {
-            if has(t) {
-                table.insert(t, 1u32);
-            }
-        }
-        if has(ids::TIMECODE) && f.frame.timecode.is_some() {
-            table.insert(ids::TIMECODE, 1u32);
-        }
-        block(w, ids::CONTENTS, |w| {
-            w.count(table.len());
-            for (k, v) in &table {
-                w.u32(*k);
-                w.u32(*v);
-            }
-            w.count(0); // nothing unchanged: every packet carries its objects whole
-        });
+        write_contents(w, wanted, f);
     }
     block(w, ids::FRAME_INFO, |w| w.u32(f.frame_id));
     if has(ids::HARDWARE_FRAME_INFO)
@@ -194,30 +178,7 @@ pub fn write_frame(w: &mut Writer, wanted: &BTreeSet<u32>, f: &WireFrame, pacing
         block(w, ids::TIMECODE, |w| write_timecode(w, tc));
     }
     if has(ids::LABELED_RECONS) {
-        block(w, ids::LABELED_RECONS, |w| {
-            let visible: Vec<(u32, u32, [f64; 3])> = f
-                .frame
-                .subjects
-                .iter()
-                .enumerate()
-                .flat_map(|(si, s)| {
-                    s.markers
-                        .iter()
-                        .enumerate()
-                        .filter(|(_, m)| !m.occluded)
-                        .map(move |(mi, m)| (subject_id(si), mi as u32, m.xyz))
-                })
-                .collect();
-            w.count(visible.len());
-            for (sid, mid, p) in visible {
-                w.u32(sid);
-                w.u32(mid);
-                w.f64(7.0); // radius, mm
-                p.iter().for_each(|v| w.f64(*v));
-                (0..9).for_each(|_| w.f64(0.0));
-                w.u32(0); // trajectory id
-            }
-        });
+        block(w, ids::LABELED_RECONS, |w| write_labeled(w, &f.frame));
     }
     if has(ids::UNLABELED_RECONS) {
         block(w, ids::UNLABELED_RECONS, |w| {
@@ -231,22 +192,76 @@ pub fn write_frame(w: &mut Writer, wanted: &BTreeSet<u32>, f: &WireFrame, pacing
         });
     }
     if has(ids::GLOBAL_SEGMENTS) {
-        for (si, s) in f.frame.subjects.iter().enumerate() {
-            if s.segments.is_empty() {
-                continue;
-            }
-            block(w, ids::GLOBAL_SEGMENTS, |w| {
-                w.u32(subject_id(si));
-                let visible: Vec<_> =
-                    s.segments.iter().enumerate().filter(|(_, g)| !g.occluded).collect();
-                w.count(visible.len());
-                for (gi, g) in visible {
-                    w.u32(gi as u32);
-                    g.translation.iter().for_each(|v| w.f64(*v));
-                    quaternion_matrix(g.rotation_xyzw).iter().for_each(|v| w.f64(*v));
-                }
-            });
+        write_global_segments(w, &f.frame);
+    }
+}
+
+/// Writes the `Contents` object: the per-frame objects this packet carries, whole.
+fn write_contents(w: &mut Writer, wanted: &BTreeSet<u32>, f: &WireFrame) {
+    let has = |t: u32| wanted.contains(&t);
+    let mut table = BTreeMap::new();
+    for t in [ids::FRAME_INFO, ids::LABELED_RECONS, ids::UNLABELED_RECONS, ids::LATENCY_INFO] {
+        if has(t) {
+            table.insert(t, 1u32);
         }
+    }
+    if has(ids::TIMECODE) && f.frame.timecode.is_some() {
+        table.insert(ids::TIMECODE, 1u32);
+    }
+    block(w, ids::CONTENTS, |w| {
+        w.count(table.len());
+        for (k, v) in &table {
+            w.u32(*k);
+            w.u32(*v);
+        }
+        w.count(0); // nothing unchanged: every packet carries its objects whole
+    });
+}
+
+/// Writes the labeled reconstructions' body: every marker not flagged occluded, with its
+/// subject id and its marker id (the index in its subject).
+fn write_labeled(w: &mut Writer, frame: &ViconFrame) {
+    let visible: Vec<(u32, u32, [f64; 3])> = frame
+        .subjects
+        .iter()
+        .enumerate()
+        .flat_map(|(si, s)| {
+            s.markers
+                .iter()
+                .enumerate()
+                .filter(|(_, m)| !m.occluded)
+                .map(move |(mi, m)| (subject_id(si), mi as u32, m.xyz))
+        })
+        .collect();
+    w.count(visible.len());
+    for (sid, mid, p) in visible {
+        w.u32(sid);
+        w.u32(mid);
+        w.f64(7.0); // radius, mm
+        p.iter().for_each(|v| w.f64(*v));
+        (0..9).for_each(|_| w.f64(0.0));
+        w.u32(0); // trajectory id
+    }
+}
+
+/// Writes one `GlobalSegments` object per subject with segments: the segments not flagged
+/// occluded, translation then row-major rotation matrix.
+fn write_global_segments(w: &mut Writer, frame: &ViconFrame) {
+    for (si, s) in frame.subjects.iter().enumerate() {
+        if s.segments.is_empty() {
+            continue;
+        }
+        block(w, ids::GLOBAL_SEGMENTS, |w| {
+            w.u32(subject_id(si));
+            let visible: Vec<_> =
+                s.segments.iter().enumerate().filter(|(_, g)| !g.occluded).collect();
+            w.count(visible.len());
+            for (gi, g) in visible {
+                w.u32(gi as u32);
+                g.translation.iter().for_each(|v| w.f64(*v));
+                quaternion_matrix(g.rotation_xyzw).iter().for_each(|v| w.f64(*v));
+            }
+        });
     }
 }
 
