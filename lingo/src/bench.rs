@@ -135,81 +135,13 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let wanted = |name: &str| filter.is_none_or(|o| name.contains(o));
 
     if wanted("scene.precompute_grid") || wanted("scene.dual_voxels") {
-        let scene = lingo_scene::builtin::load(lingo_scene::builtin::DEFAULT)?;
-        let grid = crate::scene_cmd::precompute(&scene)?;
-        if wanted("scene.precompute_grid") {
-            let s = Samples::measure(budget, || {
-                black_box(crate::scene_cmd::precompute(black_box(&scene)).ok());
-            });
-            let extra = serde_json::json!({
-                "scene": scene.id,
-                "cells": grid.dims(),
-                "cell_m": grid.cell(),
-                "triangles": scene.meshes.iter().map(|m| m.triangles.len()).sum::<usize>(),
-            });
-            report(&machine, "scene.precompute_grid", &s, None, extra);
-        }
-        if wanted("scene.dual_voxels") {
-            let pelvis = scene_pelvis(&scene);
-            let goal = [pelvis[0] + 2.0, pelvis[1], pelvis[2] + 1.0];
-            let stage = lingo_scene::voxel::VoxelStage::Locomotion { goal };
-            let s = Samples::measure(budget, || {
-                black_box(lingo_scene::voxel::dual_voxels(&grid, pelvis, 30.0, stage));
-            });
-            let extra = serde_json::json!({"grids": 2, "voxels_per_grid": 32 * 32 * 32});
-            report(&machine, "scene.dual_voxels", &s, Some(5.0), extra);
-        }
+        bench_scene(&machine, budget, &wanted)?;
     }
-
     if wanted("body.skin_full_mesh") {
-        let model = lingo_body::BodyModel::builtin();
-        let mut pose = vec![0.0f64; lingo_body::POSE_LEN];
-        for (i, p) in pose.iter_mut().enumerate() {
-            *p = 0.3 * ((i as f64) * 0.7).sin();
-        }
-        let betas = [0.5f64, -0.3];
-        let params = lingo_body::BodyParams { betas: &betas, pose: &pose, trans: [0.1, 0.9, 0.2] };
-        let mut ws = model.workspace();
-        model.skin_into(&params, &mut ws)?;
-        let s = Samples::measure(budget, || {
-            let _ = model.skin_into(black_box(&params), &mut ws);
-            black_box(ws.vertices());
-        });
-        let extra = serde_json::json!({
-            "model": "built-in",
-            "vertices": model.num_vertices(),
-            "pose_correctives": model.info().has_pose_correctives,
-        });
-        report(&machine, "body.skin_full_mesh", &s, Some(2.0), extra);
+        bench_skin(&machine, budget)?;
     }
     if wanted("body.skin_full_mesh_dense_correctives") {
-        // The built-in body ships without pose correctives; official SMPL-X files have dense
-        // ones (V x 3 x 486). Fill them with small pseudo-random values to measure that cost.
-        let base = lingo_body::BodyModel::builtin();
-        let n = base.num_vertices() * 3 * 486;
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let pd: Vec<f32> = (0..n)
-            .map(|_| {
-                state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
-                ((state >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 1e-3
-            })
-            .collect();
-        let model = base.with_posedirs(pd)?;
-        let pose: Vec<f64> =
-            (0..lingo_body::POSE_LEN).map(|i| 0.3 * ((i as f64) * 0.7).sin()).collect();
-        let params = lingo_body::BodyParams { betas: &[0.5], pose: &pose, trans: [0.0; 3] };
-        let mut ws = model.workspace();
-        model.skin_into(&params, &mut ws)?;
-        let s = Samples::measure(budget, || {
-            let _ = model.skin_into(black_box(&params), &mut ws);
-            black_box(ws.vertices());
-        });
-        let extra = serde_json::json!({
-            "model": "built-in with dense pose correctives",
-            "vertices": model.num_vertices(),
-            "pose_features": 486,
-        });
-        report(&machine, "body.skin_full_mesh_dense_correctives", &s, None, extra);
+        bench_skin_dense(&machine, budget)?;
     }
     if wanted("capture") {
         bench_capture(&machine, args)?;
@@ -241,6 +173,92 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     if wanted("corpus.minutes_per_wall_minute") {
         crate::bench_corpus::run(&machine, args.corpus_minutes)?;
     }
+    Ok(())
+}
+
+/// The scene: `scene.precompute_grid` (the built-in default room's occupancy grid) and
+/// `scene.dual_voxels` (the two voxel grids around a pelvis, against 5 ms).
+fn bench_scene(machine: &Machine, budget: Duration, wanted: &dyn Fn(&str) -> bool) -> Result<()> {
+    let scene = lingo_scene::builtin::load(lingo_scene::builtin::DEFAULT)?;
+    let grid = crate::scene_cmd::precompute(&scene)?;
+    if wanted("scene.precompute_grid") {
+        let s = Samples::measure(budget, || {
+            black_box(crate::scene_cmd::precompute(black_box(&scene)).ok());
+        });
+        let extra = serde_json::json!({
+            "scene": scene.id,
+            "cells": grid.dims(),
+            "cell_m": grid.cell(),
+            "triangles": scene.meshes.iter().map(|m| m.triangles.len()).sum::<usize>(),
+        });
+        report(machine, "scene.precompute_grid", &s, None, extra);
+    }
+    if wanted("scene.dual_voxels") {
+        let pelvis = scene_pelvis(&scene);
+        let goal = [pelvis[0] + 2.0, pelvis[1], pelvis[2] + 1.0];
+        let stage = lingo_scene::voxel::VoxelStage::Locomotion { goal };
+        let s = Samples::measure(budget, || {
+            black_box(lingo_scene::voxel::dual_voxels(&grid, pelvis, 30.0, stage));
+        });
+        let extra = serde_json::json!({"grids": 2, "voxels_per_grid": 32 * 32 * 32});
+        report(machine, "scene.dual_voxels", &s, Some(5.0), extra);
+    }
+    Ok(())
+}
+
+/// `body.skin_full_mesh`: skinning the built-in body's full mesh in one pose, against 2 ms.
+fn bench_skin(machine: &Machine, budget: Duration) -> Result<()> {
+    let model = lingo_body::BodyModel::builtin();
+    let mut pose = vec![0.0f64; lingo_body::POSE_LEN];
+    for (i, p) in pose.iter_mut().enumerate() {
+        *p = 0.3 * ((i as f64) * 0.7).sin();
+    }
+    let betas = [0.5f64, -0.3];
+    let params = lingo_body::BodyParams { betas: &betas, pose: &pose, trans: [0.1, 0.9, 0.2] };
+    let mut ws = model.workspace();
+    model.skin_into(&params, &mut ws)?;
+    let s = Samples::measure(budget, || {
+        let _ = model.skin_into(black_box(&params), &mut ws);
+        black_box(ws.vertices());
+    });
+    let extra = serde_json::json!({
+        "model": "built-in",
+        "vertices": model.num_vertices(),
+        "pose_correctives": model.info().has_pose_correctives,
+    });
+    report(machine, "body.skin_full_mesh", &s, Some(2.0), extra);
+    Ok(())
+}
+
+/// `body.skin_full_mesh_dense_correctives`: the same skinning with dense pose correctives.
+fn bench_skin_dense(machine: &Machine, budget: Duration) -> Result<()> {
+    // The built-in body ships without pose correctives; official SMPL-X files have dense
+    // ones (V x 3 x 486). Fill them with small pseudo-random values to measure that cost.
+    let base = lingo_body::BodyModel::builtin();
+    let n = base.num_vertices() * 3 * 486;
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let pd: Vec<f32> = (0..n)
+        .map(|_| {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            ((state >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 1e-3
+        })
+        .collect();
+    let model = base.with_posedirs(pd)?;
+    let pose: Vec<f64> =
+        (0..lingo_body::POSE_LEN).map(|i| 0.3 * ((i as f64) * 0.7).sin()).collect();
+    let params = lingo_body::BodyParams { betas: &[0.5], pose: &pose, trans: [0.0; 3] };
+    let mut ws = model.workspace();
+    model.skin_into(&params, &mut ws)?;
+    let s = Samples::measure(budget, || {
+        let _ = model.skin_into(black_box(&params), &mut ws);
+        black_box(ws.vertices());
+    });
+    let extra = serde_json::json!({
+        "model": "built-in with dense pose correctives",
+        "vertices": model.num_vertices(),
+        "pose_features": 486,
+    });
+    report(machine, "body.skin_full_mesh_dense_correctives", &s, None, extra);
     Ok(())
 }
 
