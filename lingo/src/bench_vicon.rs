@@ -68,26 +68,36 @@ pub fn run(machine: &Machine, args: &BenchArgs) -> Result<()> {
     let seconds = args.seconds.max(2.0);
     let scratch = tempfile::tempdir()?;
     let clock = HostClock::new();
+    bench_throughput(machine, seconds, scratch.path(), &clock)?;
+    bench_latency(machine, seconds, &clock)
+}
 
-    // Throughput: the emulator offers 20 kHz; whatever arrives is recorded.
+/// `vicon.sdk_to_recorder_throughput`: the emulator offers 20 kHz for `seconds`; whatever
+/// the real SDK hands over is recorded into a scratch take under `scratch`.
+fn bench_throughput(
+    machine: &Machine,
+    seconds: f64,
+    scratch: &std::path::Path,
+    clock: &HostClock,
+) -> Result<()> {
     let offered_hz = 20_000.0;
     let cfg = EmulatorConfig { rate_hz: Some(offered_hz), ..EmulatorConfig::default() };
     let emu = Emulator::start("127.0.0.1:0", synthetic(100, offered_hz), cfg, clock.clone())?;
-    let take = scratch.path().join("throughput");
+    let take = scratch.join("throughput");
     let (recorder, handle) = Recorder::start(
         &take,
-        bench_manifest("vicon-bench", offered_hz, 90.0, &clock),
+        bench_manifest("vicon-bench", offered_hz, 90.0, clock),
         RecorderConfig::default(),
         clock.clone(),
     )?;
     let mut src = ViconMarkerSource::new(ViconConfig::new(&emu.local_addr().to_string()));
-    src.connect(&clock).context("SDK connecting to the emulator")?;
-    let first = src.next_frame(&clock)?.context("emulator gave no frame")?;
+    src.connect(clock).context("SDK connecting to the emulator")?;
+    let first = src.next_frame(clock)?.context("emulator gave no frame")?;
     let (mut frames, mut refused, mut last) = (0u64, 0u64, first.frame_number);
     let mut gaps = 0u64;
     let start = Instant::now();
     while start.elapsed() < Duration::from_secs_f64(seconds) {
-        let f = src.next_frame(&clock)?.context("stream ended")?;
+        let f = src.next_frame(clock)?.context("stream ended")?;
         gaps += u64::from(f.frame_number.saturating_sub(last + 1));
         last = f.frame_number;
         frames += 1;
@@ -116,20 +126,24 @@ pub fn run(machine: &Machine, args: &BenchArgs) -> Result<()> {
         }),
     );
     emu.stop();
+    Ok(())
+}
 
-    // Added latency at 2,000 Hz.
+/// `vicon.added_latency_2000hz_*`: how long after the emulator publishes a 2,000 Hz frame
+/// the marker source returns it, over `seconds`.
+fn bench_latency(machine: &Machine, seconds: f64, clock: &HostClock) -> Result<()> {
     let rate_hz = 2000.0;
     let cfg = EmulatorConfig { rate_hz: Some(rate_hz), ..EmulatorConfig::default() };
     let emu = Emulator::start("127.0.0.1:0", synthetic(100, rate_hz), cfg, clock.clone())?;
     let mut src = ViconMarkerSource::new(ViconConfig::new(&emu.local_addr().to_string()));
-    src.connect(&clock).context("SDK connecting to the emulator")?;
+    src.connect(clock).context("SDK connecting to the emulator")?;
     let mut sdk_ms = Vec::new();
     let mut source_ms = Vec::new();
     let mut gaps = 0u64;
     let mut last: Option<u32> = None;
     let start = Instant::now();
     while start.elapsed() < Duration::from_secs_f64(seconds) {
-        let f = src.next_frame(&clock)?.context("stream ended")?;
+        let f = src.next_frame(clock)?.context("stream ended")?;
         let handed = clock.now_ns();
         if let Some(l) = last {
             gaps += u64::from(f.frame_number.saturating_sub(l + 1));
