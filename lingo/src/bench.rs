@@ -14,6 +14,21 @@ use crate::machine::Machine;
 /// Arguments of `lingo bench`.
 ///
 /// Benchmarks: `scene.precompute_grid`, `scene.dual_voxels`, `body.skin_full_mesh`,
+/// Skins `params` on `model` once (so a bad input fails before timing), then times repeated
+/// skinning into one workspace for `budget`.
+fn measure_skinning(
+    model: &lingo_body::BodyModel,
+    params: &lingo_body::BodyParams,
+    budget: Duration,
+) -> Result<Samples> {
+    let mut ws = model.workspace();
+    model.skin_into(params, &mut ws)?;
+    Ok(Samples::measure(budget, || {
+        let _ = model.skin_into(black_box(params), &mut ws);
+        black_box(ws.vertices());
+    }))
+}
+
 /// `body.skin_full_mesh_dense_correctives`, and `capture.*` (100 markers at 2,000 Hz plus a
 /// 90 Hz headset through the real recorder into a scratch take, at the default 50 ms flush
 /// interval and at 1 ms), and `vicon.*` (with `--features vicon`: real-SDK throughput into the
@@ -215,12 +230,7 @@ fn bench_skin(machine: &Machine, budget: Duration) -> Result<()> {
     }
     let betas = [0.5f64, -0.3];
     let params = lingo_body::BodyParams { betas: &betas, pose: &pose, trans: [0.1, 0.9, 0.2] };
-    let mut ws = model.workspace();
-    model.skin_into(&params, &mut ws)?;
-    let s = Samples::measure(budget, || {
-        let _ = model.skin_into(black_box(&params), &mut ws);
-        black_box(ws.vertices());
-    });
+    let s = measure_skinning(model, &params, budget)?;
     let extra = serde_json::json!({
         "model": "built-in",
         "vertices": model.num_vertices(),
@@ -247,12 +257,7 @@ fn bench_skin_dense(machine: &Machine, budget: Duration) -> Result<()> {
     let pose: Vec<f64> =
         (0..lingo_body::POSE_LEN).map(|i| 0.3 * ((i as f64) * 0.7).sin()).collect();
     let params = lingo_body::BodyParams { betas: &[0.5], pose: &pose, trans: [0.0; 3] };
-    let mut ws = model.workspace();
-    model.skin_into(&params, &mut ws)?;
-    let s = Samples::measure(budget, || {
-        let _ = model.skin_into(black_box(&params), &mut ws);
-        black_box(ws.vertices());
-    });
+    let s = measure_skinning(&model, &params, budget)?;
     let extra = serde_json::json!({
         "model": "built-in with dense pose correctives",
         "vertices": model.num_vertices(),

@@ -23,7 +23,7 @@ use lingo_postprocess::fit::layout_fit::{
 use lingo_postprocess::fit::{FitConfig, MarkerObs};
 use lingo_postprocess::frames::{MarkerTrack, STORE_FPS, WorldTransform, resample_markers};
 use lingo_postprocess::pipeline::{BodySolver, MarkerFitter};
-use lingo_schemas::{LabeledMarker, SubjectFrame, ViconFrame};
+use lingo_schemas::{LabeledMarker, ViconFrame};
 
 use common::{RATE, to_vicon_mm};
 use fit_support::Rng;
@@ -180,18 +180,7 @@ fn write_take(root: &Path, id: &str, truth: &MarkerLayout, seed: u64) -> Take {
                 }
             })
             .collect();
-        let ns = common::host_ns(t);
-        frames.push(ViconFrame {
-            frame_number: 1 + k as u32,
-            hardware_frame_number: None,
-            frame_rate_hz: RATE,
-            timecode: None,
-            host_receive_ns: ns + 4_000_000,
-            est_capture_ns: ns,
-            latency_s: 0.004,
-            subjects: vec![SubjectFrame { name: "Ann".into(), markers, segments: vec![] }],
-            unlabeled_markers: vec![],
-        });
+        frames.push(common::vicon_frame(1 + k as u32, common::host_ns(t), "Ann", markers));
     }
     common::write_frames_take(root, id, "unknown", &frames);
     Take { joints }

@@ -19,7 +19,7 @@ use lingo_postprocess::fit::residuals::{MarkerResidual, OutlierRule, marker_resi
 use lingo_postprocess::pipeline::{
     MarkerFitter, Pipeline, Settings, Shard, TakeReport, TakeStatus,
 };
-use lingo_schemas::{LabeledMarker, SubjectFrame, ViconFrame};
+use lingo_schemas::{LabeledMarker, ViconFrame};
 
 use common::{RATE, to_vicon_mm};
 
@@ -96,18 +96,7 @@ fn write_take(root: &Path, id: &str, names: &[String], frames: &Frames) {
                     occluded: p.is_none(),
                 })
                 .collect();
-            let ns = common::host_ns(k as f64 / RATE);
-            ViconFrame {
-                frame_number: 1 + k as u32,
-                hardware_frame_number: None,
-                frame_rate_hz: RATE,
-                timecode: None,
-                host_receive_ns: ns + 4_000_000,
-                est_capture_ns: ns,
-                latency_s: 0.004,
-                subjects: vec![SubjectFrame { name: "Thomas".into(), markers, segments: vec![] }],
-                unlabeled_markers: vec![],
-            }
+            common::vicon_frame(1 + k as u32, common::host_ns(k as f64 / RATE), "Thomas", markers)
         })
         .collect();
     common::write_frames_take(root, id, &MarkerLayout::builtin().name, &vicon);

@@ -135,6 +135,22 @@ pub fn host_ns(t: f64) -> i64 {
     T0_NS + (t * 1e9).round() as i64
 }
 
+/// One VICON frame at `RATE`: subject `subject` with `markers`, captured at host time `ns`
+/// and received 4 ms later (the reported latency).
+pub fn vicon_frame(number: u32, ns: i64, subject: &str, markers: Vec<LabeledMarker>) -> ViconFrame {
+    ViconFrame {
+        frame_number: number,
+        hardware_frame_number: None,
+        frame_rate_hz: RATE,
+        timecode: None,
+        host_receive_ns: ns + 4_000_000,
+        est_capture_ns: ns,
+        latency_s: 0.004,
+        subjects: vec![SubjectFrame { name: subject.into(), markers, segments: vec![] }],
+        unlabeled_markers: vec![],
+    }
+}
+
 /// Writes a take folder under `root`; returns its path. Marker damage: marker 5 occluded for
 /// 6 frames (spline), marker 10 for 120 frames (rigid fill), one spike on marker 3.
 pub fn write_take(root: &Path, spec: &TakeSpec) -> PathBuf {
@@ -167,18 +183,9 @@ pub fn write_take_at(root: &Path, spec: &TakeSpec, shift_ns: i64) -> PathBuf {
                 LabeledMarker { name: m.name.clone(), xyz, occluded }
             })
             .collect();
-        let ns = host_ns(t);
-        frames.push(ViconFrame {
-            frame_number: 1000 + k as u32,
-            hardware_frame_number: Some(1000 + k as u32),
-            frame_rate_hz: RATE,
-            timecode: None,
-            host_receive_ns: ns + 4_000_000,
-            est_capture_ns: ns,
-            latency_s: 0.004,
-            subjects: vec![SubjectFrame { name: "actor".into(), markers, segments: vec![] }],
-            unlabeled_markers: vec![],
-        });
+        let mut frame = vicon_frame(1000 + k as u32, host_ns(t), "actor", markers);
+        frame.hardware_frame_number = Some(frame.frame_number);
+        frames.push(frame);
     }
     let mut events = vec![SessionEvent {
         id: 1,
