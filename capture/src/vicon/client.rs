@@ -316,26 +316,13 @@ impl Client {
         check("Client_GetLatencyTotal", o.Result).map(|()| o.Total)
     }
 
-    /// The latency samples of the current frame, by name, s (`latency_total` is their sum
-    /// plus whatever the SDK adds on its own side).
-    pub fn latency_samples(&self) -> Result<Vec<(String, f64)>, ViconError> {
-        let mut o = ffi::COutput_GetLatencySampleCount::default();
-        // SAFETY: valid client and out pointer.
-        unsafe { ffi::Client_GetLatencySampleCount(self.p(), &mut o) };
-        check("Client_GetLatencySampleCount", o.Result)?;
-        (0..o.Count)
-            .map(|i| {
-                // SAFETY: valid client; the buffer and its size come from `name`.
-                let name = Self::name("Client_GetLatencySampleName", |n, b| unsafe {
-                    ffi::Client_GetLatencySampleName(self.p(), i, n, b)
-                })?;
-                let c_name = std::ffi::CString::new(name.clone()).unwrap_or_default();
-                let mut v = ffi::COutput_GetLatencySampleValue::default();
-                // SAFETY: valid client, NUL-terminated name, out pointer.
-                unsafe { ffi::Client_GetLatencySampleValue(self.p(), c_name.as_ptr(), &mut v) };
-                check("Client_GetLatencySampleValue", v.Result).map(|()| (name, v.Value))
-            })
-            .collect()
+    /// One named latency sample of the current frame, s (`latency_total` is the sum of all of
+    /// them, the SDK's own "Network Transmission" estimate included).
+    pub fn latency_sample(&self, name: &CStr) -> Result<f64, ViconError> {
+        let mut o = ffi::COutput_GetLatencySampleValue::default();
+        // SAFETY: valid client, NUL-terminated name, out pointer.
+        unsafe { ffi::Client_GetLatencySampleValue(self.p(), name.as_ptr(), &mut o) };
+        check("Client_GetLatencySampleValue", o.Result).map(|()| o.Value)
     }
 
     /// The timecode of the current frame.

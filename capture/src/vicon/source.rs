@@ -8,7 +8,7 @@
 //! backoff and emits source down and up; gaps in frame numbers become gap events in the
 //! runner.
 
-use std::ffi::CString;
+use std::ffi::{CStr, CString};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
@@ -205,8 +205,7 @@ impl Reader {
     /// The SDK's own estimate of the network transit in the current frame's total latency
     /// (its "Network Transmission" sample), s; 0 when it sends none.
     fn network_share(&self) -> f64 {
-        let samples = self.client.latency_samples().unwrap_or_default();
-        samples.iter().filter(|(name, _)| name == NETWORK_SAMPLE).map(|(_, v)| *v).sum()
+        self.client.latency_sample(NETWORK_SAMPLE).unwrap_or(0.0)
     }
 
     /// Reads the current frame with the cached names.
@@ -333,7 +332,7 @@ const SETTLE_NS: i64 = 500_000_000;
 
 /// The latency sample the SDK adds itself: its estimate of the network transit, which on a
 /// loaded client host runs higher than the frame's real transit.
-const NETWORK_SAMPLE: &str = "Network Transmission";
+const NETWORK_SAMPLE: &CStr = c"Network Transmission";
 
 /// Whether a frame has no subject and no unlabeled marker.
 fn carries_no_data(f: &ViconFrame) -> bool {
